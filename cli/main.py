@@ -1,0 +1,22 @@
+"""``hapnet``: the command-line entry point. Each subcommand lives in its own module."""
+
+from __future__ import annotations
+
+import click
+
+from hapnet import __version__
+
+from .codec_cmd import codec
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, prog_name="hapnet")
+def main() -> None:
+    """Passive, compressed haptic telepresence over UDP.
+
+    Velocity goes from the operator to the teleoperator and force comes back, as wave variables
+    compressed by the passive codecs iDS and eDS at a fixed ratio k:1 (Kuschel, Kremer, Buss).
+    """
+
+
+main.add_command(codec)

@@ -1,0 +1,1 @@
+"""The pure core: scattering, energy accounting, codecs. No clocks, sockets or files."""

@@ -1,0 +1,87 @@
+"""The codec registry (STYLE.md rule 10): a new codec is one module and one registration here.
+
+>>> from hapnet.core.codecs import get_codec
+>>> get_codec("eds").compression_ratio(10)
+10.0
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from hapnet.core.codecs.base import (
+    CodecSpec,
+    Decoder,
+    Emission,
+    Encoder,
+    Frame,
+    FrameMode,
+    HoldPolicy,
+    PlayResult,
+    ReceiveOutcome,
+)
+from hapnet.core.codecs.eds import EdsEncoder
+from hapnet.core.codecs.ids import IdsEncoder
+from hapnet.core.codecs.raw import RawEncoder
+from hapnet.errors import ConfigError
+
+__all__ = [
+    "CodecSpec",
+    "Decoder",
+    "Emission",
+    "Encoder",
+    "Frame",
+    "FrameMode",
+    "HoldPolicy",
+    "PlayResult",
+    "ReceiveOutcome",
+    "codec_names",
+    "get_codec",
+    "register_codec",
+]
+
+_REGISTRY: dict[str, CodecSpec] = {}
+
+
+def register_codec(spec: CodecSpec) -> CodecSpec:
+    """Add a codec to the registry under ``spec.name``; names are unique."""
+    if spec.name in _REGISTRY:
+        raise ValueError(f"codec {spec.name!r} is already registered")
+    _REGISTRY[spec.name] = spec
+    return spec
+
+
+def get_codec(name: str) -> CodecSpec:
+    """The registered codec called ``name``, or ConfigError listing the known ones."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ConfigError("codec", name, "one of " + ", ".join(codec_names())) from None
+
+
+def codec_names() -> list[str]:
+    """Registered codec names, in registration order."""
+    return list(_REGISTRY)
+
+
+def _builder(cls: type[Encoder]) -> Callable[[int, tuple[int, ...], float], Encoder]:
+    return lambda k, channels, ts_s: cls(k, channels, ts_s)
+
+
+register_codec(CodecSpec("raw", "every sample sent (CR 1:1)", _builder(RawEncoder)))
+register_codec(
+    CodecSpec(
+        "ids",
+        "passive interpolative downsampling: frame mean, one frame late (eq. 18)",
+        _builder(IdsEncoder),
+        modes=(FrameMode.MEAN,),
+    )
+)
+register_codec(
+    CodecSpec(
+        "eds",
+        "passive extrapolative downsampling: last sample or passivated (eq. 20)",
+        _builder(EdsEncoder),
+        modes=(FrameMode.ELS, FrameMode.PASSIVATED),
+    )
+)

@@ -1,0 +1,324 @@
+"""What every codec shares: frames, modes, the encoder interface and the ledger-checked decoder.
+
+Stream semantics (DESIGN.md §2). An encoder takes one input sample per channel per step and, at
+most once per step, emits a :class:`Frame`: the values the decoder outputs for the ``k`` samples
+``first_sample … first_sample + k − 1`` of the sender's timeline, with the encoder's cumulative
+input energy at the moment of sending. Within one step the order is fixed: the encoder absorbs the
+sample and may emit, the frame is delivered, then the decoder plays that step's sample. So a frame
+emitted at step ``n`` can affect output sample ``n`` onward and never earlier; with zero network
+delay, raw's frame for sample ``n`` plays at ``n`` (``lead = 0``), iDS's and eDS's first play at
+the step after they are sent (``lead = 1``).
+
+Frames are aligned: ``first_sample`` is a multiple of ``k``, so the frame that covers output sample
+``n`` has index ``n // k``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from hapnet.core.energy import EnergyLedger, FloatArray, accumulate_energy
+from hapnet.errors import ConfigError, InputError
+
+# The largest wave amplitude the core accepts, in √W. Physical waves are below ~1e4; the bound
+# keeps every energy finite (Ts·x² and millions of such terms stay far below float64's 1.8e308).
+MAX_ABS_WAVE = 1e100
+
+ModeArray = npt.NDArray[np.uint8]
+
+
+class FrameMode(IntEnum):
+    """How an encoder chose a frame's value, per channel. Wire values; never renumber."""
+
+    SAMPLE = 0
+    """raw: the input sample itself."""
+    MEAN = 1
+    """iDS: the frame mean (eq. 18), possibly shrunk toward zero by rounding only."""
+    ELS = 2
+    """eDS: extrapolate-last-sample, criterion (15) held for the last input (eq. 20, case 1)."""
+    PASSIVATED = 3
+    """eDS: active passivation, a value reduced in energy so that (15) holds (eq. 20, case 2)."""
+
+
+class HoldPolicy(IntEnum):
+    """What the decoder plays for a sample no received frame covers (lost or late)."""
+
+    HOLD = 0
+    """Repeat the last reconstructed value, within the ledger's budget."""
+    ZERO = 1
+    """Play zero (no energy)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One encoded frame: what a packet carries for one path."""
+
+    first_sample: int
+    """Index, on the sender's sample timeline, of the first output sample this frame covers."""
+    values: FloatArray
+    """Parameters per channel, shape ``(values_per_frame, *channels)``."""
+    energy_in_j: FloatArray
+    """The encoder's cumulative input energy per channel when it sent this frame (monotonic)."""
+    modes: ModeArray
+    """:class:`FrameMode` per channel."""
+
+
+@dataclass(frozen=True, slots=True)
+class Emission:
+    """A frame and the encoder step (input sample index) at which it was emitted."""
+
+    step: int
+    frame: Frame
+
+
+def check_ratio(k: int) -> int:
+    """Validate the compression ratio ``k`` (samples per frame)."""
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= int(k) <= 1_000_000:
+        raise ConfigError("k", k, "an integer from 1 to 1000000 (samples per frame)")
+    return int(k)
+
+
+def check_sample_period(ts_s: float) -> float:
+    """Validate the sample period ``Ts`` in seconds."""
+    ts = float(ts_s)
+    if not (math.isfinite(ts) and 0.0 < ts <= 1.0):
+        raise ConfigError("ts_s", ts_s, "a sample period 0 < Ts <= 1 s (fs >= 1 Hz)")
+    return ts
+
+
+def check_channels(channels: tuple[int, ...]) -> tuple[int, ...]:
+    """Validate the channel shape (``(dof,)`` or e.g. ``(dof, trials)``)."""
+    if len(channels) == 0 or any(int(c) < 1 for c in channels):
+        raise ConfigError("dof", channels, "one or more channels, each dimension >= 1")
+    return tuple(int(c) for c in channels)
+
+
+def check_samples(samples: npt.ArrayLike, channels: tuple[int, ...]) -> FloatArray:
+    """Return ``samples`` as a float64 array of shape ``(n, *channels)`` or raise InputError.
+
+    A 1-D array is taken as one sample when there is one channel dimension of that length.
+    """
+    x = np.asarray(samples, dtype=np.float64)
+    if x.shape == channels:
+        x = x[np.newaxis]
+    if x.ndim != len(channels) + 1 or x.shape[1:] != channels:
+        raise InputError(
+            f"samples have shape {x.shape}; expected (n, {', '.join(map(str, channels))}) "
+            f"for {channels} channel(s)"
+        )
+    if not np.all(np.isfinite(x)):
+        bad = np.argwhere(~np.isfinite(x))[0]
+        raise InputError(f"sample {tuple(int(i) for i in bad)} is {x[tuple(bad)]}; finite only")
+    big = np.abs(x) > MAX_ABS_WAVE
+    if big.any():
+        bad = np.argwhere(big)[0]
+        raise InputError(
+            f"sample {tuple(int(i) for i in bad)} is {x[tuple(bad)]:.3g}; "
+            f"allowed |x| <= {MAX_ABS_WAVE:g}"
+        )
+    return x
+
+
+class Encoder(ABC):
+    """The sending half of a codec for one wave path, over ``channels`` independent channels.
+
+    Subclasses implement :meth:`_absorb`: take a validated chunk, update the state and return the
+    emissions. :meth:`push` and :meth:`step` wrap it; a chunk of any size yields exactly the
+    emissions the same samples would yield one at a time.
+    """
+
+    lead: int
+    """``first_sample − step`` of every frame this codec emits (0 for raw, 1 for iDS and eDS)."""
+
+    def __init__(self, k: int, channels: tuple[int, ...], ts_s: float) -> None:
+        self.k = check_ratio(k)
+        self.channels = check_channels(channels)
+        self.ts_s = check_sample_period(ts_s)
+        self.samples_in = 0
+        self.energy_in_j: FloatArray = np.zeros(self.channels)
+        # The decoder's output energy as it will be on an ideal channel (the criterion-15 mirror).
+        self.energy_out_j: FloatArray = np.zeros(self.channels)
+
+    def push(self, samples: npt.ArrayLike) -> list[Emission]:
+        """Absorb a chunk of shape ``(n, *channels)``; return the frames emitted, in order."""
+        x = check_samples(samples, self.channels)
+        if x.shape[0] == 0:
+            return []
+        energies = accumulate_energy(self.energy_in_j, x, self.ts_s)
+        emissions = self._absorb(x, energies)
+        self.energy_in_j = energies[-1].copy()
+        self.samples_in += x.shape[0]
+        return emissions
+
+    def step(self, sample: npt.ArrayLike) -> Frame | None:
+        """Absorb one sample (shape ``channels``); return the frame emitted, if any."""
+        emissions = self.push(np.asarray(sample, dtype=np.float64)[np.newaxis])
+        return emissions[0].frame if emissions else None
+
+    @abstractmethod
+    def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
+        """Process validated samples ``x``; ``energies_j[i]`` is ``E_in`` after ``x[i]``.
+
+        ``self.samples_in`` is still the index of ``x[0]``.
+        """
+
+
+Reconstruct = Callable[[Frame, npt.NDArray[np.int64]], FloatArray]
+
+
+def hold_values(frame: Frame, offsets: npt.NDArray[np.int64]) -> FloatArray:
+    """Reconstruction of a one-value frame: that value at every offset (raw, iDS, eDS)."""
+    return np.broadcast_to(frame.values[0], (offsets.shape[0], *frame.values.shape[1:])).copy()
+
+
+@dataclass(frozen=True, slots=True)
+class PlayResult:
+    """What :meth:`Decoder.play` output for a run of samples."""
+
+    values: FloatArray
+    """Output wave, shape ``(count, *channels)``."""
+    enforced: npt.NDArray[np.bool_]
+    """Where the ledger scaled a sample down, same shape as ``values``."""
+    held: npt.NDArray[np.bool_]
+    """Per sample, True where no received frame covered it (lost or late)."""
+
+
+@dataclass(slots=True)
+class DecoderStats:
+    """Counters of one decoder."""
+
+    frames_stored: int = 0
+    frames_duplicate: int = 0
+    frames_late: int = 0
+    frames_too_early: int = 0
+    samples_played: int = 0
+    samples_held: int = 0
+    samples_enforced: int = 0
+
+
+class ReceiveOutcome(IntEnum):
+    """What the decoder did with a received frame."""
+
+    STORED = 0
+    DUPLICATE = 1
+    LATE = 2
+    """Its samples have already been played; only its energy claim is kept."""
+    TOO_EARLY = 3
+    """Beyond the store's horizon; dropped, but its energy claim is kept."""
+
+
+@dataclass(slots=True)
+class Decoder:
+    """The receiving half of every codec: a frame store, a hold policy and the energy ledger.
+
+    :meth:`play` outputs sender samples in order. Each sample is the covering frame's
+    reconstruction, or the held value when none arrived, and every sample passes the ledger
+    (DESIGN.md §3), so cumulative output never exceeds the largest input energy the encoder has
+    claimed, whatever the network did. Energy claims are kept from every authentic frame, late
+    ones too: they were sent before now, so spending them cannot make the channel active.
+    """
+
+    k: int
+    channels: tuple[int, ...]
+    ts_s: float
+    reconstruct: Reconstruct = hold_values
+    policy: HoldPolicy = HoldPolicy.HOLD
+    max_frames_ahead: int = 256
+    ledger: EnergyLedger = field(init=False)
+    stats: DecoderStats = field(init=False)
+    next_sample: int = field(init=False, default=0)
+    _frames: dict[int, Frame] = field(init=False)
+    _last: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.k = check_ratio(self.k)
+        self.channels = check_channels(self.channels)
+        self.ts_s = check_sample_period(self.ts_s)
+        self.ledger = EnergyLedger.empty(self.channels)
+        self.stats = DecoderStats()
+        self._frames = {}
+        self._last = np.zeros(self.channels)
+
+    def receive(self, frame: Frame) -> ReceiveOutcome:
+        """Take a frame from the network (already authenticated and decoded)."""
+        if frame.first_sample % self.k != 0 or frame.energy_in_j.shape != self.channels:
+            raise InputError(
+                f"frame at sample {frame.first_sample} with energy shape "
+                f"{frame.energy_in_j.shape} does not fit k={self.k}, channels={self.channels}"
+            )
+        self.ledger.grant(frame.energy_in_j)
+        index = frame.first_sample // self.k
+        current = self.next_sample // self.k
+        if (index + 1) * self.k <= self.next_sample:
+            self.stats.frames_late += 1
+            return ReceiveOutcome.LATE
+        if index in self._frames:
+            self.stats.frames_duplicate += 1
+            return ReceiveOutcome.DUPLICATE
+        if index > current + self.max_frames_ahead:
+            self.stats.frames_too_early += 1
+            return ReceiveOutcome.TOO_EARLY
+        self._frames[index] = frame
+        self.stats.frames_stored += 1
+        return ReceiveOutcome.STORED
+
+    def play(self, count: int = 1) -> PlayResult:
+        """Output the next ``count`` samples of the sender's timeline."""
+        out = np.empty((count, *self.channels))
+        enforced = np.zeros((count, *self.channels), dtype=np.bool_)
+        held = np.zeros(count, dtype=np.bool_)
+        done = 0
+        while done < count:
+            n = self.next_sample
+            index = n // self.k
+            span = min(count - done, (index + 1) * self.k - n)
+            frame = self._frames.get(index)
+            if frame is not None:
+                offsets = np.arange(n - index * self.k, n - index * self.k + span, dtype=np.int64)
+                candidate = self.reconstruct(frame, offsets)
+                self._last = candidate[-1].copy()
+            else:
+                held[done : done + span] = True
+                fill = self._last if self.policy is HoldPolicy.HOLD else np.zeros(self.channels)
+                candidate = np.broadcast_to(fill, (span, *self.channels)).copy()
+            allowed, clipped = self.ledger.spend_run(candidate, self.ts_s)
+            out[done : done + span] = allowed
+            enforced[done : done + span] = clipped
+            done += span
+            self.next_sample += span
+            if self.next_sample % self.k == 0:
+                self._frames.pop(index, None)
+        self.stats.samples_played += count
+        self.stats.samples_held += int(held.sum())
+        self.stats.samples_enforced += int(enforced.any(axis=tuple(range(1, enforced.ndim))).sum())
+        return PlayResult(out, enforced, held)
+
+
+@dataclass(frozen=True, slots=True)
+class CodecSpec:
+    """A registered codec: how to build its encoder and how its decoder reconstructs frames."""
+
+    name: str
+    summary: str
+    make_encoder: Callable[[int, tuple[int, ...], float], Encoder]
+    reconstruct: Reconstruct = hold_values
+    values_per_frame: int = 1
+    modes: tuple[FrameMode, ...] = ()
+    """The modes this codec reports, for summaries (empty: none worth counting)."""
+
+    def compression_ratio(self, k: int) -> float:
+        """Eq. (12)/(16): ``CR = k / dim(p)``."""
+        return check_ratio(k) / self.values_per_frame
+
+    def make_decoder(
+        self, k: int, channels: tuple[int, ...], ts_s: float, policy: HoldPolicy = HoldPolicy.HOLD
+    ) -> Decoder:
+        """A decoder for this codec's frames."""
+        return Decoder(k, channels, ts_s, reconstruct=self.reconstruct, policy=policy)

@@ -1,0 +1,49 @@
+"""One error tree for hapnet (STYLE.md rule 7).
+
+Who is at fault decides the class:
+
+* :class:`ConfigError` - a bad configuration value or parameter (``k < 1``, ``b <= 0``). The
+  message names the field, the value given and the allowed range.
+* :class:`InputError` - the local caller handed the core bad data (non-finite samples, the wrong
+  number of degrees of freedom). Our misuse, not the peer's.
+* :class:`SignalFileError` - a recorded-signal file (CSV or ``.npy``) that cannot be read; carries
+  the line number where there is one.
+* :class:`WireError` - bytes from the network that do not decode. The only exception the wire
+  decoder ever raises; the shell drops, counts and logs it, never raises it into the control loop.
+
+Every class also subclasses the matching builtin (``ValueError``) so generic handlers still work.
+"""
+
+from __future__ import annotations
+
+
+class HapnetError(Exception):
+    """Base of every error hapnet raises on purpose."""
+
+
+class ConfigError(HapnetError, ValueError):
+    """A configuration value or parameter is out of its allowed range."""
+
+    def __init__(self, field: str, value: object, allowed: str) -> None:
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field} = {value!r} is out of range; allowed: {allowed}")
+
+
+class InputError(HapnetError, ValueError):
+    """The local caller passed data the core cannot accept (our misuse)."""
+
+
+class SignalFileError(HapnetError, ValueError):
+    """A signal file is malformed; ``line`` is 1-based where the format has lines."""
+
+    def __init__(self, path: str, message: str, line: int | None = None) -> None:
+        self.path = path
+        self.line = line
+        where = f"{path}:{line}" if line is not None else path
+        super().__init__(f"{where}: {message}")
+
+
+class WireError(HapnetError, ValueError):
+    """A datagram from the peer does not decode (bad peer data)."""

@@ -1,0 +1,91 @@
+"""The decoder's ledger keeps a path passive whatever the network does to its frames."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hapnet.core.codecs import HoldPolicy, ReceiveOutcome, get_codec
+from hapnet.core.codecs.base import Frame
+from tests.strategies import wave_signals
+
+TS = 1e-3
+
+
+def encode_all(codec: str, x: np.ndarray, k: int) -> list[tuple[int, Frame]]:
+    encoder = get_codec(codec).make_encoder(k, x.shape[1:], TS)
+    return [(e.step, e.frame) for e in encoder.push(x)]
+
+
+@pytest.mark.parametrize("codec", ["raw", "ids", "eds"])
+@pytest.mark.parametrize("policy", list(HoldPolicy))
+@settings(max_examples=80)
+@given(data=st.data())
+def test_passive_under_loss_duplication_reordering_and_delay(
+    codec: str, policy: HoldPolicy, data: st.DataObject
+) -> None:
+    x = data.draw(wave_signals(max_samples=400, max_dof=2))
+    k = 1 if codec == "raw" else data.draw(st.integers(1, 40))
+    emissions = encode_all(codec, x, k)
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    loss = data.draw(st.sampled_from([0.0, 0.1, 0.3, 0.7]))
+    # Each surviving frame arrives after a random delay (reordering follows), maybe twice.
+    arrivals: list[tuple[int, int, Frame]] = []
+    for order, (step, frame) in enumerate(emissions):
+        if rng.random() < loss:
+            continue
+        for _ in range(1 + int(rng.random() < 0.2)):
+            arrivals.append((step + int(rng.integers(0, 3 * k + 3)), order, frame))
+    arrivals.sort(key=lambda a: (a[0], a[1]))
+    decoder = get_codec(codec).make_decoder(k, x.shape[1:], TS, policy)
+    out = np.empty_like(x)
+    e_in = np.cumsum(TS * x * x, axis=0)
+    cursor = 0
+    for n in range(x.shape[0]):
+        while cursor < len(arrivals) and arrivals[cursor][0] <= n:
+            decoder.receive(arrivals[cursor][2])
+            cursor += 1
+        out[n] = decoder.play(1).values[0]
+        assert np.all(decoder.ledger.available_j >= 0)
+    e_out = np.cumsum(TS * out * out, axis=0)
+    assert np.all(e_out <= e_in * (1 + 1e-12) + 1e-300)
+
+
+def test_duplicate_and_late_frames_change_nothing() -> None:
+    x = np.random.default_rng(5).standard_normal((200, 1))
+    emissions = encode_all("eds", x, 10)
+    clean = get_codec("eds").make_decoder(10, (1,), TS)
+    noisy = get_codec("eds").make_decoder(10, (1,), TS)
+    outcomes = []
+    for n in range(200):
+        for step, frame in emissions:
+            if step == n:
+                clean.receive(frame)
+                noisy.receive(frame)
+                outcomes.append(noisy.receive(frame))
+        a = clean.play(1).values
+        b = noisy.play(1).values
+        if n > 30:
+            outcomes.append(noisy.receive(emissions[0][1]))
+        assert np.array_equal(a, b)
+    assert ReceiveOutcome.DUPLICATE in outcomes and ReceiveOutcome.LATE in outcomes
+    assert noisy.stats.frames_late > 0 and noisy.stats.frames_duplicate > 0
+
+
+def test_hold_is_ledger_checked_and_zero_policy_plays_zero() -> None:
+    x = np.ones((40, 1))
+    emissions = encode_all("eds", x, 10)
+    hold = get_codec("eds").make_decoder(10, (1,), TS, HoldPolicy.HOLD)
+    zero = get_codec("eds").make_decoder(10, (1,), TS, HoldPolicy.ZERO)
+    for decoder in (hold, zero):
+        decoder.receive(emissions[0][1])  # horizon 1 only; horizons 2, 3 are lost
+        decoder.play(10)
+    held = hold.play(30)
+    zeroed = zero.play(30)
+    assert held.held[10:].all() and zeroed.held[10:].all()
+    assert np.all(zeroed.values[10:] == 0)
+    # Holding 1.0 for ten more samples would spend energy never claimed: the ledger stops it.
+    assert held.enforced.any()
+    assert np.all(hold.ledger.available_j >= 0)
