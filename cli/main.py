@@ -7,6 +7,7 @@ import click
 from hapnet import __version__
 
 from .codec_cmd import codec
+from .simulate_cmd import simulate
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -20,3 +21,4 @@ def main() -> None:
 
 
 main.add_command(codec)
+main.add_command(simulate)

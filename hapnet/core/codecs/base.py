@@ -209,7 +209,8 @@ class ReceiveOutcome(IntEnum):
     STORED = 0
     DUPLICATE = 1
     LATE = 2
-    """Its samples have already been played; only its energy claim is kept."""
+    """Arrived after its first sample's playout; samples it still covers play, and its energy
+    claim is kept either way."""
     TOO_EARLY = 3
     """Beyond the store's horizon; dropped, but its energy claim is kept."""
 
@@ -256,12 +257,15 @@ class Decoder:
         self.ledger.grant(frame.energy_in_j)
         index = frame.first_sample // self.k
         current = self.next_sample // self.k
-        if (index + 1) * self.k <= self.next_sample:
-            self.stats.frames_late += 1
-            return ReceiveOutcome.LATE
         if index in self._frames:
             self.stats.frames_duplicate += 1
             return ReceiveOutcome.DUPLICATE
+        if frame.first_sample < self.next_sample:
+            # Arrived after its playout tick (DESIGN.md §4). Samples it still covers will play.
+            self.stats.frames_late += 1
+            if (index + 1) * self.k > self.next_sample:
+                self._frames[index] = frame
+            return ReceiveOutcome.LATE
         if index > current + self.max_frames_ahead:
             self.stats.frames_too_early += 1
             return ReceiveOutcome.TOO_EARLY

@@ -1,0 +1,306 @@
+"""The offline closed loop on a virtual clock: the whole teleoperation system, deterministically.
+
+One tick of ``Ts`` (1 ms at 1 kHz), in this order on each side:
+
+1. frames that have arrived by the tick's time are handed to the decoder;
+2. the decoder plays sender sample ``tick − offset`` (DESIGN.md §4: a fixed playout offset);
+3. the plant steps with that wave and returns the wave to send (``hapnet.plant.device``);
+4. the encoder absorbs it and may emit a frame, which the link carries.
+
+A frame computed in tick ``m`` is usable at tick ``m + 1`` at the earliest (one tick of transport,
+added to the link's own delay); this breaks the algebraic loop that a zero-delay raw path would
+close. The playout offset of a path is ``1 + ⌈(delay + margin)/Ts⌉ − lead`` ticks, with the codec's
+lead (0 for raw, 1 for iDS and eDS, whose frames are sent one sample before they start) and a
+jitter margin that defaults to the link's largest uniform jitter. Frames that miss their playout
+tick are late: the decoder's ledger decides what plays instead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hapnet.core.codecs import Frame, HoldPolicy, get_codec
+from hapnet.core.energy import FloatArray
+from hapnet.core.wave import check_impedance
+from hapnet.errors import ConfigError
+from hapnet.plant.device import HsiArm, Teleoperator, TeleoperatorParams
+from hapnet.plant.environment import Environment, environment
+from hapnet.plant.operator import ArmParams, make_intent
+from hapnet.sim.link import Link, LinkConfig, LinkStats
+
+# Bytes of one datagram on the wire, UDP/IPv4 headers included: 28 (IPv4 + UDP) + 56 of packet
+# header and authentication tag + 9 per float64 value (msgpack) for each value and each energy.
+# The daemons' wire format (PROTOCOL.md) replaces this estimate with exact sizes.
+HEADER_BYTES = 28 + 56
+BYTES_PER_FLOAT = 9
+
+# The rig's limits (paper §V-A): leaving them means the loop is not stable in practice.
+WORKSPACE_M = 0.31
+PEAK_FORCE_N = 312.0
+
+
+def datagram_bytes(channels: int, values_per_frame: int) -> int:
+    """Estimated size on the wire of one frame for ``channels`` channels."""
+    return HEADER_BYTES + BYTES_PER_FLOAT * channels * (values_per_frame + 1)
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """One closed-loop run."""
+
+    codec: str = "eds"
+    k: int = 10
+    env: str | Environment = "medium"
+    scenario: str = "probe"
+    seconds: float = 30.0
+    fs_hz: float = 1000.0
+    b_ns_per_m: float = 40.0
+    """Wave impedance (N·s/m)."""
+    dof: int = 1
+    seed: int = 0
+    delay_ms: float = 0.0
+    """One-way network delay per path, on top of one tick of transport."""
+    jitter_ms: float = 0.0
+    loss: float = 0.0
+    jitter_margin_ms: float | None = None
+    """Playout margin for jitter; None: the link's largest jitter."""
+    policy: HoldPolicy = HoldPolicy.HOLD
+    arm: ArmParams = field(default_factory=ArmParams)
+    teleoperator: TeleoperatorParams = field(default_factory=TeleoperatorParams)
+
+    def __post_init__(self) -> None:
+        get_codec(self.codec)
+        check_impedance(self.b_ns_per_m)
+        if not (math.isfinite(self.seconds) and 0 < self.seconds <= 3600):
+            raise ConfigError("seconds", self.seconds, "0 < seconds <= 3600")
+        if not (math.isfinite(self.fs_hz) and 100 <= self.fs_hz <= 100_000):
+            raise ConfigError("fs_hz", self.fs_hz, "100 to 100000 Hz")
+        if not 1 <= self.dof <= 64:
+            raise ConfigError("dof", self.dof, "an integer from 1 to 64")
+        for name in ("delay_ms", "jitter_ms"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0 <= value <= 10_000):
+                raise ConfigError(name, value, "0 to 10000 ms")
+
+    @property
+    def environment(self) -> Environment:
+        """The environment object."""
+        return environment(self.env) if isinstance(self.env, str) else self.env
+
+    @property
+    def ts_s(self) -> float:
+        """Sample period."""
+        return 1.0 / self.fs_hz
+
+    def link(self) -> LinkConfig:
+        """The impairments of each direction."""
+        return LinkConfig(
+            delay_ns=round(self.delay_ms * 1e6),
+            jitter_ns=round(self.jitter_ms * 1e6),
+            loss=self.loss,
+        )
+
+
+class SimPath:
+    """One wave path: encoder, link and decoder with a fixed playout offset."""
+
+    def __init__(self, config: SimConfig, seed: int) -> None:
+        spec = get_codec(config.codec)
+        channels = (config.dof,)
+        self.spec = spec
+        self.encoder = spec.make_encoder(config.k, channels, config.ts_s)
+        self.decoder = spec.make_decoder(config.k, channels, config.ts_s, config.policy)
+        tick_ns = round(config.ts_s * 1e9)
+        link = config.link()
+        self.link: Link[Frame] = Link(
+            LinkConfig(
+                delay_ns=link.delay_ns + tick_ns,
+                jitter_ns=link.jitter_ns,
+                loss=link.loss,
+            ),
+            seed=seed,
+        )
+        margin_ms = config.jitter_ms if config.jitter_margin_ms is None else config.jitter_margin_ms
+        budget_ticks = math.ceil((config.delay_ms + margin_ms) * 1e-3 / config.ts_s - 1e-9)
+        self.offset_ticks = 1 + budget_ticks - self.encoder.lead
+        self.size_bytes = datagram_bytes(config.dof, spec.values_per_frame)
+        self.frames_sent = 0
+
+    def play(self, tick: int, now_ns: int) -> FloatArray:
+        """Deliver what has arrived, then output the wave for this tick."""
+        for frame in self.link.deliver(now_ns):
+            self.decoder.receive(frame)
+        if tick < self.offset_ticks:
+            return np.zeros(self.encoder.channels)
+        values: FloatArray = self.decoder.play(1).values[0]
+        return values
+
+    def send(self, now_ns: int, wave: FloatArray) -> None:
+        """Encode this tick's outgoing wave and put any frame on the link."""
+        for emission in self.encoder.push(wave[np.newaxis]):
+            self.link.send(now_ns, emission.frame, self.size_bytes)
+            self.frames_sent += 1
+
+    @property
+    def link_stats(self) -> LinkStats:
+        """The link's counters."""
+        return self.link.stats
+
+
+@dataclass(frozen=True, slots=True)
+class Traces:
+    """Per-tick signals, each ``(ticks, dof)``."""
+
+    hsi_position_m: FloatArray
+    hsi_velocity_m_per_s: FloatArray
+    hsi_force_n: FloatArray
+    to_position_m: FloatArray
+    to_velocity_m_per_s: FloatArray
+    to_force_n: FloatArray
+    to_command_m_per_s: FloatArray
+    g_l: FloatArray
+    g_r: FloatArray
+    h_r: FloatArray
+    h_l: FloatArray
+    command_in_j: FloatArray
+    """Cumulative energy of ``g_l`` (the command encoder's input)."""
+    command_out_j: FloatArray
+    """Cumulative energy of ``g_r`` (the command decoder's output)."""
+    reflection_in_j: FloatArray
+    reflection_out_j: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
+class PathReport:
+    """What one path did in a run."""
+
+    frames: int
+    samples: int
+    values_per_frame: int
+    bytes_sent: int
+    seconds: float
+    energy_in_j: list[float]
+    energy_out_j: list[float]
+    min_margin_j: list[float]
+    late: int
+    lost: int
+    held_samples: int
+    enforced_samples: int
+    playout_offset_ticks: int
+
+    @property
+    def cr(self) -> float:
+        """Measured compression ratio: samples over values sent."""
+        sent = self.frames * self.values_per_frame
+        return self.samples / sent if sent else math.inf
+
+    @property
+    def bitrate_bps(self) -> float:
+        """Mean bit rate on the wire, headers included."""
+        return self.bytes_sent * 8 / self.seconds
+
+    def to_json(self) -> dict[str, object]:
+        """The per-path object of ``hapnet simulate --json``."""
+        return {
+            "packets": self.frames,
+            "cr": self.cr,
+            "bitrate_bps": self.bitrate_bps,
+            "energy_in_j": self.energy_in_j,
+            "energy_out_j": self.energy_out_j,
+            "min_margin_j": self.min_margin_j,
+            "late": self.late,
+            "lost": self.lost,
+            "held_samples": self.held_samples,
+            "enforced_samples": self.enforced_samples,
+            "playout_offset_ticks": self.playout_offset_ticks,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class SimRun:
+    """A finished closed-loop run."""
+
+    config: SimConfig
+    traces: Traces
+    command: PathReport
+    reflection: PathReport
+
+    @property
+    def stable(self) -> bool:
+        """Finite, inside the rig's workspace and under its peak force throughout."""
+        t = self.traces
+        signals = (t.hsi_position_m, t.to_position_m, t.hsi_force_n, t.to_force_n)
+        if not all(np.all(np.isfinite(s)) for s in signals):
+            return False
+        in_workspace = max(np.abs(t.hsi_position_m).max(), np.abs(t.to_position_m).max())
+        peak = max(np.abs(t.hsi_force_n).max(), np.abs(t.to_force_n).max())
+        return bool(in_workspace <= WORKSPACE_M and peak <= PEAK_FORCE_N)
+
+    @property
+    def passive(self) -> bool:
+        """Energy margins ≥ 0 at every tick on both paths."""
+        return min(self.command.min_margin_j + self.reflection.min_margin_j) >= 0.0
+
+
+def _report(path: SimPath, e_in: FloatArray, e_out: FloatArray, seconds: float) -> PathReport:
+    margin = e_in - e_out
+    stats = path.decoder.stats
+    return PathReport(
+        frames=path.frames_sent,
+        samples=path.encoder.samples_in,
+        values_per_frame=path.spec.values_per_frame,
+        bytes_sent=path.link_stats.bytes_sent,
+        seconds=seconds,
+        energy_in_j=[float(v) for v in e_in[-1]],
+        energy_out_j=[float(v) for v in e_out[-1]],
+        min_margin_j=[float(v) for v in margin.min(axis=0)],
+        late=stats.frames_late,
+        lost=path.link_stats.lost + path.link_stats.overflowed,
+        held_samples=stats.samples_held,
+        enforced_samples=stats.samples_enforced,
+        playout_offset_ticks=path.offset_ticks,
+    )
+
+
+def simulate(config: SimConfig) -> SimRun:
+    """Run the closed loop for ``config.seconds`` of virtual time."""
+    env = config.environment
+    ticks = round(config.seconds * config.fs_hz)
+    dof = config.dof
+    intent = make_intent(config.scenario, env.wall_m, dof, config.seed)
+    hsi = HsiArm(config.b_ns_per_m, config.ts_s, intent, config.arm)
+    to = Teleoperator(config.b_ns_per_m, config.ts_s, env, (dof,), config.teleoperator)
+    command = SimPath(config, seed=config.seed * 2 + 1)
+    reflection = SimPath(config, seed=config.seed * 2 + 2)
+    tick_ns = round(config.ts_s * 1e9)
+    rec = {name: np.empty((ticks, dof)) for name in Traces.__slots__}
+    for n in range(ticks):
+        now_ns = n * tick_ns
+        h_l = reflection.play(n, now_ns)
+        g_r = command.play(n, now_ns)
+        g_l = hsi.step(h_l)
+        h_r = to.step(g_r)
+        command.send(now_ns, g_l)
+        reflection.send(now_ns, h_r)
+        rec["hsi_position_m"][n] = hsi.position_m
+        rec["hsi_velocity_m_per_s"][n] = hsi.velocity_m_per_s
+        rec["hsi_force_n"][n] = hsi.force_n
+        rec["to_position_m"][n] = to.position_m
+        rec["to_velocity_m_per_s"][n] = to.velocity_m_per_s
+        rec["to_force_n"][n] = to.force_n
+        rec["to_command_m_per_s"][n] = to.command_m_per_s
+        rec["g_l"][n], rec["g_r"][n], rec["h_r"][n], rec["h_l"][n] = g_l, g_r, h_r, h_l
+        rec["command_in_j"][n] = command.encoder.energy_in_j
+        rec["command_out_j"][n] = command.decoder.ledger.debit_j
+        rec["reflection_in_j"][n] = reflection.encoder.energy_in_j
+        rec["reflection_out_j"][n] = reflection.decoder.ledger.debit_j
+    traces = Traces(**rec)
+    return SimRun(
+        config,
+        traces,
+        _report(command, traces.command_in_j, traces.command_out_j, config.seconds),
+        _report(reflection, traces.reflection_in_j, traces.reflection_out_j, config.seconds),
+    )

@@ -1,0 +1,89 @@
+"""Objective transparency of a closed-loop run, judged against the raw run (DESIGN.md §5).
+
+What the operator feels is measured on the operator side only:
+
+* **displayed compliance**: the least-squares slope of HSI position over displayed force ``f_c``
+  over the ticks in contact, with contact detected by force (``f_c`` above 0.5 N) rather than by
+  position. Using force as the regressor is the paper's own framing for the rigid case (§II-C:
+  delay adds compliance against a rigid wall), and it works the same way for the springs; the
+  intercept absorbs any position drift between HSI and TO. Displayed stiffness is its inverse.
+* **added compliance**: displayed compliance minus the environment's nominal compliance
+  (0, 4 or 13 mm/N), in mm/N, to be read against the stiffness Weber fraction (about 20 %).
+* **tracking errors**: RMS of ``f_c − f_t`` (displayed against contact force) and of
+  ``x_HSI − x_TO`` over the whole run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hapnet.core.energy import FloatArray
+from hapnet.sim.loop import SimRun
+
+CONTACT_THRESHOLD_N = 0.5
+MIN_CONTACT_TICKS = 50
+
+
+def displayed_compliance_m_per_n(
+    position_m: FloatArray, force_n: FloatArray, threshold_n: float = CONTACT_THRESHOLD_N
+) -> tuple[float, int]:
+    """Slope of position over force while in contact, pooled over DoF; ``(m/N, contact ticks)``.
+
+    Each DoF is centred on its own contact means, so different wall offsets per DoF do not bias
+    the pooled slope. NaN when there are fewer than ``MIN_CONTACT_TICKS`` ticks in contact.
+    """
+    covariance = 0.0
+    variance = 0.0
+    ticks = 0
+    for d in range(force_n.shape[1]):
+        touching = force_n[:, d] > threshold_n
+        count = int(touching.sum())
+        if count < 2:
+            continue
+        f = force_n[touching, d]
+        x = position_m[touching, d]
+        covariance += float(np.dot(f - f.mean(), x - x.mean()))
+        variance += float(np.dot(f - f.mean(), f - f.mean()))
+        ticks += count
+    if ticks < MIN_CONTACT_TICKS or variance == 0.0:
+        return math.nan, ticks
+    return covariance / variance, ticks
+
+
+def rms(values: FloatArray) -> float:
+    """Root mean square over every element."""
+    return float(np.sqrt(np.mean(values * values)))
+
+
+def _stiffness(compliance_m_per_n: float) -> float:
+    if math.isnan(compliance_m_per_n) or compliance_m_per_n <= 0:
+        return math.nan
+    return 1.0 / compliance_m_per_n
+
+
+def transparency(run: SimRun, raw: SimRun) -> dict[str, float | int]:
+    """The ``transparency`` object of ``hapnet simulate --json``; NaN where there was no contact."""
+    env = run.config.environment
+    t, r = run.traces, raw.traces
+    compliance, contact_ticks = displayed_compliance_m_per_n(t.hsi_position_m, t.hsi_force_n)
+    raw_compliance, _ = displayed_compliance_m_per_n(r.hsi_position_m, r.hsi_force_n)
+    stiffness = _stiffness(compliance)
+    raw_stiffness = _stiffness(raw_compliance)
+    nominal = env.nominal_compliance_mm_per_n
+    return {
+        "env_stiffness_n_per_m": env.stiffness_n_per_m,
+        "displayed_stiffness_n_per_m": stiffness,
+        "raw_displayed_stiffness_n_per_m": raw_stiffness,
+        "stiffness_error_vs_raw": abs(stiffness - raw_stiffness) / raw_stiffness,
+        "displayed_compliance_mm_per_n": compliance * 1e3,
+        "added_compliance_mm_per_n": compliance * 1e3 - nominal,
+        "raw_added_compliance_mm_per_n": raw_compliance * 1e3 - nominal,
+        "force_rms_error_n": rms(t.hsi_force_n - t.to_force_n),
+        "raw_force_rms_error_n": rms(r.hsi_force_n - r.to_force_n),
+        "force_rms_vs_raw_n": rms(t.hsi_force_n - r.hsi_force_n),
+        "position_rms_error_m": rms(t.hsi_position_m - t.to_position_m),
+        "raw_position_rms_error_m": rms(r.hsi_position_m - r.to_position_m),
+        "contact_ticks": contact_ticks,
+    }

@@ -1,0 +1,145 @@
+"""The closed loop: raw stable everywhere, passivity at every tick, the paper's H2, determinism."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from hapnet.sim.loop import SimConfig, SimRun, simulate
+from hapnet.sim.metrics import transparency
+
+# Raw's displayed stiffness may differ from the spring's by this much: the TO's servo spring
+# (20 kN/m) sits in series with the environment, and the wave termination adds a little damping.
+RAW_STIFFNESS_TOLERANCE = 0.05
+
+
+@functools.cache
+def run(
+    codec: str, k: int, env: str, seconds: float = 10.0, delay_ms: float = 0.0, seed: int = 0
+) -> SimRun:
+    return simulate(
+        SimConfig(codec=codec, k=k, env=env, seconds=seconds, delay_ms=delay_ms, seed=seed)
+    )
+
+
+def assert_passive_every_tick(result: SimRun) -> None:
+    t = result.traces
+    assert np.all(t.command_in_j - t.command_out_j >= 0), "command path"
+    assert np.all(t.reflection_in_j - t.reflection_out_j >= 0), "reflection path"
+    assert result.passive
+
+
+@pytest.mark.parametrize("delay_ms", [0.0, 10.0, 50.0])
+@pytest.mark.parametrize("env", ["free", "rigid", "medium", "soft"])
+def test_raw_is_stable_and_passive_for_30_s(env: str, delay_ms: float) -> None:
+    result = run("raw", 1, env, seconds=30.0, delay_ms=delay_ms)
+    assert result.stable
+    t = result.traces
+    # Bounded well inside the rig: positions within 60 mm, forces within 60 N.
+    assert np.abs(t.hsi_position_m).max() < 0.06 and np.abs(t.to_position_m).max() < 0.06
+    assert np.abs(t.hsi_force_n).max() < 60 and np.abs(t.to_force_n).max() < 60
+    assert_passive_every_tick(result)
+
+
+@pytest.mark.parametrize("env", ["medium", "soft"])
+def test_raw_displays_the_environment_stiffness(env: str) -> None:
+    raw = run("raw", 1, env)
+    tr = transparency(raw, raw)
+    relative = abs(tr["displayed_stiffness_n_per_m"] / tr["env_stiffness_n_per_m"] - 1)
+    assert relative < RAW_STIFFNESS_TOLERANCE
+    assert tr["contact_ticks"] > 1000
+
+
+def test_underdamped_rigid_contact_diverges_while_the_channel_stays_passive() -> None:
+    from hapnet.plant.environment import Environment
+
+    env = Environment("rigid", 1e5, 338.0)
+    result = simulate(SimConfig(codec="raw", k=1, env=env, seconds=10.0, delay_ms=10.0))
+    assert not result.stable, "an active TO port destabilizes the loop"
+    assert_passive_every_tick(result)
+
+
+H2_RATIOS = [4, 7, 10, 20]
+
+
+def h2(env: str, k: int) -> tuple[dict[str, float | int], dict[str, float | int]]:
+    raw = run("raw", 1, env)
+    return transparency(run("ids", k, env), raw), transparency(run("eds", k, env), raw)
+
+
+@pytest.mark.parametrize("k", H2_RATIOS)
+@pytest.mark.parametrize("env", ["rigid", "medium"])
+def test_h2_eds_displays_stiffness_closer_to_raw_than_ids(env: str, k: int) -> None:
+    ids, eds = h2(env, k)
+    assert eds["stiffness_error_vs_raw"] < ids["stiffness_error_vs_raw"]
+    assert eds["added_compliance_mm_per_n"] < ids["added_compliance_mm_per_n"]
+    for codec in ("ids", "eds"):
+        assert_passive_every_tick(run(codec, k, env))
+
+
+@pytest.mark.parametrize("k", H2_RATIOS)
+def test_h2_eds_tracks_force_better_than_ids_in_medium(k: int) -> None:
+    ids, eds = h2("medium", k)
+    assert eds["force_rms_error_n"] < ids["force_rms_error_n"]
+
+
+@pytest.mark.parametrize(
+    "k",
+    [
+        4,
+        7,
+        pytest.param(10, marks=pytest.mark.xfail(strict=True, reason="finding, see README")),
+        20,
+    ],
+)
+def test_h2_eds_tracks_force_better_than_ids_in_rigid(k: int) -> None:
+    # Finding: at k = 10 eDS's force-tracking error against the rigid plate exceeds iDS's
+    # (1.30 N against 0.66 N, seed 0; impact transients: ELS holds the pre-contact wave across
+    # the impact; k = 4 is a near tie, 0.590 against 0.591 N). Strict xfail, so a
+    # change in behaviour shows up here rather than silently.
+    ids, eds = h2("rigid", k)
+    assert eds["force_rms_error_n"] < ids["force_rms_error_n"]
+
+
+def test_same_seed_gives_identical_runs_and_other_seeds_differ() -> None:
+    config = SimConfig(
+        codec="eds", k=7, env="medium", seconds=3.0, seed=11, jitter_ms=3.0, loss=0.05
+    )
+    a, b = simulate(config), simulate(config)
+    for name in a.traces.__slots__:
+        assert np.array_equal(getattr(a.traces, name), getattr(b.traces, name)), name
+    c = simulate(
+        SimConfig(codec="eds", k=7, env="medium", seconds=3.0, seed=12, jitter_ms=3.0, loss=0.05)
+    )
+    assert not np.array_equal(a.traces.hsi_force_n, c.traces.hsi_force_n)
+
+
+@pytest.mark.parametrize("codec", ["raw", "ids", "eds"])
+def test_passive_and_stable_under_loss_and_jitter(codec: str) -> None:
+    k = 1 if codec == "raw" else 10
+    result = simulate(
+        SimConfig(
+            codec=codec,
+            k=k,
+            env="rigid",
+            seconds=5.0,
+            delay_ms=20.0,
+            jitter_ms=10.0,
+            jitter_margin_ms=5.0,
+            loss=0.2,
+            seed=3,
+        )
+    )
+    assert result.stable
+    assert_passive_every_tick(result)
+    assert result.command.lost > 0 and result.reflection.lost > 0
+    assert result.command.late > 0, "jitter beyond the margin makes frames late"
+    assert result.command.held_samples > 0
+
+
+def test_exactly_one_frame_per_k_ticks() -> None:
+    result = run("eds", 10, "medium")
+    assert result.command.frames == result.reflection.frames == 10_000 // 10
+    assert result.command.cr == 10
