@@ -8,6 +8,7 @@ exactly those samples. Inside each step the order is encode, deliver, play (see
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy.typing as npt
 from hapnet.core.codecs import CodecSpec, FrameMode, HoldPolicy, get_codec
 from hapnet.core.codecs.base import check_samples
 from hapnet.core.energy import FloatArray, accumulate_energy
+from hapnet.errors import ConfigError
 
 
 class CodecPath:
@@ -132,7 +134,10 @@ def run_codec(
         x = x[:, np.newaxis]
     if x.ndim < 2:
         raise ValueError(f"samples must be (n, dof); got shape {x.shape}")
-    ts_s = 1.0 / float(fs_hz)
+    fs = float(fs_hz)
+    if not (math.isfinite(fs) and 1.0 <= fs <= 1e9):
+        raise ConfigError("fs_hz", fs_hz, "a sample rate from 1 Hz to 1 GHz")
+    ts_s = 1.0 / fs
     path = CodecPath(codec, k, x.shape[1:], ts_s, policy)
     x = check_samples(x, path.encoder.channels)
     output = path.push(x)

@@ -17,6 +17,7 @@ tick are late: the decoder's ledger decides what plays instead.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -115,14 +116,9 @@ class SimPath:
         self.decoder = spec.make_decoder(config.k, channels, config.ts_s, config.policy)
         tick_ns = round(config.ts_s * 1e9)
         link = config.link()
-        self.link: Link[Frame] = Link(
-            LinkConfig(
-                delay_ns=link.delay_ns + tick_ns,
-                jitter_ns=link.jitter_ns,
-                loss=link.loss,
-            ),
-            seed=seed,
-        )
+        # One tick of transport on top of the network's own delay (see the module docstring).
+        transport = dataclasses.replace(link, delay_ns=link.delay_ns + tick_ns)
+        self.link: Link[Frame] = Link(transport, seed=seed)
         margin_ms = config.jitter_ms if config.jitter_margin_ms is None else config.jitter_margin_ms
         budget_ticks = math.ceil((config.delay_ms + margin_ms) * 1e-3 / config.ts_s - 1e-9)
         self.offset_ticks = 1 + budget_ticks - self.encoder.lead

@@ -228,7 +228,7 @@ def test_mismatched_dof_is_rejected_with_both_shapes() -> None:
 
 @pytest.mark.parametrize("fs", [0.0, -1000.0, float("nan")])
 def test_bad_sample_rate_is_rejected(fs: float) -> None:
-    with pytest.raises((ConfigError, ZeroDivisionError)):
+    with pytest.raises(ConfigError, match=r"fs_hz = .*1 Hz to 1 GHz"):
         run_codec("eds", np.zeros(10), 2, fs_hz=fs)
 
 

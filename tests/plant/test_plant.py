@@ -40,8 +40,8 @@ def test_to_port_identity_holds_every_tick(env: str) -> None:
 
 def test_to_tracks_command_in_free_space() -> None:
     to = Teleoperator(B, TS, ENVIRONMENTS["free"], (1,))
-    g_r = np.array([math.sqrt(2 * B) * 0.05 / 2 * 2 / math.sqrt(2 * B) * B / math.sqrt(2 * B)])
-    command = math.sqrt(2 * B) * g_r[0] / B
+    command = 0.05  # m/s; in free space f_t = 0, so v_c = √(2b)·g_r/b
+    g_r = np.array([command * B / math.sqrt(2 * B)])
     for _ in range(2000):
         to.step(g_r)
     assert to.velocity_m_per_s[0] == pytest.approx(command, rel=1e-6)
@@ -55,7 +55,9 @@ def test_to_pressing_a_wall_settles_on_its_spring_law(env: str) -> None:
     to.position_m = np.array([environment.wall_m])
     to.command_position_m = np.array([environment.wall_m + 0.01])
     for _ in range(4000):
-        to.step(np.zeros(1) + to.force_n * math.sqrt(2 / B) / 2)
+        # The wave whose velocity command is zero, v_c = (√(2b)·g_r − f_t)/b = 0: the servo
+        # holds its command position 10 mm inside the wall and presses statically.
+        to.step(to.force_n / math.sqrt(2 * B))
     penetration = to.position_m[0] - environment.wall_m
     assert penetration > 0
     assert to.force_n[0] == pytest.approx(environment.stiffness_n_per_m * penetration, rel=1e-3)

@@ -6,6 +6,7 @@ import numpy as np
 
 from hapnet.core.codecs.base import Emission, Encoder, Frame, FrameMode
 from hapnet.core.energy import FloatArray
+from hapnet.errors import ConfigError
 
 
 class RawEncoder(Encoder):
@@ -20,8 +21,6 @@ class RawEncoder(Encoder):
     def __init__(self, k: int, channels: tuple[int, ...], ts_s: float) -> None:
         super().__init__(k, channels, ts_s)
         if self.k != 1:
-            from hapnet.errors import ConfigError
-
             raise ConfigError("k", k, "1 for the raw codec (it sends every sample)")
 
     def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
