@@ -17,7 +17,7 @@ import numpy.typing as npt
 from hapnet.core.codecs import CodecSpec, FrameMode, HoldPolicy, get_codec
 from hapnet.core.codecs.base import check_samples
 from hapnet.core.energy import FloatArray, accumulate_energy
-from hapnet.errors import ConfigError
+from hapnet.errors import ConfigError, InputError
 
 
 class CodecPath:
@@ -133,7 +133,7 @@ def run_codec(
     if x.ndim == 1:
         x = x[:, np.newaxis]
     if x.ndim < 2:
-        raise ValueError(f"samples must be (n, dof); got shape {x.shape}")
+        raise InputError(f"samples must be (n, dof) or (n,); got shape {x.shape}")
     fs = float(fs_hz)
     if not (math.isfinite(fs) and 1.0 <= fs <= 1e9):
         raise ConfigError("fs_hz", fs_hz, "a sample rate from 1 Hz to 1 GHz")

@@ -272,7 +272,7 @@ def simulate(config: SimConfig) -> SimRun:
     command = SimPath(config, seed=config.seed * 2 + 1)
     reflection = SimPath(config, seed=config.seed * 2 + 2)
     tick_ns = round(config.ts_s * 1e9)
-    rec = {name: np.empty((ticks, dof)) for name in Traces.__slots__}
+    rec = {f.name: np.empty((ticks, dof)) for f in dataclasses.fields(Traces)}
     for n in range(ticks):
         now_ns = n * tick_ns
         h_l = reflection.play(n, now_ns)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from click.testing import CliRunner
 from hapnet.cli.main import main
@@ -59,6 +60,13 @@ def test_sweep_runs_the_paper_grid() -> None:
     assert len(rows) == 4 * (1 + 2 * 7)
     assert {(r["codec"], r["k"]) for r in rows if r["env"] == "rigid"} >= {("raw", 1), ("eds", 20)}
     assert all(r["passive"] for r in rows)
+
+
+def test_plot_writes_a_png(tmp_path: Path) -> None:
+    out = tmp_path / "run.png"
+    result = CliRunner().invoke(main, ["simulate", "--seconds", "0.5", "--plot", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_bad_values_are_named() -> None:

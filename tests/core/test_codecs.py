@@ -232,6 +232,11 @@ def test_bad_sample_rate_is_rejected(fs: float) -> None:
         run_codec("eds", np.zeros(10), 2, fs_hz=fs)
 
 
+def test_scalar_input_is_an_input_error() -> None:
+    with pytest.raises(InputError, match=r"got shape \(\)"):
+        run_codec("eds", np.float64(1.0), 2)
+
+
 def test_unknown_codec_lists_the_known_ones() -> None:
     with pytest.raises(ConfigError, match=r"codec = 'zstd'.*raw, ids, eds"):
         get_codec("zstd")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -108,7 +109,7 @@ def test_same_seed_gives_identical_runs_and_other_seeds_differ() -> None:
         codec="eds", k=7, env="medium", seconds=3.0, seed=11, jitter_ms=3.0, loss=0.05
     )
     a, b = simulate(config), simulate(config)
-    for name in a.traces.__slots__:
+    for name in (f.name for f in dataclasses.fields(a.traces)):
         assert np.array_equal(getattr(a.traces, name), getattr(b.traces, name)), name
     c = simulate(
         SimConfig(codec="eds", k=7, env="medium", seconds=3.0, seed=12, jitter_ms=3.0, loss=0.05)
