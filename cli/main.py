@@ -7,6 +7,7 @@ import click
 from hapnet import __version__
 
 from .codec_cmd import codec
+from .daemon_cmd import keygen, loopback, operator, teleoperator
 from .simulate_cmd import simulate
 
 
@@ -22,3 +23,5 @@ def main() -> None:
 
 main.add_command(codec)
 main.add_command(simulate)
+for _command in (loopback, operator, teleoperator, keygen):
+    main.add_command(_command)

@@ -46,4 +46,11 @@ class SignalFileError(HapnetError, ValueError):
 
 
 class WireError(HapnetError, ValueError):
-    """A datagram from the peer does not decode (bad peer data)."""
+    """A datagram from the peer does not decode (bad peer data).
+
+    ``reason`` is the receive status the shell logs: ``malformed`` or ``bad_auth``.
+    """
+
+    def __init__(self, message: str, reason: str = "malformed") -> None:
+        self.reason = reason
+        super().__init__(message)

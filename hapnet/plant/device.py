@@ -127,17 +127,25 @@ class HsiArm:
         self.velocity_m_per_s = np.zeros_like(start)
         self.force_n = np.zeros_like(start)
 
+    def safe_step(self) -> FloatArray:
+        """Advance one tick displaying zero force (the watchdog's safe state); sends a zero wave."""
+        self._advance(np.zeros_like(self.position_m), coupled=False)
+        return np.zeros_like(self.position_m)
+
     def step(self, h_l: FloatArray) -> FloatArray:
         """Advance one tick with the received wave ``h_l``; return the wave to send, ``g_l``."""
-        b = self.b_ns_per_m
-        root = math.sqrt(2.0 * b)
+        return self._advance(h_l, coupled=True)
+
+    def _advance(self, h_l: FloatArray, coupled: bool) -> FloatArray:
+        b = self.b_ns_per_m if coupled else 0.0
+        root = math.sqrt(2.0 * self.b_ns_per_m)
         mass = self.hsi.mass_kg + self.arm.mass_kg
         x_i, v_i = self.intent.at(self.time_s)
         k_a, b_a = self.arm.stiffness_n_per_m, self.arm.damping_ns_per_m
         rhs = (mass / self.ts_s) * self.velocity_m_per_s + k_a * (x_i - self.position_m)
-        rhs = rhs + b_a * v_i + root * h_l
+        rhs = rhs + b_a * v_i + (root * h_l if coupled else 0.0)
         velocity = rhs / (mass / self.ts_s + b + b_a + self.hsi.damping_ns_per_m)
-        self.force_n = b * velocity - root * h_l
+        self.force_n = b * velocity - root * h_l if coupled else np.zeros_like(velocity)
         self.velocity_m_per_s = velocity
         self.position_m = self.position_m + self.ts_s * velocity
         self.time_s += self.ts_s
@@ -176,14 +184,29 @@ class Teleoperator:
         """Whether the TO port is passive with this environment (see the module docstring)."""
         return port_passivity_margin(self.params, self.env) >= 0.0
 
+    def safe_step(self) -> FloatArray:
+        """Advance one tick with a zero velocity command (the watchdog's safe state): the servo
+        holds its command position; sends a zero wave."""
+        self._advance(np.zeros(self.channels), coupled=False)
+        self.command_m_per_s = np.zeros(self.channels)
+        return np.zeros(self.channels)
+
     def step(self, g_r: FloatArray) -> FloatArray:
         """Advance one tick with the received wave ``g_r``; return the wave to send, ``h_r``."""
+        self._advance(g_r, coupled=True)
+        b = self.b_ns_per_m
+        self.command_m_per_s = (math.sqrt(2.0 * b) * g_r - self.force_n) / b
+        h_r: FloatArray = g_r - math.sqrt(2.0 / b) * self.force_n
+        return h_r
+
+    def _advance(self, g_r: FloatArray, coupled: bool) -> None:
         b = self.b_ns_per_m
         root = math.sqrt(2.0 * b)
         p = self.params
         h = self.ts_s / p.substeps
         k_eff = p.velocity_gain_ns_per_m + p.position_gain_n_per_m * h
-        gain = 1.0 + k_eff / b
+        # Decoupled (safe state), v_c = 0 does not depend on the contact force: no G factor.
+        gain = 1.0 + k_eff / b if coupled else 1.0
         k_e, b_e = self.env.stiffness_n_per_m, self.env.damping_ns_per_m
         a = root * g_r / b
         free_den = p.mass_kg / h + k_eff
@@ -206,9 +229,7 @@ class Teleoperator:
             else:
                 v = v_free
             x = x + h * v
-            x_c = x_c + h * (a - force / b)
+            if coupled:
+                x_c = x_c + h * (a - force / b)
         self.position_m, self.velocity_m_per_s, self.command_position_m = x, v, x_c
         self.force_n = total / p.substeps
-        self.command_m_per_s = (root * g_r - self.force_n) / b
-        h_r: FloatArray = g_r - math.sqrt(2.0 / b) * self.force_n
-        return h_r

@@ -35,6 +35,7 @@ __all__ = [
     "HoldPolicy",
     "PlayResult",
     "ReceiveOutcome",
+    "codec_by_wire_id",
     "codec_names",
     "get_codec",
     "register_codec",
@@ -47,6 +48,8 @@ def register_codec(spec: CodecSpec) -> CodecSpec:
     """Add a codec to the registry under ``spec.name``; names are unique."""
     if spec.name in _REGISTRY:
         raise ValueError(f"codec {spec.name!r} is already registered")
+    if spec.wire_id >= 0 and any(s.wire_id == spec.wire_id for s in _REGISTRY.values()):
+        raise ValueError(f"wire id {spec.wire_id} is already taken")
     _REGISTRY[spec.name] = spec
     return spec
 
@@ -59,6 +62,11 @@ def get_codec(name: str) -> CodecSpec:
         raise ConfigError("codec", name, "one of " + ", ".join(codec_names())) from None
 
 
+def codec_by_wire_id(wire_id: int) -> CodecSpec | None:
+    """The codec with this wire number, or None."""
+    return next((s for s in _REGISTRY.values() if s.wire_id == wire_id and wire_id >= 0), None)
+
+
 def codec_names() -> list[str]:
     """Registered codec names, in registration order."""
     return list(_REGISTRY)
@@ -68,13 +76,14 @@ def _builder(cls: type[Encoder]) -> Callable[[int, tuple[int, ...], float], Enco
     return lambda k, channels, ts_s: cls(k, channels, ts_s)
 
 
-register_codec(CodecSpec("raw", "every sample sent (CR 1:1)", _builder(RawEncoder)))
+register_codec(CodecSpec("raw", "every sample sent (CR 1:1)", _builder(RawEncoder), wire_id=0))
 register_codec(
     CodecSpec(
         "ids",
         "passive interpolative downsampling: frame mean, one frame late (eq. 18)",
         _builder(IdsEncoder),
         modes=(FrameMode.MEAN,),
+        wire_id=1,
     )
 )
 register_codec(
@@ -83,5 +92,6 @@ register_codec(
         "passive extrapolative downsampling: last sample or passivated (eq. 20)",
         _builder(EdsEncoder),
         modes=(FrameMode.ELS, FrameMode.PASSIVATED),
+        wire_id=2,
     )
 )

@@ -273,6 +273,22 @@ class Decoder:
         self.stats.frames_stored += 1
         return ReceiveOutcome.STORED
 
+    def seek(self, sample: int) -> None:
+        """Continue from sender sample ``sample`` (a jitter buffer's start, or a forward slip)."""
+        if sample < 0:
+            raise InputError(f"cannot seek to sample {sample}")
+        self.next_sample = sample
+        for index in [i for i in self._frames if (i + 1) * self.k <= sample]:
+            del self._frames[index]
+
+    def repeat(self) -> PlayResult:
+        """Play the held value once more without advancing (a backward slip), ledger-checked."""
+        candidate = self._last[np.newaxis].copy()
+        allowed, clipped = self.ledger.spend_run(candidate, self.ts_s)
+        self.stats.samples_held += 1
+        self.stats.samples_enforced += int(clipped.any())
+        return PlayResult(allowed, clipped, np.ones(1, dtype=np.bool_))
+
     def play(self, count: int = 1) -> PlayResult:
         """Output the next ``count`` samples of the sender's timeline."""
         out = np.empty((count, *self.channels))
@@ -316,6 +332,8 @@ class CodecSpec:
     values_per_frame: int = 1
     modes: tuple[FrameMode, ...] = ()
     """The modes this codec reports, for summaries (empty: none worth counting)."""
+    wire_id: int = -1
+    """The codec's number on the wire (PROTOCOL.md); unique, never reused."""
 
     def compression_ratio(self, k: int) -> float:
         """Eq. (12)/(16): ``CR = k / dim(p)``."""

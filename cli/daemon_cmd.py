@@ -1,0 +1,250 @@
+"""``hapnet operator``, ``hapnet teleoperator``, ``hapnet loopback`` and ``hapnet keygen``."""
+
+from __future__ import annotations
+
+import json
+import secrets
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+from hapnet.aio.run import run, serve
+from hapnet.aio.service import Service
+from hapnet.config import DaemonConfig, load_config, parse_address
+from hapnet.core.codecs import codec_names
+from hapnet.core.endpoint import Endpoint, WavePort
+from hapnet.errors import HapnetError
+from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
+from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
+from hapnet.plant.environment import ENVIRONMENTS
+from hapnet.plant.operator import SCENARIOS
+
+F = Callable[..., Any]
+
+
+def _common(command: F) -> F:
+    """Options shared by both daemons (and loopback)."""
+    options = [
+        click.option(
+            "--codec",
+            type=click.Choice(codec_names()),
+            default=None,
+            help="Codec on both paths [eds].",
+        ),
+        click.option("--k", type=int, default=None, help="Compression ratio [10; raw: 1]."),
+        click.option(
+            "--delay-ms",
+            type=float,
+            default=None,
+            help="Playout margin over the lowest observed transit, for jitter [5].",
+        ),
+        click.option("--b", type=float, default=None, help="Wave impedance, N·s/m [40]."),
+        click.option("--dof", type=int, default=None, help="Degrees of freedom [1]."),
+        click.option(
+            "--seconds",
+            type=float,
+            default=None,
+            help="How long to run [until SIGINT/SIGTERM; loopback: 10].",
+        ),
+        click.option("--json", "as_json", is_flag=True, help="Print the exit summary as JSON."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def _device(config: DaemonConfig) -> WavePort:
+    env = environment(config.env)
+    ts = 1.0 / config.fs_hz
+    if config.role == "operator":
+        return HsiArm(
+            config.b, ts, make_intent(config.scenario, env.wall_m, config.dof, config.seed)
+        )
+    return Teleoperator(config.b, ts, env, (config.dof,))
+
+
+def _service(config: DaemonConfig, key: bytes) -> Service:
+    endpoint = Endpoint(config.endpoint(), key, secrets.randbits(32))
+    ticks = None if config.seconds is None else round(config.seconds * config.fs_hz)
+    peer = parse_address("peer", config.peer) if config.peer else None
+    return Service(endpoint, _device(config), parse_address("listen", config.listen), peer, ticks)
+
+
+def _daemon(
+    role: str,
+    config_file: Path | None,
+    key_file: str | None,
+    as_json: bool,
+    overrides: dict[str, Any],
+) -> None:
+    try:
+        config = load_config(config_file, role, {**overrides, "key_file": key_file})
+        if config.key_file is None:
+            raise click.UsageError("--key-file is required (create one with hapnet keygen)")
+        if config.log is not None:
+            click.echo("note: --log is accepted but MCAP logging is not implemented yet", err=True)
+        service = _service(config, load_key_file(config.key_file))
+    except HapnetError as exc:
+        raise click.ClickException(str(exc)) from exc
+
+    async def main() -> dict[str, Any]:
+        bound = await service.open()
+        click.echo(f"{role} listening on {bound[0]}:{bound[1]}", err=True)
+        await serve([service])
+        return service.summary()
+
+    summary = run(main)
+    click.echo(json.dumps(summary) if as_json else format_summaries({role: summary}))
+
+
+def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
+    def run_daemon(
+        config: Path | None, key_file: str | None, as_json: bool, **overrides: Any
+    ) -> None:
+        _daemon(role, config, key_file, as_json, overrides)
+
+    command: F = run_daemon
+
+    command.__doc__ = (
+        f"Run the {role} daemon: a simulated "
+        + ("hand on the haptic interface" if role == "operator" else "robot and environment")
+        + """.
+
+    Exchanges compressed waves with its peer over UDP at one datagram per k ticks per path,
+    and prints a summary at exit. Options override the --config file.
+    """
+    )
+    decorators: list[Callable[[F], F]] = [
+        click.option(
+            "--config",
+            type=click.Path(exists=True, dir_okay=False, path_type=Path),
+            default=None,
+            help="TOML config file (see deploy/).",
+        ),
+        click.option("--listen", default=None, help="HOST:PORT to bind [127.0.0.1:0]."),
+        click.option(
+            "--peer",
+            default=None,
+            help="HOST:PORT of the other side [learnt from its first datagram].",
+        ),
+        click.option("--key-file", default=None, help="Pre-shared key (mode 600)."),
+        click.option("--log", type=str, default=None, help="MCAP log file (not yet written)."),
+        *extra,
+    ]
+    for option in reversed(decorators):
+        command = option(command)
+    return click.command(name=role)(_common(command))
+
+
+operator = _daemon_command(
+    "operator",
+    [
+        click.option(
+            "--scenario",
+            type=click.Choice(list(SCENARIOS)),
+            default=None,
+            help="What the simulated hand does [probe].",
+        ),
+    ],
+)
+teleoperator = _daemon_command(
+    "teleoperator",
+    [
+        click.option(
+            "--env",
+            type=click.Choice(list(ENVIRONMENTS)),
+            default=None,
+            help="Simulated environment [medium].",
+        ),
+    ],
+)
+
+
+@click.command()
+@click.option("--env", type=click.Choice(list(ENVIRONMENTS)), default=None)
+@click.option("--scenario", type=click.Choice(list(SCENARIOS)), default=None)
+@_common
+def loopback(as_json: bool, env: str | None, scenario: str | None, **overrides: Any) -> None:
+    """Run both daemons on 127.0.0.1 in one process, with the embedded (public) demo key.
+
+    No configuration needed. Prints both exit summaries side by side (--json: one object with
+    "operator" and "teleoperator").
+    """
+    if overrides.get("seconds") is None:
+        overrides["seconds"] = 10.0
+    try:
+        configs = [
+            load_config(None, role, {**overrides, "env": env, "scenario": scenario})
+            for role in ("operator", "teleoperator")
+        ]
+        services = [_service(config, LOOPBACK_KEY) for config in configs]
+    except HapnetError as exc:
+        raise click.ClickException(str(exc)) from exc
+
+    async def main() -> dict[str, Any]:
+        op, to = services
+        op.peer = await to.open()
+        to.peer = await op.open()
+        await serve(services)
+        return {"operator": op.summary(), "teleoperator": to.summary()}
+
+    summaries = run(main)
+    click.echo(json.dumps(summaries) if as_json else format_summaries(summaries))
+
+
+@click.command()
+@click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
+def keygen(path: Path) -> None:
+    """Write a new random pre-shared key to PATH (mode 600; never overwrites)."""
+    try:
+        generate_key_file(path)
+    except FileExistsError as exc:
+        raise click.ClickException(f"{path} exists; refusing to overwrite a key") from exc
+    click.echo(f"wrote {path}: copy it to the other host over a secure channel (scp), mode 600")
+
+
+ROWS: list[tuple[str, Callable[[dict[str, Any]], object]]] = [
+    ("tx path", lambda s: _path(s, "tx")["name"]),
+    ("  sent", lambda s: _path(s, "tx")["sent"]),
+    ("  bit rate kbit/s", lambda s: f"{_path(s, 'tx')['bitrate_bps'] / 1e3:.1f}"),
+    ("  CR", lambda s: f"{_path(s, 'tx')['cr']:g}"),
+    ("  min margin J", lambda s: f"{min(_path(s, 'tx')['min_margin_j']):.3g}"),
+    ("rx path", lambda s: _path(s, "rx")["name"]),
+    ("  received", lambda s: _path(s, "rx")["received"]),
+    ("  late", lambda s: _path(s, "rx")["late"]),
+    ("  lost", lambda s: _path(s, "rx")["lost"]),
+    ("  rejected", lambda s: _path(s, "rx")["rejected"]),
+    ("  bit rate kbit/s", lambda s: f"{_path(s, 'rx')['bitrate_bps'] / 1e3:.1f}"),
+    ("  min margin J", lambda s: f"{min(_path(s, 'rx')['min_margin_j']):.3g}"),
+    ("  playout offset ticks", lambda s: _path(s, "rx")["playout_offset_ticks"]),
+    ("  slips", lambda s: _path(s, "rx")["slips"]),
+    ("RTT ms p50/p99/max", lambda s: _triple(s["rtt_ms"], ".3f")),
+    ("tick lateness µs p50/p99/max", lambda s: _triple(s["tick_lateness_us"], ".0f")),
+    ("watchdog trips", lambda s: s["watchdog_trips"]),
+]
+
+
+def _path(summary: dict[str, Any], direction: str) -> dict[str, Any]:
+    for name in ("command", "reflection"):
+        if summary[name]["direction"] == direction:
+            return {"name": name, **summary[name]}
+    raise KeyError(direction)
+
+
+def _triple(p: dict[str, float | None], fmt: str) -> str:
+    return "/".join("-" if p[q] is None else format(p[q], fmt) for q in ("p50", "p99", "max"))
+
+
+def format_summaries(summaries: dict[str, dict[str, Any]]) -> str:
+    """Exit summaries as a table, one column per side."""
+    names = list(summaries)
+    first = next(iter(summaries.values()))
+    lines = [
+        f"{first['codec']} k={first['k']}, {first['seconds']:g} s",
+        f"{'':30}" + "".join(f"{n:>20}" for n in names),
+    ]
+    for label, get in ROWS:
+        lines.append(f"{label:30}" + "".join(f"{get(summaries[n])!s:>20}" for n in names))
+    return "\n".join(lines)

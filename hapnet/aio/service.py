@@ -1,0 +1,113 @@
+"""An asyncio service around one pure :class:`~hapnet.core.endpoint.Endpoint`.
+
+It owns a UDP socket, a :class:`~hapnet.aio.ticker.Ticker` and the device, passes ``now`` in,
+sends what the endpoint returns, and counts events. Bad datagrams never raise here: the endpoint
+drops and counts them. The peer's address is fixed by ``--peer`` or, if absent, learnt from the
+first datagram that authenticates.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hapnet.core.endpoint import Endpoint, WavePort
+
+Address = tuple[str, int]
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, service: Service) -> None:
+        self.service = service
+
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self.service.on_datagram(data, (str(addr[0]), int(addr[1])))
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable while the peer is not up yet: counted, never fatal.
+        self.service.socket_errors += 1
+
+
+@dataclass
+class Service:
+    """One daemon: endpoint + device + socket + ticker."""
+
+    endpoint: Endpoint
+    device: WavePort
+    listen: Address
+    peer: Address | None = None
+    ticks_limit: int | None = None
+    """Stop after this many ticks (None: until stopped)."""
+    transport: asyncio.DatagramTransport | None = None
+    socket_errors: int = 0
+    event_counts: Counter[str] = field(default_factory=Counter)
+    lateness_ns: list[int] = field(default_factory=list)
+    done: asyncio.Event = field(default_factory=asyncio.Event)
+    _max_lateness_ns: int = 0
+
+    async def open(self) -> Address:
+        """Bind the socket; returns the bound address (port 0 picks a free one)."""
+        loop = asyncio.get_running_loop()
+        transport, _ = await loop.create_datagram_endpoint(
+            lambda: _Protocol(self), local_addr=self.listen
+        )
+        self.transport = transport
+        host, port = transport.get_extra_info("sockname")[:2]
+        self.listen = (host, port)
+        return self.listen
+
+    def on_datagram(self, data: bytes, addr: Address) -> None:
+        """A datagram from the socket."""
+        status = self.endpoint.receive_datagram(data, time.monotonic_ns())
+        if self.peer is None and status == "ok":
+            self.peer = addr
+        self._drain_events()
+
+    def on_tick(self, deadline_ns: int) -> None:
+        """One tick, called on the loop by the ticker thread."""
+        if self.done.is_set():
+            return
+        now = time.monotonic_ns()
+        late = now - deadline_ns
+        if len(self.lateness_ns) < 1_000_000:
+            self.lateness_ns.append(late)
+        self._max_lateness_ns = max(self._max_lateness_ns, late)
+        self.endpoint.tick(now, self.device)
+        outgoing = self.endpoint.datagrams_to_send()
+        if self.transport is not None and self.peer is not None:
+            for data in outgoing:
+                self.transport.sendto(data, self.peer)
+        self._drain_events()
+        if self.ticks_limit is not None and self.endpoint.ticks >= self.ticks_limit:
+            self.done.set()
+
+    def _drain_events(self) -> None:
+        while (event := self.endpoint.next_event()) is not None:
+            self.event_counts[type(event).__name__] += 1
+
+    def close(self) -> None:
+        """Close the socket."""
+        if self.transport is not None:
+            self.transport.close()
+
+    def summary(self) -> dict[str, object]:
+        """The endpoint's summary plus tick lateness, socket errors and event counts."""
+        result = self.endpoint.summary()
+        late_us = np.array(self.lateness_ns, dtype=np.float64) / 1e3
+        result["tick_lateness_us"] = (
+            {
+                "p50": float(np.percentile(late_us, 50)),
+                "p99": float(np.percentile(late_us, 99)),
+                "max": self._max_lateness_ns / 1e3,
+            }
+            if late_us.size
+            else {"p50": None, "p99": None, "max": None}
+        )
+        result["socket_errors"] = self.socket_errors
+        result["events"] = dict(self.event_counts)
+        return result

@@ -1,0 +1,120 @@
+"""Daemon configuration: TOML files plus command-line overrides, validated field by field.
+
+A config file is a flat TOML table with the keys of :class:`DaemonConfig`; an unknown key, a wrong
+type or a value out of range is a :class:`~hapnet.errors.ConfigError` naming the field and the
+allowed range. ``deploy/operator.toml`` and ``deploy/teleoperator.toml`` are examples.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hapnet.core.endpoint import EndpointConfig
+from hapnet.errors import ConfigError
+from hapnet.plant.environment import ENVIRONMENTS
+from hapnet.plant.operator import SCENARIOS
+
+
+def parse_address(field: str, text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (IPv6 as ``[::1]:PORT``) to a tuple."""
+    host, sep, port = text.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ConfigError(field, text, "HOST:PORT with a port from 0 to 65535")
+    return host, int(port)
+
+
+@dataclass(frozen=True, slots=True)
+class DaemonConfig:
+    """Everything ``hapnet operator`` / ``hapnet teleoperator`` take."""
+
+    role: str = "operator"
+    listen: str = "127.0.0.1:0"
+    """Local address to bind."""
+    peer: str | None = None
+    """The other side's address; if absent, learnt from the first authenticated datagram."""
+    codec: str = "eds"
+    k: int = 10
+    delay_ms: float = 5.0
+    """Playout margin over the lowest observed transit, absorbing jitter."""
+    b: float = 40.0
+    """Wave impedance in N·s/m."""
+    dof: int = 1
+    fs_hz: float = 1000.0
+    env: str = "medium"
+    """Teleoperator: the simulated environment."""
+    scenario: str = "probe"
+    """Operator: what the simulated hand does."""
+    seed: int = 0
+    key_file: str | None = None
+    seconds: float | None = None
+    """How long to run; None: until SIGINT/SIGTERM."""
+    watchdog_ms: float = 250.0
+    log: str | None = None
+    """MCAP log file (not written yet: the logging issue fills it in)."""
+
+    def __post_init__(self) -> None:
+        parse_address("listen", self.listen)
+        if self.peer is not None:
+            parse_address("peer", self.peer)
+        if self.env not in ENVIRONMENTS:
+            raise ConfigError("env", self.env, "one of " + ", ".join(ENVIRONMENTS))
+        if self.scenario not in SCENARIOS:
+            raise ConfigError("scenario", self.scenario, "one of " + ", ".join(SCENARIOS))
+        if self.seconds is not None and not 0 < self.seconds <= 86_400 * 365:
+            raise ConfigError("seconds", self.seconds, "more than 0 s (omit to run until stopped)")
+        self.endpoint()
+
+    def endpoint(self) -> EndpointConfig:
+        """The pure endpoint's configuration (validates codec, k, dof, b, fs, margins)."""
+        return EndpointConfig(
+            role=self.role,
+            codec=self.codec,
+            k=self.k,
+            dof=self.dof,
+            b_ns_per_m=self.b,
+            fs_hz=self.fs_hz,
+            margin_ms=self.delay_ms,
+            watchdog_ms=self.watchdog_ms,
+        )
+
+
+_TYPES: dict[str, tuple[type, ...]] = {
+    f.name: (
+        (int, float)
+        if f.type in ("float", "float | None")
+        else (int,)
+        if f.type == "int"
+        else (str,)
+    )
+    for f in dataclasses.fields(DaemonConfig)
+}
+
+
+def load_config(path: str | Path | None, role: str, overrides: dict[str, Any]) -> DaemonConfig:
+    """Defaults ← the TOML file ← the command line (``None`` overrides are ignored)."""
+    values: dict[str, Any] = {"role": role}
+    if path is not None:
+        try:
+            table = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise ConfigError(
+                "config", str(path), f"a readable TOML file ({exc.strerror})"
+            ) from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError("config", str(path), f"valid TOML ({exc})") from exc
+        for name, value in table.items():
+            if name not in _TYPES or name == "role":
+                raise ConfigError(
+                    name, value, "a known field: " + ", ".join(n for n in _TYPES if n != "role")
+                )
+            if type(value) is bool or not isinstance(value, _TYPES[name]):
+                kind = {int: "an integer", float: "a number", str: "a string"}[_TYPES[name][-1]]
+                raise ConfigError(name, value, kind)
+            values[name] = value
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    return DaemonConfig(**values)

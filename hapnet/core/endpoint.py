@@ -1,0 +1,384 @@
+"""One side of a hapnet link, as a pure state machine (the shape of aioquic's connection).
+
+The shell drives it::
+
+    endpoint.receive_datagram(data, now_ns)     # each datagram from the socket
+    wave_in = endpoint.tick(now_ns, device)     # once per tick, on the tick's deadline
+    for data in endpoint.datagrams_to_send(): sock.sendto(data, peer)
+    while (event := endpoint.next_event()) is not None: log(event)
+    endpoint.get_timer()                        # the next deadline (tick or watchdog)
+
+Inside a tick: the watchdog is checked; the jitter buffer plays this tick's incoming wave through
+the decoder's ledger; the device (a plant, or later real hardware) steps with it and returns the
+outgoing wave (scattering is inside the device step, so the HSI's implicit solve sees this tick's
+wave: DESIGN.md §5, trap 1); the encoder absorbs it, and any frame becomes exactly one datagram.
+So once running, every path carries exactly one datagram per ``k`` ticks whatever the signal does.
+
+Receive path: authenticate and decode (``hapnet.wire``); check the session (a new authenticated id
+is a restarted peer: receive state is reset; ids seen before are ``wrong_session``) and the replay
+window; then the jitter buffer. Every rejected datagram is counted by status and reported as an
+event; none reaches the decoder. The round-trip time comes from the echoed send time and the
+peer's hold time, so no clock sync is needed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from hapnet.core import events
+from hapnet.core.codecs import Frame, HoldPolicy, ReceiveOutcome, get_codec
+from hapnet.core.energy import FloatArray
+from hapnet.core.jitter import JitterBuffer
+from hapnet.core.wave import check_impedance
+from hapnet.errors import ConfigError, WireError
+from hapnet.wire import Datagram, ReplayWindow, decode, encode
+
+UDP_IP_HEADER_BYTES = 28
+ROLES = ("operator", "teleoperator")
+RECEIVE_STATUSES = (
+    "ok",
+    "late",
+    "duplicate",
+    "too_early",
+    "stale",
+    "replayed",
+    "wrong_session",
+    "bad_auth",
+    "malformed",
+)
+_RTT_SAMPLES = 4096
+
+
+class WavePort(Protocol):
+    """A device behind an endpoint: steps once per tick with the incoming wave."""
+
+    def step(self, wave_in: FloatArray) -> FloatArray:
+        """Advance one tick coupled to the link; return the outgoing wave."""
+        ...
+
+    def safe_step(self) -> FloatArray:
+        """Advance one tick in the safe state; return the outgoing wave (zero)."""
+        ...
+
+
+def _check(name: str, value: float, low: float, high: float, unit: str) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and low <= value <= high):
+        raise ConfigError(name, value, f"{low:g} to {high:g} {unit}")
+
+
+@dataclass(frozen=True, slots=True)
+class EndpointConfig:
+    """What one side needs; both sides must agree on codec, k, dof, b and fs."""
+
+    role: str = "operator"
+    """``operator`` (sends the command wave) or ``teleoperator`` (sends the reflection)."""
+    codec: str = "eds"
+    k: int = 10
+    dof: int = 1
+    b_ns_per_m: float = 40.0
+    fs_hz: float = 1000.0
+    margin_ms: float = 5.0
+    """Playout delay added on top of the lowest observed transit, to absorb jitter."""
+    watchdog_ms: float = 250.0
+    """Silence after which the device goes to its safe state."""
+    replay_window: int = 1024
+    policy: HoldPolicy = HoldPolicy.HOLD
+
+    def __post_init__(self) -> None:
+        if self.role not in ROLES:
+            raise ConfigError("role", self.role, "operator or teleoperator")
+        _check("dof", self.dof, 1, 64, "DoF")
+        # Building an encoder validates k for this codec (raw needs k = 1).
+        get_codec(self.codec).make_encoder(self.k, (self.dof,), 1e-3)
+        check_impedance(self.b_ns_per_m)
+        _check("fs_hz", self.fs_hz, 100, 10_000, "Hz")
+        _check("margin_ms", self.margin_ms, 0, 10_000, "ms")
+        _check("watchdog_ms", self.watchdog_ms, 1, 60_000, "ms")
+        _check("replay_window", self.replay_window, 16, 65_536, "datagrams")
+
+    @property
+    def tick_ns(self) -> int:
+        """The tick period."""
+        return round(1e9 / self.fs_hz)
+
+
+@dataclass(slots=True)
+class PathCounters:
+    """Counters of one direction as seen from this side."""
+
+    datagrams: int = 0
+    bytes_wire: int = 0
+    samples: int = 0
+
+
+class Endpoint:
+    """One side: encoder for the outgoing path, jitter buffer and decoder for the incoming one."""
+
+    def __init__(self, config: EndpointConfig, key: bytes, session_id: int) -> None:
+        self.config = config
+        self._key = key
+        self.session_id = session_id & 0xFFFFFFFF
+        self.spec = get_codec(config.codec)
+        channels = (config.dof,)
+        self.ts_s = 1.0 / config.fs_hz
+        self.encoder = self.spec.make_encoder(config.k, channels, self.ts_s)
+        self.ticks = 0
+        self.t0_ns: int | None = None
+        self.safe = True
+        self.tx = PathCounters()
+        self.rx = PathCounters()
+        self.statuses: Counter[str] = Counter()
+        self.rtt_ns: deque[int] = deque(maxlen=_RTT_SAMPLES)
+        self.slips = 0
+        self.watchdog_trips = 0
+        self.enforced_samples = 0
+        self.tx_min_margin_j = np.zeros(channels)
+        self.rx_min_margin_j = np.full(channels, math.inf)
+        self._seq = 0
+        self._outbox: list[bytes] = []
+        self._events: deque[events.Event] = deque()
+        self._retired: set[int] = set()
+        self._peer_echo_ns = 0
+        self._peer_echo_at_ns = 0
+        self._last_valid_ns: int | None = None
+        self._reset_receive(None)
+
+    # --- receive -----------------------------------------------------------------------------
+
+    def _reset_receive(self, peer_session: int | None) -> None:
+        c = self.config
+        self.peer_session = peer_session
+        decoder = self.spec.make_decoder(c.k, (c.dof,), self.ts_s, c.policy)
+        self.jitter = JitterBuffer(decoder, c.tick_ns, round(c.margin_ms * 1e6))
+        if self.t0_ns is not None:
+            self.jitter.start_clock(self.t0_ns)
+        self.replay = ReplayWindow(c.replay_window)
+        self._seq_low: int | None = None
+        self._session_received = 0
+        self.peer_energy_j = np.zeros((c.dof,))
+
+    def _reject(self, status: str, detail: str) -> None:
+        self.statuses[status] += 1
+        self._events.append(events.DatagramRejected(self.ticks, status, detail))
+
+    def receive_datagram(self, data: bytes, now_ns: int) -> str:
+        """Handle one datagram; returns its receive status (``ok`` or why it was dropped)."""
+        try:
+            datagram = decode(data, self._key)
+        except WireError as exc:
+            self._reject(exc.reason, str(exc))
+            return exc.reason
+        status = self._admit(datagram)
+        if status != "ok":
+            self._reject(status, f"seq {datagram.seq} session {datagram.session:#010x}")
+            return status
+        self.rx.datagrams += 1
+        self._session_received += 1
+        self.rx.bytes_wire += len(data) + UDP_IP_HEADER_BYTES
+        self._last_valid_ns = now_ns
+        self._peer_echo_ns, self._peer_echo_at_ns = datagram.send_ns, now_ns
+        if datagram.echo_ns:
+            rtt = now_ns - datagram.echo_ns - datagram.hold_ns
+            if rtt >= 0:
+                self.rtt_ns.append(rtt)
+        self._start_clock(now_ns)
+        outcome = self.jitter.receive(datagram.frame, now_ns, self.ticks)
+        self.peer_energy_j = np.maximum(self.peer_energy_j, datagram.frame.energy_in_j)
+        if outcome is ReceiveOutcome.LATE:
+            self.statuses["late"] += 1
+            self._events.append(events.FrameLate(self.ticks, datagram.frame.first_sample))
+            return "late"
+        status = {
+            ReceiveOutcome.STORED: "ok",
+            ReceiveOutcome.DUPLICATE: "duplicate",
+            ReceiveOutcome.TOO_EARLY: "too_early",
+        }[outcome]
+        self.statuses[status] += 1
+        return status
+
+    def _admit(self, datagram: Datagram) -> str:
+        c = self.config
+        if (datagram.codec, datagram.k, datagram.frame.energy_in_j.shape[0]) != (
+            self.spec.wire_id,
+            c.k,
+            c.dof,
+        ):
+            return "malformed"
+        if datagram.session != self.peer_session:
+            if datagram.session in self._retired:
+                return "wrong_session"
+            if self.peer_session is not None:
+                self._retired.add(self.peer_session)
+                self._events.append(
+                    events.PeerRestarted(self.ticks, self.peer_session, datagram.session)
+                )
+            self._reset_receive(datagram.session)
+        if not self.replay.check(datagram.seq):
+            return "replayed" if datagram.seq > self.replay.highest - self.replay.size else "stale"
+        self.replay.accept(datagram.seq)
+        if self._seq_low is None or datagram.seq < self._seq_low:
+            self._seq_low = datagram.seq
+        return "ok"
+
+    # --- tick --------------------------------------------------------------------------------
+
+    def tick(self, now_ns: int, device: WavePort) -> FloatArray:
+        """Run one tick at ``now_ns``; returns the incoming wave played this tick."""
+        self._start_clock(now_ns)
+        self._watchdog(now_ns)
+        result = self.jitter.play(self.ticks)
+        for step in self.jitter.take_slips():
+            self.slips += 1
+            self._events.append(
+                events.ClockSlipped(self.ticks, step, self.jitter.offset_ticks or 0)
+            )
+        if result is None:
+            wave_in = np.zeros(self.config.dof)
+        else:
+            wave_in = result.values[0]
+            if result.enforced.any():
+                self.enforced_samples += 1
+                self._events.append(
+                    events.PassivityEnforced(self.ticks, int(result.enforced.sum()))
+                )
+            ledger = self.jitter.decoder.ledger
+            np.minimum(self.rx_min_margin_j, ledger.available_j, out=self.rx_min_margin_j)
+        wave_out = device.safe_step() if self.safe else device.step(wave_in)
+        for emission in self.encoder.push(np.asarray(wave_out)[np.newaxis]):
+            self._send(emission.frame, now_ns)
+        margin = self.encoder.energy_in_j - self.encoder.energy_out_j
+        np.minimum(self.tx_min_margin_j, margin, out=self.tx_min_margin_j)
+        self.ticks += 1
+        return wave_in
+
+    def _start_clock(self, now_ns: int) -> None:
+        """Local tick 0 is nominally at the first event (a tick or a datagram)."""
+        if self.t0_ns is None:
+            self.t0_ns = now_ns
+            self.jitter.start_clock(now_ns)
+
+    def _watchdog(self, now_ns: int) -> None:
+        limit = round(self.config.watchdog_ms * 1e6)
+        alive = self._last_valid_ns is not None and now_ns - self._last_valid_ns <= limit
+        if alive and self.safe:
+            self.safe = False
+            self._events.append(events.WatchdogCleared(self.ticks))
+        elif not alive and not self.safe:
+            self.safe = True
+            self.watchdog_trips += 1
+            assert self._last_valid_ns is not None
+            self._events.append(events.WatchdogTripped(self.ticks, now_ns - self._last_valid_ns))
+
+    def _send(self, frame: Frame, now_ns: int) -> None:
+        hold = now_ns - self._peer_echo_at_ns if self._peer_echo_ns else 0
+        datagram = Datagram(
+            self.session_id,
+            self._seq,
+            self.spec.wire_id,
+            self.config.k,
+            frame,
+            now_ns,
+            self._peer_echo_ns,
+            hold,
+        )
+        data = encode(datagram, self._key)
+        self._seq += 1
+        self.tx.datagrams += 1
+        self.tx.bytes_wire += len(data) + UDP_IP_HEADER_BYTES
+        self._outbox.append(data)
+
+    # --- outputs -----------------------------------------------------------------------------
+
+    def datagrams_to_send(self) -> list[bytes]:
+        """Datagrams produced since the last call, in order."""
+        out, self._outbox = self._outbox, []
+        return out
+
+    def next_event(self) -> events.Event | None:
+        """The oldest unread event, or None."""
+        return self._events.popleft() if self._events else None
+
+    def get_timer(self) -> int | None:
+        """The next deadline: the next tick, or the watchdog if that comes first."""
+        if self.t0_ns is None:
+            return None
+        next_tick = self.t0_ns + self.ticks * self.config.tick_ns
+        if self._last_valid_ns is not None and not self.safe:
+            return min(next_tick, self._last_valid_ns + round(self.config.watchdog_ms * 1e6) + 1)
+        return next_tick
+
+    @property
+    def lost(self) -> int:
+        """Datagrams the peer sent this session (by sequence range) that never arrived."""
+        if self._seq_low is None:
+            return 0
+        expected = self.replay.highest - self._seq_low + 1
+        return max(0, expected - self._session_received)
+
+    def summary(self) -> dict[str, object]:
+        """Counters for the daemon's exit summary (the shell adds tick lateness)."""
+        seconds = self.ticks * self.ts_s
+        tx_name, rx_name = (
+            ("command", "reflection")
+            if self.config.role == "operator"
+            else ("reflection", "command")
+        )
+        rtt = np.array(self.rtt_ns, dtype=np.float64) / 1e6
+        rejected = sum(
+            self.statuses[s]
+            for s in RECEIVE_STATUSES
+            if s not in ("ok", "late", "duplicate", "too_early")
+        )
+
+        def rate(counters: PathCounters) -> float:
+            return counters.bytes_wire * 8 / seconds if seconds else 0.0
+
+        return {
+            "role": self.config.role,
+            "codec": self.config.codec,
+            "k": self.config.k,
+            "ticks": self.ticks,
+            "seconds": seconds,
+            tx_name: {
+                "direction": "tx",
+                "sent": self.tx.datagrams,
+                "bitrate_bps": rate(self.tx),
+                "cr": self.config.k / self.spec.values_per_frame,
+                "min_margin_j": [float(v) for v in self.tx_min_margin_j],
+                "energy_in_j": [float(v) for v in self.encoder.energy_in_j],
+            },
+            rx_name: {
+                "direction": "rx",
+                "received": self.rx.datagrams,
+                "late": self.statuses["late"],
+                "lost": self.lost,
+                "rejected": rejected,
+                "statuses": dict(self.statuses),
+                "bitrate_bps": rate(self.rx),
+                "cr": self.config.k / self.spec.values_per_frame,
+                "min_margin_j": [
+                    float(v) if math.isfinite(v) else 0.0 for v in self.rx_min_margin_j
+                ],
+                "energy_out_j": [float(v) for v in self.jitter.decoder.ledger.debit_j],
+                "playout_offset_ticks": self.jitter.offset_ticks,
+                "slips": self.slips,
+                "enforced_ticks": self.enforced_samples,
+            },
+            "rtt_ms": _percentiles(rtt),
+            "watchdog_trips": self.watchdog_trips,
+        }
+
+
+def _percentiles(values: np.ndarray) -> dict[str, float | None]:
+    if values.size == 0:
+        return {"p50": None, "p99": None, "max": None}
+    return {
+        "p50": float(np.percentile(values, 50)),
+        "p99": float(np.percentile(values, 99)),
+        "max": float(values.max()),
+    }

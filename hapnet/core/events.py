@@ -1,0 +1,69 @@
+"""Events the endpoint reports: frozen, slotted dataclasses named as past-tense facts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """Base of every event; ``tick`` is the local tick at which it happened."""
+
+    tick: int
+
+
+@dataclass(frozen=True, slots=True)
+class DatagramRejected(Event):
+    """A datagram was dropped. ``status`` is one of PROTOCOL.md's receive statuses."""
+
+    status: str
+    detail: str
+
+
+@dataclass(frozen=True, slots=True)
+class FrameLate(Event):
+    """A frame arrived after its first sample's playout tick."""
+
+    first_sample: int
+
+
+@dataclass(frozen=True, slots=True)
+class PlayoutStarted(Event):
+    """The jitter buffer fixed its playout offset (sender sample + offset = local tick)."""
+
+    offset_ticks: int
+
+
+@dataclass(frozen=True, slots=True)
+class ClockSlipped(Event):
+    """Clock drift exceeded one sample: the offset moved by ``step`` (+1 repeat, −1 skip)."""
+
+    step: int
+    offset_ticks: int
+
+
+@dataclass(frozen=True, slots=True)
+class WatchdogTripped(Event):
+    """No valid datagram for the watchdog time: the device went to its safe state."""
+
+    silent_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class WatchdogCleared(Event):
+    """Valid datagrams are back: the device left its safe state."""
+
+
+@dataclass(frozen=True, slots=True)
+class PeerRestarted(Event):
+    """A new, authenticated session id: the peer restarted; receive state was reset."""
+
+    old_session: int
+    new_session: int
+
+
+@dataclass(frozen=True, slots=True)
+class PassivityEnforced(Event):
+    """The ledger scaled output samples down this tick (loss, lateness or a hold)."""
+
+    channels: int

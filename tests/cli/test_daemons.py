@@ -1,0 +1,198 @@
+"""Daemons: real processes over loopback UDP, loopback in one command, keys, configs, signals."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from hapnet.cli.main import main
+
+from hapnet.config import load_config
+from hapnet.errors import ConfigError
+from hapnet.keys import generate_key_file, load_key_file
+
+EXE = shutil.which("hapnet") or "hapnet"
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def key_file(tmp_path: Path) -> Path:
+    path = tmp_path / "link.key"
+    generate_key_file(path)
+    return path
+
+
+def check_side(summary: dict, seconds: float, k: int) -> None:  # type: ignore[type-arg]
+    ticks = round(seconds * 1000)
+    tx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+    rx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+    assert summary["ticks"] == ticks
+    assert tx["sent"] == ticks // k, "exactly one datagram per k ticks"
+    assert rx["rejected"] == 0
+    assert rx["received"] >= 0.8 * ticks // k
+    assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0
+    for key in ("sent", "bitrate_bps", "cr", "min_margin_j"):
+        assert key in tx
+    for key in ("received", "late", "lost", "rejected", "bitrate_bps", "cr", "min_margin_j"):
+        assert key in rx
+    for key in ("p50", "p99", "max"):
+        assert summary["tick_lateness_us"][key] is not None
+        assert summary["rtt_ms"][key] is not None
+
+
+@pytest.mark.parametrize(("codec", "k"), [("raw", 1), ("eds", 10)])
+def test_operator_and_teleoperator_as_separate_processes(
+    key_file: Path, codec: str, k: int
+) -> None:
+    a, b = free_port(), free_port()
+    common = [
+        "--key-file",
+        str(key_file),
+        "--seconds",
+        "3",
+        "--codec",
+        codec,
+        "--k",
+        str(k),
+        "--json",
+    ]
+    to = subprocess.Popen(
+        [
+            EXE,
+            "teleoperator",
+            "--listen",
+            f"127.0.0.1:{a}",
+            "--peer",
+            f"127.0.0.1:{b}",
+            "--env",
+            "rigid",
+            *common,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    op = subprocess.Popen(
+        [EXE, "operator", "--listen", f"127.0.0.1:{b}", "--peer", f"127.0.0.1:{a}", *common],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    out_op, err_op = op.communicate(timeout=60)
+    out_to, err_to = to.communicate(timeout=60)
+    assert op.returncode == 0, err_op
+    assert to.returncode == 0, err_to
+    check_side(json.loads(out_op), 3.0, k)
+    check_side(json.loads(out_to), 3.0, k)
+
+
+def test_sigterm_stops_cleanly_with_a_summary(key_file: Path) -> None:
+    proc = subprocess.Popen(
+        [
+            EXE,
+            "operator",
+            "--listen",
+            "127.0.0.1:0",
+            "--peer",
+            f"127.0.0.1:{free_port()}",
+            "--key-file",
+            str(key_file),
+            "--json",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["ticks"] > 500
+    assert summary["watchdog_trips"] == 0  # never had a peer: safe from the start, no trip
+
+
+def test_loopback_json_has_both_sides() -> None:
+    result = CliRunner().invoke(main, ["loopback", "--seconds", "2", "--json"])
+    assert result.exit_code == 0, result.output
+    both = json.loads(result.output)
+    check_side(both["operator"], 2.0, 10)
+    check_side(both["teleoperator"], 2.0, 10)
+
+
+def test_loopback_table() -> None:
+    result = CliRunner().invoke(main, ["loopback", "--seconds", "1", "--codec", "ids"])
+    assert result.exit_code == 0, result.output
+    assert "operator" in result.output and "tick lateness" in result.output
+
+
+def test_keygen_writes_mode_600_and_never_overwrites(tmp_path: Path) -> None:
+    path = tmp_path / "k"
+    assert CliRunner().invoke(main, ["keygen", str(path)]).exit_code == 0
+    assert os.stat(path).st_mode & 0o777 == 0o600
+    assert len(load_key_file(path)) == 32
+    again = CliRunner().invoke(main, ["keygen", str(path)])
+    assert again.exit_code != 0 and "refusing to overwrite" in again.output
+
+
+def test_a_key_others_can_read_is_refused(key_file: Path) -> None:
+    os.chmod(key_file, 0o644)
+    with pytest.raises(ConfigError, match=r"key_file = .*chmod 600"):
+        load_key_file(key_file)
+    result = CliRunner().invoke(main, ["operator", "--key-file", str(key_file), "--seconds", "1"])
+    assert result.exit_code != 0 and "chmod 600" in result.output
+
+
+def test_config_file_and_overrides(tmp_path: Path) -> None:
+    path = tmp_path / "op.toml"
+    path.write_text('codec = "ids"\nk = 7\ndelay_ms = 8.0\npeer = "127.0.0.1:9000"\n')
+    config = load_config(path, "operator", {"k": 5})
+    assert (config.codec, config.k, config.delay_ms, config.peer) == (
+        "ids",
+        5,
+        8.0,
+        "127.0.0.1:9000",
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("k = 0\n", "k = 0 is out of range; allowed: an integer from 1"),
+        ('codec = "mp3"\n', "codec = 'mp3'"),
+        ("kk = 3\n", "kk = 3 is out of range; allowed: a known field"),
+        ('k = "ten"\n', "k = 'ten' is out of range; allowed: an integer"),
+        ("delay_ms = -4.0\n", "margin_ms = -4.0"),
+        ('peer = "nowhere"\n', "peer = 'nowhere' is out of range; allowed: HOST:PORT"),
+        ("b = 0.0\n", "b_ns_per_m = 0.0"),
+        ("k = [\n", "valid TOML"),
+    ],
+)
+def test_bad_config_names_the_field_and_range(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path, "operator", {})
+    assert message in str(info.value)
+    result = CliRunner().invoke(main, ["operator", "--config", str(path), "--key-file", "x"])
+    assert result.exit_code != 0
+
+
+def test_example_configs_in_deploy_load() -> None:
+    root = Path(__file__).resolve().parents[2] / "deploy"
+    op = load_config(root / "operator.toml", "operator", {})
+    to = load_config(root / "teleoperator.toml", "teleoperator", {})
+    assert op.peer and to.peer and op.codec == to.codec and op.k == to.k

@@ -1,0 +1,238 @@
+"""Pure endpoint pairs over the simulated link: passivity, fixed rate, constant delay, bad input."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hapnet.core import events
+from hapnet.core.endpoint import Endpoint, EndpointConfig
+from hapnet.errors import ConfigError
+from hapnet.sim.link import LinkConfig
+from hapnet.wire import decode, encode
+from tests.core.pair import KEY, MS, Pair, make_pair, run_pair
+
+MARGIN_MS = 5.0
+
+
+def assert_passive(pair: Pair) -> None:
+    assert np.all(np.array(pair.command_margin) >= 0), "command path"
+    assert np.all(np.array(pair.reflection_margin) >= 0), "reflection path"
+
+
+def assert_fixed_rate(pair: Pair, k: int) -> None:
+    expected = [(n + 1) // k for n in range(len(pair.op_sent_after_tick))]
+    assert pair.op_sent_after_tick == expected
+    assert pair.to_sent_after_tick == expected
+
+
+links = st.builds(
+    LinkConfig,
+    delay_ns=st.integers(0, 20 * MS),
+    jitter_ns=st.integers(0, round(2 * MARGIN_MS * MS)),
+    loss=st.sampled_from([0.0, 0.05, 0.15, 0.3]),
+    duplicate=st.sampled_from([0.0, 0.1]),
+    reorder=st.sampled_from([0.0, 0.1]),
+    fifo=st.booleans(),
+)
+
+
+@pytest.mark.parametrize(("codec", "k"), [("raw", 1), ("ids", 10), ("eds", 10), ("eds", 4)])
+@settings(max_examples=12)
+@given(link=links, seed=st.integers(0, 1000))
+def test_passive_and_fixed_rate_over_any_network(
+    codec: str, k: int, link: LinkConfig, seed: int
+) -> None:
+    # 12 examples × 4 codecs of 2 s each: loss 0-30 %, jitter to twice the margin, duplicates
+    # and reordering are each drawn often enough, and every tick of every run is checked.
+    pair = run_pair(make_pair(codec, k, link, seed, env="rigid"), 2000)
+    assert_passive(pair)
+    assert_fixed_rate(pair, k)
+    assert pair.hsi.force_n.max() < 100
+
+
+@pytest.mark.parametrize("jitter_ms", [0.0, 2.0, 4.9])
+@pytest.mark.parametrize(("codec", "k"), [("raw", 1), ("eds", 10)])
+def test_constant_playout_offset_while_jitter_is_under_the_margin(
+    codec: str, k: int, jitter_ms: float
+) -> None:
+    link = LinkConfig(delay_ns=10 * MS, jitter_ns=round(jitter_ms * MS))
+    pair = make_pair(codec, k, link, margin_ms=MARGIN_MS)
+    offsets = []
+    for _ in range(20):
+        run_pair(pair, 200, start_tick=len(pair.op_wave_in))
+        offsets.append((pair.op.jitter.offset_ticks, pair.to.jitter.offset_ticks))
+    assert len(set(offsets)) == 1, "the playout offset never moves"
+    assert pair.op.statuses["late"] == pair.to.statuses["late"] == 0
+    assert pair.op.slips == pair.to.slips == 0
+    assert_passive(pair)
+
+
+def test_jitter_beyond_the_margin_makes_late_frames_that_the_ledger_covers() -> None:
+    pair = run_pair(
+        make_pair("eds", 10, LinkConfig(delay_ns=5 * MS, jitter_ns=20 * MS, fifo=False)), 4000
+    )
+    assert pair.op.statuses["late"] > 0
+    assert_passive(pair)
+
+
+def _clean_and_tampered(
+    tamper_factory: Callable[[], Callable[[int, Pair], None]],
+) -> tuple[Pair, Pair]:
+    clean = run_pair(make_pair("eds", 10, seed=3), 1500)
+    tampered = run_pair(make_pair("eds", 10, seed=3), 1500, tamper=tamper_factory())
+    return clean, tampered
+
+
+def test_garbage_of_every_kind_is_dropped_counted_and_changes_nothing() -> None:
+    other_key = bytes(32)
+
+    def factory() -> Callable[[int, Pair], None]:
+        captured: list[bytes] = []
+
+        def tamper(n: int, pair: Pair) -> None:
+            if n == 300:
+                captured.extend(pair.op_link._in_flight[i][2] for i in range(1))
+            if n < 400 or n % 10:
+                return
+            now = n * MS
+            good = captured[0]
+            honest = decode(good, KEY)
+            nan_frame = dataclasses.replace(honest.frame, values=np.array([[np.nan]]))
+            bad = [
+                b"",
+                b"\x00" * 5,
+                b"garbage" * 10,
+                good[:-1],
+                good[: len(good) // 2],
+                b"\x91" * 2000,
+                good[:-16] + bytes(16),
+                encode(dataclasses.replace(honest, seq=10**6 + n), other_key),
+                good,  # replayed
+            ]
+            with contextlib.suppress(ValueError):
+                bad.append(encode(dataclasses.replace(honest, frame=nan_frame), KEY))
+            for data in bad:
+                pair.op.receive_datagram(data, now)
+
+        return tamper
+
+    clean, tampered = _clean_and_tampered(factory)
+    assert np.array_equal(np.array(clean.op_wave_in), np.array(tampered.op_wave_in))
+    assert np.array_equal(np.array(clean.to_wave_in), np.array(tampered.to_wave_in))
+    s = tampered.op.statuses
+    rounds = len(range(400, 1500, 10))
+    # Authentication comes before parsing: truncated, zero-tagged, wrong-key and arbitrary
+    # 70-byte garbage all fail the tag; empty, too short, oversized and (signed) NaN are malformed.
+    assert s["bad_auth"] == 5 * rounds
+    assert s["malformed"] == 4 * rounds
+    assert s["replayed"] == rounds
+    assert clean.op.statuses["ok"] == s["ok"]
+
+
+def test_restarted_peer_is_recognised_and_its_old_session_is_refused() -> None:
+    pair = run_pair(make_pair("eds", 10), 1000)
+    old = pair.to.datagrams_to_send() or []
+    captured = pair.op_link._in_flight[0][2] if pair.op_link._in_flight else None
+    pair.to = Endpoint(pair.to.config, KEY, 0x0C0C0C0C)
+    run_pair(pair, 1500, start_tick=1000)
+    kinds = []
+    while (event := pair.op.next_event()) is not None:
+        kinds.append(type(event).__name__)
+    assert "PeerRestarted" in kinds
+    assert captured is not None and not old
+    assert pair.op.receive_datagram(captured, 2500 * MS) == "wrong_session"
+    # Passivity is per session: the old session's output came out of the old session's credit.
+    assert np.all(np.array(pair.command_margin) >= 0)
+    assert np.all(np.array(pair.reflection_margin[:1000]) >= 0)
+    assert np.all(pair.to.encoder.energy_in_j >= pair.op.jitter.decoder.ledger.debit_j)
+
+
+def test_watchdog_goes_safe_in_silence_and_resumes_without_a_burst() -> None:
+    pair = run_pair(make_pair("eds", 10, env="rigid"), 3000, cut=lambda n: 1000 <= n < 1600)
+    assert pair.op.watchdog_trips == 1 and pair.to.watchdog_trips == 1
+    kinds = []
+    while (event := pair.op.next_event()) is not None:
+        kinds.append(type(event))
+    assert events.WatchdogTripped in kinds and events.WatchdogCleared in kinds
+    assert pair.op.safe is False
+    wave = np.abs(np.array(pair.op_wave_in))
+    before = wave[:1000].max()
+    assert wave[1600:].max() <= max(before, np.abs(np.array(pair.to_wave_in)).max()) * 3
+    assert_passive(pair)
+
+
+def test_safe_state_displays_zero_force_and_commands_zero_velocity() -> None:
+    pair = make_pair("eds", 10)
+    forces, commands = [], []
+    for n in range(300):  # no datagram ever arrives: both sides stay safe
+        pair.op.tick(n * MS, pair.hsi)
+        pair.to.tick(n * MS, pair.robot)
+        forces.append(pair.hsi.force_n[0])
+        commands.append(pair.robot.command_m_per_s[0])
+    assert pair.op.safe and pair.to.safe
+    assert forces == [0.0] * 300 and commands == [0.0] * 300
+
+
+def test_clock_drift_is_corrected_by_single_sample_slips() -> None:
+    pair = make_pair("eds", 10, LinkConfig(delay_ns=2 * MS))
+    fast = MS - 250  # the teleoperator's clock runs 250 ppm fast
+    op_n = to_n = 0
+    while op_n < 12_000:
+        # Global time; each host stamps events with its own clock (the teleoperator's runs fast,
+        # so its local time is global × MS/fast and its ticks fall every `fast` global ns).
+        op_t, to_t = op_n * MS, to_n * fast
+        now = min(op_t, to_t)
+        to_local = now * MS // fast
+        for data in pair.to_link.deliver(now):
+            pair.to.receive_datagram(data, to_local)
+        for data in pair.op_link.deliver(now):
+            pair.op.receive_datagram(data, now)
+        if op_t <= to_t:
+            pair.op.tick(op_t, pair.hsi)
+            for data in pair.op.datagrams_to_send():
+                pair.to_link.send(op_t, data, len(data) + 28)
+            op_n += 1
+        else:
+            pair.to.tick(to_n * MS, pair.robot)
+            for data in pair.to.datagrams_to_send():
+                pair.op_link.send(to_t, data, len(data) + 28)
+            to_n += 1
+
+    # 12 s at 250 ppm is 3 ticks of drift; the reference is the first 2 s window's lowest
+    # transit, and at most one slip is made per window (enough for up to 500 ppm).
+    def steps(endpoint: Endpoint) -> list[int]:
+        out = []
+        while (event := endpoint.next_event()) is not None:
+            if isinstance(event, events.ClockSlipped):
+                out.append(event.step)
+        return out
+
+    op_steps, to_steps = steps(pair.op), steps(pair.to)
+    assert len(op_steps) >= 2 and set(op_steps) == {-1}, "fast peer: skip samples"
+    assert len(to_steps) >= 2 and set(to_steps) == {+1}, "slow peer: repeat samples"
+    assert np.all(pair.op.jitter.decoder.ledger.available_j >= 0)
+    assert np.all(pair.to.jitter.decoder.ledger.available_j >= 0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"k": 0}, "k"),
+        ({"codec": "raw", "k": 5}, "k"),
+        ({"dof": 0}, "dof"),
+        ({"b_ns_per_m": -1.0}, "b_ns_per_m"),
+        ({"margin_ms": -1.0}, "margin_ms"),
+        ({"role": "pilot"}, "role"),
+        ({"watchdog_ms": 0.0}, "watchdog_ms"),
+    ],
+)
+def test_bad_endpoint_config_names_the_field(kwargs: dict[str, object], field: str) -> None:
+    with pytest.raises(ConfigError, match=rf"^{field} = "):
+        EndpointConfig(**kwargs)  # type: ignore[arg-type]
