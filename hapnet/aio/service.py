@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,6 +19,7 @@ import numpy as np
 from hapnet.core.endpoint import Endpoint, WavePort
 
 Address = tuple[str, int]
+_LATENESS_WINDOW = 600_000
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -45,8 +46,11 @@ class Service:
     """Stop after this many ticks (None: until stopped)."""
     transport: asyncio.DatagramTransport | None = None
     socket_errors: int = 0
+    unsent: int = 0
+    """Datagrams the endpoint produced before the peer's address was known (not sent)."""
     event_counts: Counter[str] = field(default_factory=Counter)
-    lateness_ns: list[int] = field(default_factory=list)
+    lateness_ns: deque[int] = field(default_factory=lambda: deque(maxlen=_LATENESS_WINDOW))
+    """Tick lateness of the last ten minutes (the maximum covers the whole run)."""
     done: asyncio.Event = field(default_factory=asyncio.Event)
     _max_lateness_ns: int = 0
 
@@ -74,14 +78,15 @@ class Service:
             return
         now = time.monotonic_ns()
         late = now - deadline_ns
-        if len(self.lateness_ns) < 1_000_000:
-            self.lateness_ns.append(late)
+        self.lateness_ns.append(late)
         self._max_lateness_ns = max(self._max_lateness_ns, late)
         self.endpoint.tick(now, self.device)
         outgoing = self.endpoint.datagrams_to_send()
         if self.transport is not None and self.peer is not None:
             for data in outgoing:
                 self.transport.sendto(data, self.peer)
+        else:
+            self.unsent += len(outgoing)
         self._drain_events()
         if self.ticks_limit is not None and self.endpoint.ticks >= self.ticks_limit:
             self.done.set()
@@ -109,5 +114,6 @@ class Service:
             else {"p50": None, "p99": None, "max": None}
         )
         result["socket_errors"] = self.socket_errors
+        result["unsent_no_peer"] = self.unsent
         result["events"] = dict(self.event_counts)
         return result

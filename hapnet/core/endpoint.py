@@ -321,7 +321,14 @@ class Endpoint:
         return max(0, expected - self._session_received)
 
     def summary(self) -> dict[str, object]:
-        """Counters for the daemon's exit summary (the shell adds tick lateness)."""
+        """Counters for the daemon's exit summary (the shell adds tick lateness).
+
+        ``min_margin_j`` of the outgoing path is the encoder's ``E_in`` minus its mirror of the
+        peer decoder's output; of the incoming path, the ledger's smallest available energy
+        (credit − debit). Credit never exceeds the peer's true ``E_in``, so the incoming figure is a
+        lower bound of that path's passivity margin. ``lost`` counts sequence numbers of this peer
+        session that never arrived; ``rejected`` the datagrams dropped before the jitter buffer.
+        """
         seconds = self.ticks * self.ts_s
         tx_name, rx_name = (
             ("command", "reflection")

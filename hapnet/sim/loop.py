@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hapnet.core.codecs import Frame, HoldPolicy, get_codec
+from hapnet.core.endpoint import UDP_IP_HEADER_BYTES
 from hapnet.core.energy import FloatArray
 from hapnet.core.wave import check_impedance
 from hapnet.errors import ConfigError
@@ -31,21 +32,26 @@ from hapnet.plant.device import HsiArm, Teleoperator, TeleoperatorParams
 from hapnet.plant.environment import Environment, environment
 from hapnet.plant.operator import ArmParams, make_intent
 from hapnet.sim.link import Link, LinkConfig, LinkStats
+from hapnet.wire import Datagram, encode
 
-# Bytes of one datagram on the wire, UDP/IPv4 headers included: 28 (IPv4 + UDP) + 56 of packet
-# header and authentication tag + 9 per float64 value (msgpack) for each value and each energy.
-# The daemons' wire format (PROTOCOL.md) replaces this estimate with exact sizes.
-HEADER_BYTES = 28 + 56
-BYTES_PER_FLOAT = 9
+# Datagrams are sized by encoding them with the daemons' wire format (PROTOCOL.md), plus the IPv4
+# and UDP headers, so simulated bit rates are the ones a real link carries. The two timestamps take
+# their widest msgpack form (a real monotonic clock in ns needs 9 bytes; the simulated clock,
+# starting at 0, would not), sequence number and hold time the 5-byte form of any run under 2**32
+# datagrams: a rate judged against a hard cap should err high, not low.
+_SIZE_KEY = bytes(32)
+_CLOCK = 1 << 62
+_U32 = (1 << 32) - 1
 
 # The rig's limits (paper §V-A): leaving them means the loop is not stable in practice.
 WORKSPACE_M = 0.31
 PEAK_FORCE_N = 312.0
 
 
-def datagram_bytes(channels: int, values_per_frame: int) -> int:
-    """Estimated size on the wire of one frame for ``channels`` channels."""
-    return HEADER_BYTES + BYTES_PER_FLOAT * channels * (values_per_frame + 1)
+def datagram_bytes(frame: Frame, codec_wire_id: int, k: int) -> int:
+    """Size on the wire of the datagram carrying ``frame``, IPv4 and UDP headers included."""
+    datagram = Datagram(0xFFFFFFFF, _U32, codec_wire_id, k, frame, _CLOCK, _CLOCK, _U32)
+    return len(encode(datagram, _SIZE_KEY)) + UDP_IP_HEADER_BYTES
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +128,6 @@ class SimPath:
         margin_ms = config.jitter_ms if config.jitter_margin_ms is None else config.jitter_margin_ms
         budget_ticks = math.ceil((config.delay_ms + margin_ms) * 1e-3 / config.ts_s - 1e-9)
         self.offset_ticks = 1 + budget_ticks - self.encoder.lead
-        self.size_bytes = datagram_bytes(config.dof, spec.values_per_frame)
         self.frames_sent = 0
 
     def play(self, tick: int, now_ns: int) -> FloatArray:
@@ -137,7 +142,8 @@ class SimPath:
     def send(self, now_ns: int, wave: FloatArray) -> None:
         """Encode this tick's outgoing wave and put any frame on the link."""
         for emission in self.encoder.push(wave[np.newaxis]):
-            self.link.send(now_ns, emission.frame, self.size_bytes)
+            size = datagram_bytes(emission.frame, self.spec.wire_id, self.encoder.k)
+            self.link.send(now_ns, emission.frame, size)
             self.frames_sent += 1
 
     @property
