@@ -135,6 +135,7 @@ class Endpoint:
         self.statuses: Counter[str] = Counter()
         self.rtt_ns: deque[int] = deque(maxlen=_RTT_SAMPLES)
         self.slips = 0
+        self.reordered = 0
         self.watchdog_trips = 0
         self.enforced_samples = 0
         self.tx_min_margin_j = np.zeros(channels)
@@ -220,6 +221,8 @@ class Endpoint:
             self._reset_receive(datagram.session)
         if not self.replay.check(datagram.seq):
             return "replayed" if datagram.seq > self.replay.highest - self.replay.size else "stale"
+        if datagram.seq < self.replay.highest:
+            self.reordered += 1  # arrived after a later one: accepted, and counted
         self.replay.accept(datagram.seq)
         if self._seq_low is None or datagram.seq < self._seq_low:
             self._seq_low = datagram.seq
@@ -364,6 +367,8 @@ class Endpoint:
                 "received": self.rx.datagrams,
                 "late": self.statuses["late"],
                 "lost": self.lost,
+                "reordered": self.reordered,
+                "duplicate": self.statuses["duplicate"],
                 "rejected": rejected,
                 "statuses": dict(self.statuses),
                 "bitrate_bps": rate(self.rx),

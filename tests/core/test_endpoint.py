@@ -74,6 +74,17 @@ def test_constant_playout_offset_while_jitter_is_under_the_margin(
     assert_passive(pair)
 
 
+def test_reordering_is_counted_and_in_order_delivery_is_not() -> None:
+    shuffled = run_pair(
+        make_pair("raw", 1, LinkConfig(delay_ns=2 * MS, reorder=0.1, reorder_ns=3 * MS)), 2000
+    )
+    in_order = run_pair(make_pair("raw", 1, LinkConfig(delay_ns=2 * MS)), 2000)
+    assert shuffled.op.reordered > 50 and shuffled.to.reordered > 50
+    assert in_order.op.reordered == in_order.to.reordered == 0
+    assert shuffled.op.summary()["reflection"]["reordered"] == shuffled.op.reordered  # type: ignore[index]
+    assert_passive(shuffled)
+
+
 def test_jitter_beyond_the_margin_makes_late_frames_that_the_ledger_covers() -> None:
     pair = run_pair(
         make_pair("eds", 10, LinkConfig(delay_ns=5 * MS, jitter_ns=20 * MS, fifo=False)), 4000
