@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import secrets
 from collections.abc import Callable
@@ -11,7 +12,7 @@ from typing import Any
 import click
 
 from hapnet.aio.run import run, serve
-from hapnet.aio.service import Service
+from hapnet.aio.service import Service, attach_log
 from hapnet.config import DaemonConfig, load_config, parse_address
 from hapnet.core.codecs import codec_names
 from hapnet.core.endpoint import Endpoint, WavePort
@@ -20,6 +21,7 @@ from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
 from hapnet.plant.environment import ENVIRONMENTS
 from hapnet.plant.operator import SCENARIOS
+from hapnet.record.sink import unique_paths
 
 F = Callable[..., Any]
 
@@ -65,11 +67,35 @@ def _device(config: DaemonConfig) -> WavePort:
     return Teleoperator(config.b, ts, env, (config.dof,))
 
 
-def _service(config: DaemonConfig, key: bytes) -> Service:
+def _service(config: DaemonConfig, key: bytes, log: Path | None = None) -> Service:
     endpoint = Endpoint(config.endpoint(), key, secrets.randbits(32))
     ticks = None if config.seconds is None else round(config.seconds * config.fs_hz)
     peer = parse_address("peer", config.peer) if config.peer else None
-    return Service(endpoint, _device(config), parse_address("listen", config.listen), peer, ticks)
+    service = Service(
+        endpoint, _device(config), parse_address("listen", config.listen), peer, ticks
+    )
+    if log is not None:
+        _open_log(service, config, log)
+    return service
+
+
+def _open_log(service: Service, config: DaemonConfig, path: Path) -> None:
+    values = dataclasses.asdict(config)
+    values["seconds"] = -1.0 if config.seconds is None else float(config.seconds)
+    values["log"] = str(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        attach_log(service, path, values)
+    except OSError as exc:
+        raise click.ClickException(f"cannot write the log {path}: {exc.strerror or exc}") from exc
+    click.echo(f"{config.role} logging to {path}", err=True)
+
+
+def _close_logs(services: list[Service]) -> None:
+    """Close logs opened before the loop ran (after an error at start)."""
+    for service in services:
+        if service.sink is not None:
+            service.sink.close()
 
 
 def _daemon(
@@ -83,19 +109,25 @@ def _daemon(
         config = load_config(config_file, role, {**overrides, "key_file": key_file})
         if config.key_file is None:
             raise click.UsageError("--key-file is required (create one with hapnet keygen)")
-        if config.log is not None:
-            click.echo("note: --log is accepted but MCAP logging is not implemented yet", err=True)
-        service = _service(config, load_key_file(config.key_file))
+        key = load_key_file(config.key_file)
     except HapnetError as exc:
         raise click.ClickException(str(exc)) from exc
+    log = None if config.log is None else unique_paths([Path(config.log)])[0]
+    service = _service(config, key, log)
 
     async def main() -> dict[str, Any]:
-        bound = await service.open()
+        try:
+            bound = await service.open()
+        except OSError as exc:
+            raise click.ClickException(f"cannot bind {config.listen}: {exc.strerror}") from exc
         click.echo(f"{role} listening on {bound[0]}:{bound[1]}", err=True)
         await serve([service])
         return service.summary()
 
-    summary = run(main)
+    try:
+        summary = run(main)
+    finally:
+        _close_logs([service])
     click.echo(json.dumps(summary) if as_json else format_summaries({role: summary}))
 
 
@@ -130,7 +162,13 @@ def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
             help="HOST:PORT of the other side [learnt from its first datagram].",
         ),
         click.option("--key-file", default=None, help="Pre-shared key (mode 600)."),
-        click.option("--log", type=str, default=None, help="MCAP log file (not yet written)."),
+        click.option(
+            "--log",
+            type=str,
+            default=None,
+            help="Write an MCAP log (Foxglove, hapnet replay) here; an existing file is never "
+            "overwritten: -1, -2... is added to the name.",
+        ),
         *extra,
     ]
     for option in reversed(decorators):
@@ -165,8 +203,17 @@ teleoperator = _daemon_command(
 @click.command()
 @click.option("--env", type=click.Choice(list(ENVIRONMENTS)), default=None)
 @click.option("--scenario", type=click.Choice(list(SCENARIOS)), default=None)
+@click.option(
+    "--log-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Write operator.mcap and teleoperator.mcap here (created if missing; existing files "
+    "are kept and the new pair gets -1, -2... in its names).",
+)
 @_common
-def loopback(as_json: bool, env: str | None, scenario: str | None, **overrides: Any) -> None:
+def loopback(
+    as_json: bool, env: str | None, scenario: str | None, log_dir: Path | None, **overrides: Any
+) -> None:
     """Run both daemons on 127.0.0.1 in one process, with the embedded (public) demo key.
 
     No configuration needed. Prints both exit summaries side by side (--json: one object with
@@ -179,18 +226,26 @@ def loopback(as_json: bool, env: str | None, scenario: str | None, **overrides: 
             load_config(None, role, {**overrides, "env": env, "scenario": scenario})
             for role in ("operator", "teleoperator")
         ]
-        services = [_service(config, LOOPBACK_KEY) for config in configs]
     except HapnetError as exc:
         raise click.ClickException(str(exc)) from exc
+    logs: list[Path | None] = [None, None]
+    if log_dir is not None:
+        logs = list(unique_paths([log_dir / f"{c.role}.mcap" for c in configs]))
+    services: list[Service] = []
+    try:
+        for config, log in zip(configs, logs, strict=True):
+            services.append(_service(config, LOOPBACK_KEY, log))
 
-    async def main() -> dict[str, Any]:
-        op, to = services
-        op.peer = await to.open()
-        to.peer = await op.open()
-        await serve(services)
-        return {"operator": op.summary(), "teleoperator": to.summary()}
+        async def main() -> dict[str, Any]:
+            op, to = services
+            op.peer = await to.open()
+            to.peer = await op.open()
+            await serve(services)
+            return {"operator": op.summary(), "teleoperator": to.summary()}
 
-    summaries = run(main)
+        summaries = run(main)
+    finally:
+        _close_logs(services)
     click.echo(json.dumps(summaries) if as_json else format_summaries(summaries))
 
 
@@ -223,7 +278,14 @@ ROWS: list[tuple[str, Callable[[dict[str, Any]], object]]] = [
     ("RTT ms p50/p99/max", lambda s: _triple(s["rtt_ms"], ".3f")),
     ("tick lateness µs p50/p99/max", lambda s: _triple(s["tick_lateness_us"], ".0f")),
     ("watchdog trips", lambda s: s["watchdog_trips"]),
+    ("log messages written/dropped", lambda s: _log_counts(s.get("log"))),
 ]
+
+
+def _log_counts(log: dict[str, Any] | None) -> str:
+    if log is None:
+        return "-"
+    return f"{log['written']}/{log['dropped']}" + (" (failed)" if log["failure"] else "")
 
 
 def _path(summary: dict[str, Any], direction: str) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from hapnet import __version__
 
 from .codec_cmd import codec
 from .daemon_cmd import keygen, loopback, operator, teleoperator
+from .replay_cmd import replay
 from .simulate_cmd import simulate
 
 
@@ -23,5 +24,5 @@ def main() -> None:
 
 main.add_command(codec)
 main.add_command(simulate)
-for _command in (loopback, operator, teleoperator, keygen):
+for _command in (loopback, operator, teleoperator, keygen, replay):
     main.add_command(_command)

@@ -55,7 +55,7 @@ class DaemonConfig:
     """How long to run; None: until SIGINT/SIGTERM."""
     watchdog_ms: float = 250.0
     log: str | None = None
-    """MCAP log file (not written yet: the logging issue fills it in)."""
+    """MCAP log file; never overwritten (``-1``, ``-2``… is added to the name instead)."""
 
     def __post_init__(self) -> None:
         parse_address("listen", self.listen)

@@ -4,6 +4,10 @@ It owns a UDP socket, a :class:`~hapnet.aio.ticker.Ticker` and the device, passe
 sends what the endpoint returns, and counts events. Bad datagrams never raise here: the endpoint
 drops and counts them. The peer's address is fixed by ``--peer`` or, if absent, learnt from the
 first datagram that authenticates.
+
+With a log, the pure :class:`~hapnet.record.topics.Recorder` turns each receive and tick into
+records and the :class:`~hapnet.record.sink.McapSink` takes them without blocking (one batch per
+tick): the control loop never waits for the disk.
 """
 
 from __future__ import annotations
@@ -11,12 +15,17 @@ from __future__ import annotations
 import asyncio
 import time
 from collections import Counter, deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hapnet.core.endpoint import Endpoint, WavePort
+from hapnet.record.sink import McapSink
+from hapnet.record.topics import Recorder
+from hapnet.record.writer import Record
 
 Address = tuple[str, int]
 _LATENESS_WINDOW = 600_000
@@ -52,7 +61,11 @@ class Service:
     lateness_ns: deque[int] = field(default_factory=lambda: deque(maxlen=_LATENESS_WINDOW))
     """Tick lateness of the last ten minutes (the maximum covers the whole run)."""
     done: asyncio.Event = field(default_factory=asyncio.Event)
+    recorder: Recorder | None = None
+    sink: McapSink | None = None
+    """Where records go when logging (both or neither)."""
     _max_lateness_ns: int = 0
+    _pending: list[Record] = field(default_factory=list)
 
     async def open(self) -> Address:
         """Bind the socket; returns the bound address (port 0 picks a free one)."""
@@ -67,10 +80,13 @@ class Service:
 
     def on_datagram(self, data: bytes, addr: Address) -> None:
         """A datagram from the socket."""
-        status = self.endpoint.receive_datagram(data, time.monotonic_ns())
+        now = time.monotonic_ns()
+        status = self.endpoint.receive_datagram(data, now)
         if self.peer is None and status == "ok":
             self.peer = addr
-        self._drain_events()
+        if self.recorder is not None:
+            self._pending.append(self.recorder.received(data, status, now))
+        self._drain_events(now)
 
     def on_tick(self, deadline_ns: int) -> None:
         """One tick, called on the loop by the ticker thread."""
@@ -80,25 +96,38 @@ class Service:
         late = now - deadline_ns
         self.lateness_ns.append(late)
         self._max_lateness_ns = max(self._max_lateness_ns, late)
-        self.endpoint.tick(now, self.device)
+        wave_in = self.endpoint.tick(now, self.device)
         outgoing = self.endpoint.datagrams_to_send()
         if self.transport is not None and self.peer is not None:
             for data in outgoing:
                 self.transport.sendto(data, self.peer)
         else:
             self.unsent += len(outgoing)
-        self._drain_events()
+        self._drain_events(now)
+        if self.recorder is not None and self.sink is not None:
+            # Received datagrams and events since the last tick, then this tick: one batch.
+            self._pending.extend(self.recorder.ticked(now, late, self.device, wave_in))
+            self.sink.put(self._pending)
+            self._pending = []
         if self.ticks_limit is not None and self.endpoint.ticks >= self.ticks_limit:
             self.done.set()
 
-    def _drain_events(self) -> None:
+    def _drain_events(self, now_ns: int) -> None:
         while (event := self.endpoint.next_event()) is not None:
             self.event_counts[type(event).__name__] += 1
+            if self.recorder is not None:
+                self._pending.append(self.recorder.event(event, now_ns))
 
     def close(self) -> None:
-        """Close the socket."""
+        """Close the socket, then the log (what is still queued is written first)."""
         if self.transport is not None:
             self.transport.close()
+        if self.sink is not None:
+            if self._pending:
+                self.sink.put(self._pending)
+                self._pending = []
+            offset_ns = self.recorder.clock_offset_ns if self.recorder is not None else 0
+            self.sink.close(time.monotonic_ns() + offset_ns)
 
     def summary(self) -> dict[str, object]:
         """The endpoint's summary plus tick lateness, socket errors and event counts."""
@@ -116,4 +145,18 @@ class Service:
         result["socket_errors"] = self.socket_errors
         result["unsent_no_peer"] = self.unsent
         result["events"] = dict(self.event_counts)
+        if self.sink is not None:
+            result["log"] = self.sink.summary()
         return result
+
+
+CLOCK_OFFSET_NS = time.time_ns() - time.monotonic_ns()
+"""From this process's monotonic clock to Unix time, taken once: log times are Unix ns, evenly
+spaced, and equal for every service of one process (loopback's two logs share one clock)."""
+
+
+def attach_log(service: Service, path: Path, config: Mapping[str, object]) -> None:
+    """Log ``service`` to a new MCAP file at ``path`` (which must not exist)."""
+    recorder = Recorder(service.endpoint, CLOCK_OFFSET_NS)
+    service.sink = McapSink.open(path, recorder.config(config, time.monotonic_ns()))
+    service.recorder = recorder

@@ -40,7 +40,7 @@ from hapnet.wire import Datagram, ReplayWindow, decode, encode
 
 UDP_IP_HEADER_BYTES = 28
 ROLES = ("operator", "teleoperator")
-RECEIVE_STATUSES = (
+RECEIVE_STATUSES = (  # every status a received datagram can get (PROTOCOL.md)
     "ok",
     "late",
     "duplicate",
@@ -55,7 +55,14 @@ _RTT_SAMPLES = 4096
 
 
 class WavePort(Protocol):
-    """A device behind an endpoint: steps once per tick with the incoming wave."""
+    """A device behind an endpoint: steps once per tick with the incoming wave.
+
+    Its port state after the last step (per DoF) is what the log records as its signals.
+    """
+
+    position_m: FloatArray
+    velocity_m_per_s: FloatArray
+    force_n: FloatArray
 
     def step(self, wave_in: FloatArray) -> FloatArray:
         """Advance one tick coupled to the link; return the outgoing wave."""
@@ -147,6 +154,19 @@ class Endpoint:
         self._peer_echo_ns = 0
         self._peer_echo_at_ns = 0
         self._last_valid_ns: int | None = None
+        # What the last receive and the last tick did, for a recorder (hapnet.record) to read.
+        self.last_rx: Datagram | None = None
+        """The last datagram received, decoded (None if it did not authenticate or parse)."""
+        self.last_rx_playout_tick = -1
+        """The local tick its first still-playable sample plays at; -1 if none will."""
+        self.last_rtt_ns = -1
+        """The round trip measured from the last datagram; -1 if it carried no echo."""
+        self.last_sent: list[tuple[Datagram, bytes]] = []
+        """The datagrams the last tick produced, with their bytes."""
+        self.last_wave_out = np.zeros(config.dof)
+        """The wave the last tick gave the encoder."""
+        self.last_playing = False
+        """Whether the last tick's incoming wave came from the decoder (playout has started)."""
         self._reset_receive(None)
 
     # --- receive -----------------------------------------------------------------------------
@@ -169,11 +189,13 @@ class Endpoint:
 
     def receive_datagram(self, data: bytes, now_ns: int) -> str:
         """Handle one datagram; returns its receive status (``ok`` or why it was dropped)."""
+        self.last_rx, self.last_rx_playout_tick, self.last_rtt_ns = None, -1, -1
         try:
             datagram = decode(data, self._key)
         except WireError as exc:
             self._reject(exc.reason, str(exc))
             return exc.reason
+        self.last_rx = datagram
         status = self._admit(datagram)
         if status != "ok":
             self._reject(status, f"seq {datagram.seq} session {datagram.session:#010x}")
@@ -187,8 +209,10 @@ class Endpoint:
             rtt = now_ns - datagram.echo_ns - datagram.hold_ns
             if rtt >= 0:
                 self.rtt_ns.append(rtt)
+                self.last_rtt_ns = rtt
         self._start_clock(now_ns)
         outcome = self.jitter.receive(datagram.frame, now_ns, self.ticks)
+        self.last_rx_playout_tick = self._playout_tick(datagram.frame, outcome)
         self.peer_energy_j = np.maximum(self.peer_energy_j, datagram.frame.energy_in_j)
         if outcome is ReceiveOutcome.LATE:
             self.statuses["late"] += 1
@@ -201,6 +225,19 @@ class Endpoint:
         }[outcome]
         self.statuses[status] += 1
         return status
+
+    def _playout_tick(self, frame: Frame, outcome: ReceiveOutcome) -> int:
+        """The local tick at which the frame's first sample that will play, plays (or -1).
+
+        A late frame still plays the samples whose ticks have not passed (the decoder keeps it).
+        """
+        offset = self.jitter.offset_ticks
+        next_sample = self.jitter.decoder.next_sample
+        if offset is None or outcome not in (ReceiveOutcome.STORED, ReceiveOutcome.LATE):
+            return -1
+        if frame.first_sample + self.config.k <= next_sample:
+            return -1
+        return max(frame.first_sample, next_sample) + offset
 
     def _admit(self, datagram: Datagram) -> str:
         c = self.config
@@ -234,7 +271,9 @@ class Endpoint:
         """Run one tick at ``now_ns``; returns the incoming wave played this tick."""
         self._start_clock(now_ns)
         self._watchdog(now_ns)
+        self.last_sent = []
         result = self.jitter.play(self.ticks)
+        self.last_playing = result is not None
         for step in self.jitter.take_slips():
             self.slips += 1
             self._events.append(
@@ -252,6 +291,7 @@ class Endpoint:
             ledger = self.jitter.decoder.ledger
             np.minimum(self.rx_min_margin_j, ledger.available_j, out=self.rx_min_margin_j)
         wave_out = device.safe_step() if self.safe else device.step(wave_in)
+        self.last_wave_out = wave_out
         for emission in self.encoder.push(np.asarray(wave_out)[np.newaxis]):
             self._send(emission.frame, now_ns)
         margin = self.encoder.energy_in_j - self.encoder.energy_out_j
@@ -294,6 +334,7 @@ class Endpoint:
         self.tx.datagrams += 1
         self.tx.bytes_wire += len(data) + UDP_IP_HEADER_BYTES
         self._outbox.append(data)
+        self.last_sent.append((datagram, data))
 
     # --- outputs -----------------------------------------------------------------------------
 

@@ -273,6 +273,11 @@ class Decoder:
         self.stats.frames_stored += 1
         return ReceiveOutcome.STORED
 
+    @property
+    def frames_buffered(self) -> int:
+        """Frames held for samples not yet played (the jitter buffer's depth)."""
+        return len(self._frames)
+
     def seek(self, sample: int) -> None:
         """Continue from sender sample ``sample`` (a jitter buffer's start, or a forward slip)."""
         if sample < 0:

@@ -1,0 +1,213 @@
+"""``hapnet replay``: read one or both sides' MCAP logs of a run back."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+from hapnet.aio.resend import resend
+from hapnet.config import parse_address
+from hapnet.errors import HapnetError
+from hapnet.record.reader import LogData, read_log
+from hapnet.record.recode import parse_recode, recode
+from hapnet.record.report import Report, run_report
+
+from .daemon_cmd import format_summaries
+
+_PROGRESS_BYTES = 4 << 20
+"""Files at least this large show a progress bar while they are read."""
+
+
+def _read(path: Path, keep_datagrams: bool) -> LogData:
+    size = path.stat().st_size
+    if size < _PROGRESS_BYTES:
+        log = read_log(path, keep_datagrams=keep_datagrams)
+    else:
+        with click.progressbar(length=size, label=f"reading {path.name}", file=sys.stderr) as bar:
+            log = read_log(path, progress=bar.update, keep_datagrams=keep_datagrams)
+    if log.warning:
+        click.echo(f"warning: {log.warning}", err=True)
+    return log
+
+
+def _num(value: object, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def _triple(p: dict[str, Any], fmt: str) -> str:
+    return "/".join(_num(p[q], fmt) for q in ("p50", "p99", "max"))
+
+
+def format_paths(report: Report) -> str:
+    """The end-to-end table of both paths (two logs)."""
+    rows: list[tuple[str, Callable[[dict[str, Any]], object]]] = [
+        ("from -> to", lambda p: f"{p['from']} -> {p['to']}"),
+        ("sent", lambda p: p["sent"]),
+        ("delivered", lambda p: p["delivered"]),
+        ("lost", lambda p: p["lost"]),
+        ("sent after receiver stopped", lambda p: p["sent_after_receiver_stopped"]),
+        ("transit ms p50/p99/max", lambda p: _triple(p["transit_ms"], ".3f")),
+        ("energy claims altered", lambda p: p["energy_claims_altered"]),
+        ("min margin J (E_in − E_out)", lambda p: f"{min(p['min_margin_j']):.4g}"),
+        ("passive", lambda p: p["passive"]),
+    ]
+    names = list(report["paths"])
+    lines = [f"{'end to end':30}" + "".join(f"{n:>26}" for n in names)]
+    for label, get in rows:
+        lines.append(f"{label:30}" + "".join(f"{get(report['paths'][n])!s:>26}" for n in names))
+    return "\n".join(lines)
+
+
+def format_report(report: Report) -> str:
+    """The replay report as text: the sides as in the daemons' summaries, then the paths."""
+    sides = report["sides"]
+    extra: list[tuple[str, Callable[[dict[str, Any]], object]]] = [
+        ("complete file", lambda s: s["complete"]),
+        ("log MB per minute", lambda s: f"{s['log']['bytes_per_minute'] / 1e6:.2f}"),
+        ("log records dropped", lambda s: s["log"]["dropped"]),
+        ("tx kbit/s per second min/max", lambda s: _rate_range(s, "tx")),
+        ("rx kbit/s per second min/max", lambda s: _rate_range(s, "rx")),
+        ("passive (both ledgers)", lambda s: s["passive"]),
+    ]
+    text = [format_summaries(sides)]
+    names = list(sides)
+    for label, get in extra:
+        text.append(f"{label:30}" + "".join(f"{get(sides[n])!s:>20}" for n in names))
+    if report["paths"]:
+        text += ["", format_paths(report)]
+    verdict = "PASSIVE" if report["passive"] else "NOT PASSIVE"
+    text += ["", f"passivity: {verdict} at every logged tick"]
+    return "\n".join(text)
+
+
+def _rate_range(side: dict[str, Any], direction: str) -> str:
+    for name in ("command", "reflection"):
+        if side[name]["direction"] == direction:
+            r = side[name]["bitrate_per_second_bps"]
+            return f"{r['min'] / 1e3:.1f}/{r['max'] / 1e3:.1f}"
+    return "-"
+
+
+def format_recode(result: dict[str, Any]) -> str:
+    """Logged codec and recoded codec side by side."""
+    a, b = result["logged"], result["recoded"]
+    rows: list[tuple[str, Callable[[dict[str, Any]], object]]] = [
+        ("codec", lambda r: f"{r['codec']} k={r['k']}"),
+        ("CR", lambda r: f"{r['cr']:.2f}"),
+        ("frames", lambda r: r["frames"]),
+        ("kbit/s (IPv4/UDP incl.)", lambda r: f"{r['bitrate_bps'] / 1e3:.1f}"),
+        ("RMS error (√W)", lambda r: f"{r['rms_error']:.4g}"),
+        ("max |error| (√W)", lambda r: f"{r['max_abs_error']:.4g}"),
+        ("E_in J", lambda r: f"{sum(r['energy_in_j']):.4g}"),
+        ("E_out J", lambda r: f"{sum(r['energy_out_j']):.4g}"),
+        ("min margin J", lambda r: f"{min(r['min_margin_j']):.4g}"),
+        ("samples enforced", lambda r: r["samples_enforced"]),
+    ]
+    check = result["reproduces_log"]
+    lines = [
+        f"{result['role']} outgoing wave, {result['samples']} samples, offline (ideal channel)",
+        f"{'':26}{'logged':>16}{'recoded':>16}",
+    ]
+    for label, get in rows:
+        lines.append(f"{label:26}{get(a)!s:>16}{get(b)!s:>16}")
+    lines.append(
+        f"re-encoding reproduces the log: {check['identical']}/{check['frames_logged']} frames "
+        f"identical ({check['frames_recomputed']} recomputed)"
+    )
+    return "\n".join(lines)
+
+
+def _plot(logs: list[LogData], path: Path) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise click.ClickException("--plot needs matplotlib: pip install 'hapnet[plot]'") from exc
+    from hapnet.record.plot import draw_logs
+
+    figure = draw_logs(logs, plt)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    click.echo(f"wrote {path}", err=True)
+
+
+@click.command()
+@click.argument(
+    "logs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path)
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Draw signals, waves, energy margins and bit rate to a PNG (needs matplotlib).",
+)
+@click.option(
+    "--recode",
+    "recode_spec",
+    default=None,
+    metavar="CODEC:k=K",
+    help="Run each log's outgoing waves through another codec offline and compare.",
+)
+@click.option(
+    "--send",
+    default=None,
+    metavar="HOST:PORT",
+    help="Send the (first) log's sent datagrams again to HOST:PORT with their original timing.",
+)
+@click.option(
+    "--speed",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="--send time scale (2: twice as fast).",
+)
+def replay(
+    logs: tuple[Path, ...],
+    as_json: bool,
+    plot: Path | None,
+    recode_spec: str | None,
+    send: str | None,
+    speed: float,
+) -> None:
+    """Report on one log, or on the operator's and teleoperator's logs of one run (both paths
+    end to end): packets, statuses, bit rates, CR, energy margins and the passivity verdict, late
+    and lost packets, RTT and tick lateness. A truncated file (a SIGKILL) is read as far as it
+    goes, with a warning.
+    """
+    if len(logs) > 2:
+        raise click.UsageError("give one log, or the two logs (operator, teleoperator) of a run")
+    if not 0 < speed <= 1000:
+        raise click.BadParameter(f"{speed} is out of range; allowed: more than 0, up to 1000")
+    try:
+        target = parse_address("send", send) if send else None
+        codec_k = parse_recode(recode_spec) if recode_spec else None
+        data = [_read(path, keep_datagrams=target is not None) for path in logs]
+        report = run_report(data)
+        recoded = [recode(log, *codec_k) for log in data] if codec_k else []
+    except (HapnetError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    if as_json:
+        click.echo(json.dumps({**report, "recode": recoded} if recoded else report))
+    else:
+        click.echo(format_report(report))
+        for result in recoded:
+            click.echo("\n" + format_recode(result))
+    if plot is not None:
+        _plot(data, plot)
+    if target is not None:
+        first = data[0]
+        click.echo(f"sending {len(first.tx_datagrams)} datagrams to {send}", err=True)
+        result = resend(first.tx_datagrams, first.tx.time_ns, target, speed)
+        click.echo(
+            f"sent {result['sent']}; lateness µs p50 {result['lateness_us_p50']:.0f}, "
+            f"max {result['lateness_us_max']:.0f}",
+            err=True,
+        )

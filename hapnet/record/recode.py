@@ -1,0 +1,90 @@
+"""``hapnet replay --recode``: the logged input waves through another codec, offline (pure).
+
+The input is ``/hapnet/signals`` ``wave_out``, the wave this side gave its encoder at every tick.
+Re-encoding it with the logged codec must give exactly the frames the log says were sent (a check
+of the log and of the encoder's determinism); the other codec then shows, on the same input, what
+it would have cost and how far its reconstruction would have been from the input. Offline means an
+ideal channel: no delay, loss or jitter, so the figures isolate the codec.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hapnet.core.codecs import get_codec
+from hapnet.core.energy import FloatArray
+from hapnet.core.offline import run_codec
+from hapnet.errors import ConfigError
+from hapnet.record.reader import LogData
+from hapnet.sim.loop import datagram_bytes
+
+
+def parse_recode(text: str) -> tuple[str, int]:
+    """``CODEC:k=K`` (or ``CODEC`` alone, for raw) to ``(codec, k)``."""
+    name, _, rest = text.partition(":")
+    k = 1
+    if rest:
+        key, _, value = rest.partition("=")
+        if key.strip() != "k" or not value.strip().isdigit():
+            raise ConfigError("recode", text, "CODEC:k=K, e.g. eds:k=20 or ids:k=5")
+        k = int(value)
+    get_codec(name)  # names the codecs on error
+    return name, k
+
+
+def _codec_result(codec: str, k: int, x: FloatArray, fs_hz: float) -> dict[str, Any]:
+    run = run_codec(codec, x, k, fs_hz)
+    spec = get_codec(codec)
+    encoder = spec.make_encoder(k, x.shape[1:], 1.0 / fs_hz)
+    wire = sum(datagram_bytes(e.frame, spec.wire_id, k) for e in encoder.push(x))
+    seconds = x.shape[0] / fs_hz
+    error = run.output - x
+    summary = run.summary()
+    return {
+        "codec": codec,
+        "k": k,
+        "cr": run.compression_ratio,
+        "frames": run.frames,
+        "bitrate_bps": wire * 8 / seconds if seconds else 0.0,
+        "rms_error": float(np.sqrt(np.mean(error**2))) if error.size else 0.0,
+        "max_abs_error": float(np.abs(error).max()) if error.size else 0.0,
+        "min_margin_j": summary["min_margin_j"],
+        "energy_in_j": summary["energy_in_j"],
+        "energy_out_j": summary["energy_out_j"],
+        "samples_enforced": run.samples_enforced,
+    }
+
+
+def _reproduces(log: LogData, x: FloatArray) -> dict[str, int]:
+    """Re-encode with the logged codec and compare frame by frame with ``/hapnet/tx``."""
+    config = log.config
+    spec = get_codec(str(config["codec"]))
+    encoder = spec.make_encoder(int(config["k"]), x.shape[1:], 1.0 / float(config["fs_hz"]))
+    frames = [e.frame for e in encoder.push(x)]
+    logged = list(
+        zip(log.tx.values.get("first_sample", []), log.tx.values.get("values", []), strict=True)
+    )
+    same = sum(
+        1
+        for frame, (first, values) in zip(frames, logged, strict=False)
+        if frame.first_sample == first and np.ravel(frame.values).tolist() == values
+    )
+    return {"frames_logged": len(logged), "frames_recomputed": len(frames), "identical": same}
+
+
+def recode(log: LogData, codec: str, k: int) -> dict[str, Any]:
+    """Both results side by side, and whether the logged codec reproduces the log."""
+    x = log.signals.array("wave_out")
+    if x.ndim != 2 or x.shape[0] == 0:
+        raise ConfigError("recode", log.path, "a log with /hapnet/signals messages")
+    fs_hz = float(log.config["fs_hz"])
+    return {
+        "path": log.path,
+        "role": log.role,
+        "samples": int(x.shape[0]),
+        "logged": _codec_result(str(log.config["codec"]), int(log.config["k"]), x, fs_hz),
+        "recoded": _codec_result(codec, k, x, fs_hz),
+        "reproduces_log": _reproduces(log, x),
+    }

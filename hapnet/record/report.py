@@ -1,0 +1,257 @@
+"""What ``hapnet replay`` reports from one log, or from both sides' logs of one run (pure).
+
+One log gives its side's view, computed the way the daemon's exit summary computes it so that the
+two agree: datagrams sent and received, receive statuses, late and lost (sequence numbers of the
+peer's last session that never arrived), bit rates with IPv4/UDP headers, the measured CR, the
+passivity margins, RTT and tick lateness. ``min_margin_j`` of the outgoing path is
+``E_in − E_out`` of the encoder's mirror of the peer decoder (eq. 8-9), never above zero at tick 0;
+of the incoming path, the ledger's ``credit − debit`` over the ticks it played (eq. 15).
+Percentiles here cover the whole log; the live summary keeps the last 4096 RTT samples and the
+last ten minutes of tick lateness, so the two differ only on longer runs.
+
+Two logs (an operator's and a teleoperator's) join each path end to end by session and sequence
+number: what was sent against what arrived, one-way transit, whether every frame's claimed energy
+arrived unchanged, and the path's true passivity margin, ``E_in`` at the sender minus ``E_out`` at
+the receiver at the same instant (eq. 8). The instants come from the two hosts' clocks; on one
+host (``hapnet loopback``) they are exact, across hosts they are as good as the clocks' sync.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from hapnet.core.codecs import get_codec
+from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES
+from hapnet.record.reader import Columns, LogData
+
+ACCEPTED = ("ok", "late", "duplicate", "too_early")
+"""Statuses of datagrams that passed authentication, session and replay checks."""
+
+Report = dict[str, Any]
+
+
+def _percentiles(values: np.ndarray) -> dict[str, float | None]:
+    if values.size == 0:
+        return {"p50": None, "p99": None, "max": None}
+    return {
+        "p50": float(np.percentile(values, 50)),
+        "p99": float(np.percentile(values, 99)),
+        "max": float(values.max()),
+    }
+
+
+def _per_second(times_ns: np.ndarray, sizes: np.ndarray, start_ns: int, bins: int) -> Any:
+    """Bits in each second from ``start_ns`` (= bit/s), from datagram times and wire sizes."""
+    index = np.clip((times_ns - start_ns) // 1_000_000_000, 0, max(0, bins - 1))
+    return np.bincount(index.astype(np.int64), weights=sizes * 8.0, minlength=bins)
+
+
+def per_second_bitrate(log: LogData, start_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """The outgoing path's bit rate in each second from ``start_ns``: (second, bit/s)."""
+    times = log.tx.times()
+    if times.size == 0:
+        return np.zeros(0), np.zeros(0)
+    bins = int((times.max() - start_ns) // 1_000_000_000) + 1
+    rates = _per_second(times, log.tx.array("wire_bytes"), start_ns, bins)
+    return np.arange(bins, dtype=np.float64), rates
+
+
+def _names(role: str) -> tuple[str, str]:
+    return ("command", "reflection") if role == "operator" else ("reflection", "command")
+
+
+def _accepted(rx: Columns) -> np.ndarray:
+    statuses = rx.values.get("status", [])
+    return np.array([s in ACCEPTED for s in statuses], dtype=bool)
+
+
+def _lost(rx: Columns, accepted: np.ndarray) -> int:
+    """Sequence numbers of the peer's last session that never arrived (as the endpoint counts)."""
+    sessions = rx.array("session", np.int64)[accepted]
+    if sessions.size == 0:
+        return 0
+    in_last = sessions == sessions[-1]
+    seqs = rx.array("seq", np.int64)[accepted][in_last]
+    return max(0, int(seqs.max() - seqs.min() + 1) - int(in_last.sum()))
+
+
+def _margins(log: LogData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per tick: the outgoing path's ``E_in − E_out`` and the incoming ledger's available energy,
+    and the minima the live summary reports for them."""
+    energy = log.energy
+    tx_margin = energy.array("enc_in_j") - energy.array("enc_out_j")
+    rx_margin = energy.array("dec_credit_j") - energy.array("dec_out_j")
+    dof = int(log.config.get("dof", 1))
+    tx_min = np.minimum(0.0, tx_margin.min(axis=0)) if len(energy) else np.zeros(dof)
+    playing = energy.array("playing", bool)
+    rx_min = rx_margin[playing].min(axis=0) if playing.any() else np.zeros(dof)
+    return tx_margin, rx_margin, tx_min, rx_min
+
+
+def side_report(log: LogData) -> Report:
+    """One side's report (``hapnet replay LOG``)."""
+    config = log.config
+    ts_s = 1.0 / float(config["fs_hz"])
+    ticks = len(log.energy)
+    seconds = ticks * ts_s
+    start_ns = int(log.energy.time_ns[0]) if ticks else 0
+    tx_name, rx_name = _names(log.role)
+    k = int(config["k"])
+    accepted = _accepted(log.rx)
+    statuses = Counter(log.rx.values.get("status", []))
+    tx_wire = log.tx.array("wire_bytes")
+    rx_wire = log.rx.array("size_bytes")[accepted] + UDP_IP_HEADER_BYTES
+    rx_times = log.rx.times()[accepted]
+    tx_margin, rx_margin, tx_min, rx_min = _margins(log)
+    values_sent = sum(len(v) for v in log.tx.values.get("values", [])) / int(config["dof"])
+    events = Counter(e["kind"] for e in log.events)
+    rtt = log.rx.array("rtt_ns", np.int64)
+    rtt = rtt[rtt >= 0] / 1e6
+    lateness_us = log.signals.array("tick_lateness_ns") / 1e3
+    offsets = log.energy.array("playout_offset_ticks", np.int64)
+    last_offset = int(offsets[-1]) if offsets.size and offsets[-1] >= 0 else None
+
+    def rate(total_bytes: float) -> float:
+        return total_bytes * 8 / seconds if seconds else 0.0
+
+    def series(times: np.ndarray, sizes: np.ndarray) -> dict[str, float]:
+        if not ticks:
+            return {"min": 0.0, "mean": 0.0, "max": 0.0}
+        whole_seconds = max(1, int(seconds))  # a last partial second would read low
+        whole = _per_second(times, sizes, start_ns, whole_seconds + 1)[:whole_seconds]
+        return {"min": float(whole.min()), "mean": float(whole.mean()), "max": float(whole.max())}
+
+    enc_in = log.energy.array("enc_in_j")
+    dec_out = log.energy.array("dec_out_j")
+    rejected = sum(statuses[s] for s in RECEIVE_STATUSES if s not in ACCEPTED)
+    passive = bool((tx_margin >= 0).all() and (rx_margin >= 0).all())
+    return {
+        "path": log.path,
+        "role": log.role,
+        "codec": config["codec"],
+        "k": k,
+        "complete": log.complete,
+        "warning": log.warning,
+        "ticks": ticks,
+        "seconds": seconds,
+        tx_name: {
+            "direction": "tx",
+            "sent": len(log.tx),
+            "bitrate_bps": rate(float(tx_wire.sum())),
+            "bitrate_per_second_bps": series(log.tx.times(), tx_wire),
+            "cr": k / get_codec(str(config["codec"])).values_per_frame,
+            "cr_measured": ticks / values_sent if values_sent else None,
+            "min_margin_j": tx_min.tolist(),
+            "energy_in_j": enc_in[-1].tolist() if ticks else [],
+        },
+        rx_name: {
+            "direction": "rx",
+            "received": int(accepted.sum()),
+            "late": statuses["late"],
+            "lost": _lost(log.rx, accepted),
+            "duplicate": statuses["duplicate"],
+            "rejected": rejected,
+            "statuses": dict(statuses),
+            "bitrate_bps": rate(float(rx_wire.sum())),
+            "bitrate_per_second_bps": series(rx_times, rx_wire),
+            "min_margin_j": rx_min.tolist(),
+            "energy_out_j": dec_out[-1].tolist() if ticks else [],
+            "playout_offset_ticks": last_offset,
+            "slips": events["ClockSlipped"],
+            "enforced_ticks": events["PassivityEnforced"],
+        },
+        "passive": passive,
+        "rtt_ms": _percentiles(rtt),
+        "tick_lateness_us": _percentiles(lateness_us),
+        "watchdog_trips": events["WatchdogTripped"],
+        "events": dict(events),
+        "log": {
+            "written": log.messages,
+            "failure": "",
+            "size_bytes": log.size_bytes,
+            "bytes_per_minute": log.size_bytes / seconds * 60 if seconds else 0.0,
+            "dropped": max((w["dropped"] for w in log.writer), default=0),
+        },
+    }
+
+
+def path_report(sender: LogData, receiver: LogData) -> Report:
+    """One path end to end, from the sender's and the receiver's logs."""
+    name = _names(sender.role)[0]
+    sent_keys = list(
+        zip(sender.tx.values.get("session", []), sender.tx.values.get("seq", []), strict=True)
+    )
+    accepted = _accepted(receiver.rx)
+    rx_keys = list(
+        zip(receiver.rx.values.get("session", []), receiver.rx.values.get("seq", []), strict=True)
+    )
+    arrivals: dict[tuple[int, int], int] = {}
+    for i, key in enumerate(rx_keys):
+        if accepted[i] and key not in arrivals:
+            arrivals[key] = i
+    tx_times, rx_times = sender.tx.times(), receiver.rx.times()
+    end_ns = int(receiver.energy.time_ns[-1]) if len(receiver.energy) else 0
+    transit_ms: list[float] = []
+    mismatched = 0
+    missing = after_end = 0
+    tx_energy = sender.tx.values.get("energy_in_j", [])
+    rx_energy = receiver.rx.values.get("energy_in_j", [])
+    for i, key in enumerate(sent_keys):
+        j = arrivals.get(key)
+        if j is None:
+            if tx_times[i] > end_ns:
+                after_end += 1
+            else:
+                missing += 1
+            continue
+        transit_ms.append((rx_times[j] - tx_times[i]) / 1e6)
+        mismatched += tx_energy[i] != rx_energy[j]
+    margin = _end_to_end_margin(sender, receiver)
+    return {
+        "path": name,
+        "from": sender.role,
+        "to": receiver.role,
+        "sent": len(sent_keys),
+        "delivered": len(sent_keys) - missing - after_end,
+        "lost": missing,
+        "sent_after_receiver_stopped": after_end,
+        "receiver_statuses": dict(Counter(receiver.rx.values.get("status", []))),
+        "transit_ms": _percentiles(np.asarray(transit_ms)),
+        "energy_claims_altered": int(mismatched),
+        "min_margin_j": margin.tolist(),
+        "passive": bool((margin >= 0).all()) and mismatched == 0,
+    }
+
+
+def _end_to_end_margin(sender: LogData, receiver: LogData) -> np.ndarray:
+    """min over the receiver's ticks of ``E_in`` (sender, same instant) − ``E_out`` (receiver)."""
+    dof = int(sender.config.get("dof", 1))
+    if not len(sender.energy) or not len(receiver.energy):
+        return np.zeros(dof)
+    sent_t, recv_t = sender.energy.times(), receiver.energy.times()
+    enc_in = sender.energy.array("enc_in_j")
+    dec_out = receiver.energy.array("dec_out_j")
+    index = np.searchsorted(sent_t, recv_t, side="right") - 1
+    e_in = np.where(index[:, None] >= 0, enc_in[np.maximum(index, 0)], 0.0)
+    result: np.ndarray = (e_in - dec_out).min(axis=0)
+    return result
+
+
+def run_report(logs: list[LogData]) -> Report:
+    """The report of one log, or of both sides of a run (with both paths end to end)."""
+    sides = {log.role: side_report(log) for log in logs}
+    if len(logs) == 1:
+        return {"sides": sides, "paths": {}, "passive": sides[logs[0].role]["passive"]}
+    by_role = {log.role: log for log in logs}
+    if set(by_role) != {"operator", "teleoperator"}:
+        roles = ", ".join(log.role for log in logs)
+        raise ValueError(f"two logs must be one operator's and one teleoperator's (got {roles})")
+    op, to = by_role["operator"], by_role["teleoperator"]
+    paths = {"command": path_report(op, to), "reflection": path_report(to, op)}
+    passive = all(s["passive"] for s in sides.values()) and all(
+        p["passive"] for p in paths.values()
+    )
+    return {"sides": sides, "paths": paths, "passive": passive}

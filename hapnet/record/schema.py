@@ -1,0 +1,147 @@
+"""The MCAP topics of a hapnet log and their JSON schemas.
+
+Every channel is JSON with a ``jsonschema`` schema of type ``object``, with no ``null`` and no
+union types, and binary data as base64 strings, so Foxglove can plot every field (DESIGN.md §7).
+Where a value may be absent the schema keeps one type and the log uses a sentinel: ``-1`` for a
+sequence number, tick or time that does not exist, an empty array for a frame that did not decode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES
+
+PROFILE = "hapnet"
+SCHEMA_ENCODING = "jsonschema"
+MESSAGE_ENCODING = "json"
+
+_INT: dict[str, Any] = {"type": "integer"}
+_NUM: dict[str, Any] = {"type": "number"}
+_STR: dict[str, Any] = {"type": "string"}
+_BOOL: dict[str, Any] = {"type": "boolean"}
+_NUMS: dict[str, Any] = {"type": "array", "items": {"type": "number"}}
+
+
+def _doc(schema: dict[str, Any], text: str) -> dict[str, Any]:
+    return {**schema, "description": text}
+
+
+def _object(title: str, properties: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
+    return {
+        "title": title,
+        "type": "object",
+        "properties": dict(properties),
+        "required": list(properties),
+        "additionalProperties": False,
+    }
+
+
+_PER_DOF = "per DoF"
+_STATUSES = _object(
+    "hapnet.Statuses", {status: _doc(_INT, f"datagrams {status}") for status in RECEIVE_STATUSES}
+)
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "/hapnet/tx": _object(
+        "hapnet.Tx",
+        {
+            "session": _doc(_INT, "sender's session id"),
+            "seq": _INT,
+            "first_sample": _doc(_INT, "sender sample index of the frame's first sample"),
+            "codec": _STR,
+            "k": _INT,
+            "values": _doc(_NUMS, "the frame's values, value-major then DoF"),
+            "energy_in_j": _doc(_NUMS, f"cumulative encoder input energy, J, {_PER_DOF}"),
+            "size_bytes": _doc(_INT, "UDP payload bytes"),
+            "wire_bytes": _doc(_INT, f"with IPv4 and UDP headers (+{UDP_IP_HEADER_BYTES})"),
+            "datagram": _doc(_STR, "the exact datagram, base64"),
+        },
+    ),
+    "/hapnet/rx": _object(
+        "hapnet.Rx",
+        {
+            "session": _doc(_INT, "sender's session id; -1 if the datagram did not decode"),
+            "seq": _doc(_INT, "-1 if the datagram did not decode"),
+            "first_sample": _doc(_INT, "-1 if the datagram did not decode"),
+            "status": _doc(_STR, "receive status: " + ", ".join(RECEIVE_STATUSES)),
+            "playout_tick": _doc(_INT, "local tick its first playable sample plays at; -1: none"),
+            "rtt_ns": _doc(_INT, "round trip measured from its echo; -1: none"),
+            "energy_in_j": _doc(_NUMS, "the sender's claimed E_in, J; empty if not decoded"),
+            "size_bytes": _doc(_INT, "UDP payload bytes"),
+            "datagram": _doc(_STR, "the exact datagram, base64"),
+        },
+    ),
+    "/hapnet/energy": _object(
+        "hapnet.Energy",
+        {
+            "tick": _INT,
+            "enc_in_j": _doc(_NUMS, f"outgoing path: cumulative E_in, J, {_PER_DOF}"),
+            "enc_out_j": _doc(_NUMS, "outgoing path: the encoder's mirror of the peer's E_out"),
+            "dec_out_j": _doc(_NUMS, "incoming path: cumulative decoder output energy, J"),
+            "dec_credit_j": _doc(_NUMS, "incoming path: the ledger's credit (peer's E_in), J"),
+            "playing": _doc(_BOOL, "the incoming wave came from the decoder this tick"),
+            "playout_offset_ticks": _doc(_INT, "local tick − sender sample; -1 before playout"),
+        },
+    ),
+    "/hapnet/signals": _object(
+        "hapnet.Signals",
+        {
+            "tick": _INT,
+            "position_m": _NUMS,
+            "velocity_m_per_s": _NUMS,
+            "force_n": _NUMS,
+            "wave_out": _doc(_NUMS, "the wave given to the encoder, √W"),
+            "wave_in": _doc(_NUMS, "the decoder's output wave, √W"),
+            "safe": _doc(_BOOL, "the device was in its safe state (watchdog)"),
+            "tick_lateness_ns": _doc(_INT, "how late this tick ran against its deadline"),
+        },
+    ),
+    "/hapnet/stats": _object(
+        "hapnet.Stats",
+        {
+            "tick": _INT,
+            "sent": _INT,
+            "received": _INT,
+            "statuses": _STATUSES,
+            "lost": _INT,
+            "reordered": _INT,
+            "buffer_frames": _doc(_INT, "frames held for samples not yet played"),
+            "playout_offset_ticks": _doc(_INT, "-1 before playout starts"),
+            "slips": _INT,
+            "enforced_ticks": _INT,
+            "watchdog_trips": _INT,
+            "rtt_ms_p50": _doc(_NUM, "last second; -1 if no sample"),
+            "rtt_ms_max": _doc(_NUM, "last second; -1 if no sample"),
+            "tx_bitrate_bps": _doc(_NUM, "last second, with IPv4 and UDP headers"),
+            "rx_bitrate_bps": _doc(_NUM, "last second, with IPv4 and UDP headers"),
+            "tick_lateness_us_p50": _doc(_NUM, "last second"),
+            "tick_lateness_us_p99": _doc(_NUM, "last second"),
+            "tick_lateness_us_max": _doc(_NUM, "last second"),
+        },
+    ),
+    "/hapnet/events": _object(
+        "hapnet.Event",
+        {
+            "tick": _INT,
+            "kind": _doc(_STR, "the event class, e.g. FrameLate, ClockSlipped"),
+            "reason": _STR,
+        },
+    ),
+    "/hapnet/log": _object(
+        "hapnet.LogDropped",
+        {
+            "dropped": _doc(_INT, "records dropped so far: the log writer could not keep up"),
+            "reason": _STR,
+        },
+    ),
+}
+
+TOPICS = ("/hapnet/config", *SCHEMAS)
+
+
+def config_schema(config: Mapping[str, object]) -> dict[str, Any]:
+    """The schema of a config message, from its values' types (bool, int, float, str only)."""
+    kinds = {bool: _BOOL, int: _INT, float: _NUM, str: _STR}
+    return _object("hapnet.Config", {name: kinds[type(v)] for name, v in config.items()})

@@ -1,0 +1,175 @@
+"""The daemon's side of logging: records go, without blocking, to a writer process.
+
+The control loop calls :meth:`McapSink.put` with one tick's records. It packs them (msgpack) onto
+a bounded buffer and writes what the pipe takes without blocking; the writer process
+(:mod:`hapnet.record.writer`) does JSON, chunking and compression outside the daemon's GIL. If the
+writer or the disk cannot keep up and the buffer is full, the batch is dropped and counted; the
+count reaches the file on ``/hapnet/log`` as soon as there is room, and the exit summary.
+
+What a SIGKILL can lose:
+- the daemon alone: nothing that it handed over (the writer sees the pipe close, writes the rest
+  and the summary: the file is complete), only records still in its own buffer (normally none);
+- the daemon and the writer (``kill -9`` of the process group, systemd's final kill): the open
+  chunk, at most ``FLUSH_INTERVAL_S`` (1 s) of records, plus what sat in the pipe. The file then has no
+  summary; ``hapnet replay`` reads it up to its last complete chunk and warns.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import subprocess
+import sys
+from collections import deque
+from pathlib import Path
+
+from hapnet.record.writer import Record, pack_frame
+
+_PIPE_BYTES = 1 << 20
+_F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
+
+
+def unique_paths(paths: list[Path]) -> list[Path]:
+    """``paths``, or all with the same suffix ``-1``, ``-2``… so that none exists: never overwrite.
+
+    One suffix for all keeps the two sides of one loopback run paired by name.
+    """
+    n = 0
+    while True:
+        candidates = [p if n == 0 else p.with_name(f"{p.stem}-{n}{p.suffix}") for p in paths]
+        if not any(c.exists() for c in candidates):
+            return candidates
+        n += 1
+
+
+class McapSink:
+    """A non-blocking, bounded pipe of record batches into a writer (normally a process)."""
+
+    def __init__(self, fd: int, buffer_limit_bytes: int = 16 << 20) -> None:
+        self._fd = fd
+        os.set_blocking(fd, False)
+        self._buffer = bytearray()
+        self._frames: deque[list[int]] = deque()
+        """``[bytes not yet written, records]`` of each frame in the buffer."""
+        self._limit = buffer_limit_bytes
+        self.accepted = 0
+        """Records handed to the writer."""
+        self.dropped = 0
+        """Records dropped because the buffer was full (or the writer had failed)."""
+        self._reported = 0
+        self.failure = ""
+        """Why the writer stopped taking records, if it did."""
+        self._process: subprocess.Popen[bytes] | None = None
+        self._written = -1
+        self._errors = 0
+        self._closed = False
+
+    @classmethod
+    def open(cls, path: Path, config: Record) -> McapSink:
+        """Create ``path`` (it must not exist: never overwrite) and start a writer process on it."""
+        file_fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            process = subprocess.Popen(
+                [sys.executable, "-m", "hapnet.record.writer", str(file_fd)],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                pass_fds=(file_fd,),
+            )
+        finally:
+            os.close(file_fd)
+        assert process.stdin is not None and process.stdout is not None
+        # Wait until the writer has imported what it needs: its start-up must not compete with
+        # the first ticks for the CPU.
+        if process.stdout.readline().strip() != b"ready":
+            process.kill()
+            raise OSError(f"the log writer did not start (exit code {process.wait()})")
+        fd = process.stdin.fileno()
+        with contextlib.suppress(OSError):  # a larger pipe rides out longer disk stalls
+            fcntl.fcntl(fd, _F_SETPIPE_SZ, _PIPE_BYTES)
+        sink = cls(fd)
+        sink._process = process
+        sink._append(pack_frame([config]), 1)
+        sink._pump()
+        return sink
+
+    def _append(self, frame: bytes, records: int) -> None:
+        self._buffer += frame
+        self._frames.append([len(frame), records])
+
+    def put(self, batch: list[Record]) -> bool:
+        """Hand over one batch without blocking; False (and counted) if it had to be dropped."""
+        if not batch:
+            return True
+        if self.dropped != self._reported and not self.failure:
+            self._report_drops(batch[-1][1])
+        frame = pack_frame(batch)
+        if self.failure or len(self._buffer) + len(frame) > self._limit:
+            self.dropped += len(batch)
+            self._pump()
+            return False
+        self._append(frame, len(batch))
+        self.accepted += len(batch)
+        self._pump()
+        return True
+
+    def _report_drops(self, log_time_ns: int) -> None:
+        message = {"dropped": self.dropped, "reason": "the log writer could not keep up"}
+        frame = pack_frame([("/hapnet/log", log_time_ns, message)])
+        if len(self._buffer) + len(frame) <= self._limit:
+            self._append(frame, 0)
+            self._reported = self.dropped
+
+    def _pump(self) -> None:
+        """Write what the pipe takes now."""
+        while self._buffer and not self.failure:
+            try:
+                n = os.write(self._fd, self._buffer[: 1 << 16])
+            except BlockingIOError:
+                return
+            except OSError as exc:  # BrokenPipeError: the writer died
+                self.failure = f"the log writer stopped ({type(exc).__name__})"
+                self.dropped += sum(records for _, records in self._frames)
+                self._buffer.clear()
+                self._frames.clear()
+                return
+            del self._buffer[:n]
+            while n and self._frames:
+                taken = min(n, self._frames[0][0])
+                self._frames[0][0] -= taken
+                n -= taken
+                if self._frames[0][0] == 0:
+                    self._frames.popleft()
+
+    def close(self, log_time_ns: int = 0) -> None:
+        """Hand over the rest (blocking), end the input, and wait for the writer (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.dropped != self._reported and not self.failure:
+            self._report_drops(log_time_ns)
+        os.set_blocking(self._fd, True)
+        self._pump()
+        if self._process is None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            return
+        assert self._process.stdin is not None and self._process.stdout is not None
+        with contextlib.suppress(OSError):
+            self._process.stdin.close()  # end of input: the writer finishes the file
+        output = self._process.stdout.read()
+        code = self._process.wait()
+        try:
+            counts = json.loads(output.decode().strip().splitlines()[-1])
+            self._written, self._errors = int(counts["written"]), int(counts["errors"])
+        except (ValueError, IndexError, KeyError):
+            self.failure = self.failure or f"the log writer exited with code {code}"
+
+    def summary(self) -> dict[str, object]:
+        """For the daemon's exit summary: messages written and dropped, and any failure."""
+        return {
+            "written": self._written,
+            "dropped": self.dropped + self._errors,
+            "failure": self.failure,
+        }

@@ -1,0 +1,230 @@
+"""What a hapnet log holds, and the pure recorder that fills it (schemas: ``record.schema``).
+
+Topics (``log_time`` = ``publish_time`` = the tick's or the datagram's time, ns since the Unix
+epoch: the shell adds one wall-clock offset to its monotonic clock at start, so ticks stay evenly
+spaced and two hosts' logs line up as well as their clocks do):
+
+``/hapnet/config``  once at start: the effective configuration (never the key), the session id.
+``/hapnet/tx``      every datagram sent: the frame, its cumulative ``E_in`` and its exact bytes.
+``/hapnet/rx``      every datagram received, accepted or not, with its receive status.
+``/hapnet/energy``  every tick: ``E_in`` of the encoder and its mirror of the peer decoder's output;
+                    the local decoder's credit and debit (eq. 8-9, 15). ``dec_credit_j −
+                    dec_out_j ≥ 0`` at every tick is the ledger's guarantee.
+``/hapnet/signals`` every tick: the device's port (position, velocity, force), the wave given to
+                    the encoder (``wave_out``) and the decoder's output (``wave_in``).
+``/hapnet/stats``   once a second: counters, buffer depth, playout offset, and the last second's
+                    RTT, bit rates and tick lateness.
+``/hapnet/events``  every event of the endpoint, with a readable reason.
+``/hapnet/log``     how many records were dropped so far, written whenever some had to be.
+
+The :class:`Recorder` turns the endpoint's state after each receive and tick into messages; it is
+pure (explicit times, no I/O), so the shell only hands its output to the sink.
+"""
+
+from __future__ import annotations
+
+import base64
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hapnet.core import events
+from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES, Endpoint, WavePort
+from hapnet.core.energy import FloatArray
+from hapnet.record.writer import Record
+
+Message = dict[str, Any]
+
+
+def config_message(config: Mapping[str, object]) -> Message:
+    """A flat config with ``None`` as ``""`` (it never holds the key: only the key file's path)."""
+    return {name: "" if value is None else value for name, value in config.items()}
+
+
+def describe(event: events.Event) -> str:
+    """A readable reason for an event (the log's ``reason`` field)."""
+    match event:
+        case events.DatagramRejected(status=status, detail=detail):
+            return f"{status}: {detail}"
+        case events.FrameLate(first_sample=sample):
+            return f"frame at sample {sample} arrived after its playout tick"
+        case events.ClockSlipped(step=step, offset_ticks=offset):
+            what = "repeated a sample (peer clock slow)" if step > 0 else "skipped a sample"
+            return f"clock drift: {what}; playout offset now {offset} ticks"
+        case events.WatchdogTripped(silent_ns=silent):
+            return f"no valid datagram for {silent / 1e6:.1f} ms: safe state"
+        case events.WatchdogCleared():
+            return "valid datagrams again: left the safe state"
+        case events.PeerRestarted(old_session=old, new_session=new):
+            return f"peer restarted: session {old:#010x} -> {new:#010x}; receive state reset"
+        case events.PassivityEnforced(channels=channels):
+            return f"ledger scaled the output down on {channels} channel(s)"
+        case events.PlayoutStarted(offset_ticks=offset):
+            return f"playout started with offset {offset} ticks"
+    return type(event).__name__
+
+
+def _floats(values: FloatArray) -> list[float]:
+    result: list[float] = np.ravel(values).tolist()
+    return result
+
+
+def _b64(data: bytes) -> str:
+    return base64.b64encode(data).decode("ascii")
+
+
+def _percentile(values: list[int], q: float, scale: float) -> float:
+    """numpy's default (linear) percentile, in plain Python: ``np.percentile``'s first call in a
+    process took 10 ms, a stall every daemon would suffer at its first stats message."""
+    if not values:
+        return -1.0
+    ordered = sorted(values)
+    position = q / 100 * (len(ordered) - 1)
+    low = int(position)
+    high = min(low + 1, len(ordered) - 1)
+    value = ordered[low] + (ordered[high] - ordered[low]) * (position - low)
+    return value / scale
+
+
+@dataclass(slots=True)
+class Recorder:
+    """Turns an endpoint's state into log records; pure: the shell passes every time in.
+
+    ``clock_offset_ns`` maps the shell's monotonic clock to the Unix epoch for ``log_time``.
+    """
+
+    endpoint: Endpoint
+    clock_offset_ns: int = 0
+    _lateness_ns: list[int] = field(default_factory=list)
+    _rtt_ns: list[int] = field(default_factory=list)
+    _tx_bytes: int = 0
+    _rx_bytes: int = 0
+
+    def config(self, config: Mapping[str, object], now_ns: int) -> Record:
+        """The ``/hapnet/config`` record (call once, first)."""
+        message = config_message(config)
+        message["session_id"] = self.endpoint.session_id
+        return ("/hapnet/config", now_ns + self.clock_offset_ns, message)
+
+    def received(self, data: bytes, status: str, now_ns: int) -> Record:
+        """The ``/hapnet/rx`` record of the datagram the endpoint just handled."""
+        ep = self.endpoint
+        datagram = ep.last_rx
+        if ep.last_rtt_ns >= 0:
+            self._rtt_ns.append(ep.last_rtt_ns)
+        message: Message = {
+            "session": -1 if datagram is None else datagram.session,
+            "seq": -1 if datagram is None else datagram.seq,
+            "first_sample": -1 if datagram is None else datagram.frame.first_sample,
+            "status": status,
+            "playout_tick": ep.last_rx_playout_tick,
+            "rtt_ns": ep.last_rtt_ns,
+            "energy_in_j": [] if datagram is None else _floats(datagram.frame.energy_in_j),
+            "size_bytes": len(data),
+            "datagram": _b64(data),
+        }
+        return ("/hapnet/rx", now_ns + self.clock_offset_ns, message)
+
+    def event(self, event: events.Event, now_ns: int) -> Record:
+        """The ``/hapnet/events`` record of one event."""
+        message = {"tick": event.tick, "kind": type(event).__name__, "reason": describe(event)}
+        return ("/hapnet/events", now_ns + self.clock_offset_ns, message)
+
+    def ticked(
+        self, now_ns: int, lateness_ns: int, device: WavePort, wave_in: FloatArray
+    ) -> list[Record]:
+        """The records of the tick the endpoint just ran (its tick counter already advanced)."""
+        ep = self.endpoint
+        tick = ep.ticks - 1
+        at = now_ns + self.clock_offset_ns
+        ledger = ep.jitter.decoder.ledger
+        offset = ep.jitter.offset_ticks
+        codec = ep.spec.name
+        records: list[Record] = [
+            (
+                "/hapnet/tx",
+                at,
+                {
+                    "session": datagram.session,
+                    "seq": datagram.seq,
+                    "first_sample": datagram.frame.first_sample,
+                    "codec": codec,
+                    "k": datagram.k,
+                    "values": _floats(datagram.frame.values),
+                    "energy_in_j": _floats(datagram.frame.energy_in_j),
+                    "size_bytes": len(data),
+                    "wire_bytes": len(data) + UDP_IP_HEADER_BYTES,
+                    "datagram": _b64(data),
+                },
+            )
+            for datagram, data in ep.last_sent
+        ]
+        records.append(
+            (
+                "/hapnet/energy",
+                at,
+                {
+                    "tick": tick,
+                    "enc_in_j": _floats(ep.encoder.energy_in_j),
+                    "enc_out_j": _floats(ep.encoder.energy_out_j),
+                    "dec_out_j": _floats(ledger.debit_j),
+                    "dec_credit_j": _floats(ledger.credit_j),
+                    "playing": ep.last_playing,
+                    "playout_offset_ticks": -1 if offset is None else offset,
+                },
+            )
+        )
+        records.append(
+            (
+                "/hapnet/signals",
+                at,
+                {
+                    "tick": tick,
+                    "position_m": _floats(device.position_m),
+                    "velocity_m_per_s": _floats(device.velocity_m_per_s),
+                    "force_n": _floats(device.force_n),
+                    "wave_out": _floats(ep.last_wave_out),
+                    "wave_in": _floats(wave_in),
+                    "safe": ep.safe,
+                    "tick_lateness_ns": lateness_ns,
+                },
+            )
+        )
+        self._lateness_ns.append(lateness_ns)
+        ticks_per_second = max(1, round(ep.config.fs_hz))
+        if ep.ticks % ticks_per_second == 0:
+            records.append(("/hapnet/stats", at, self._stats(tick)))
+        return records
+
+    def _stats(self, tick: int) -> Message:
+        ep = self.endpoint
+        window_s = len(self._lateness_ns) * ep.ts_s
+        tx_bps = (ep.tx.bytes_wire - self._tx_bytes) * 8 / window_s if window_s else 0.0
+        rx_bps = (ep.rx.bytes_wire - self._rx_bytes) * 8 / window_s if window_s else 0.0
+        offset = ep.jitter.offset_ticks
+        message: Message = {
+            "tick": tick,
+            "sent": ep.tx.datagrams,
+            "received": ep.rx.datagrams,
+            "statuses": {status: ep.statuses[status] for status in RECEIVE_STATUSES},
+            "lost": ep.lost,
+            "reordered": ep.reordered,
+            "buffer_frames": ep.jitter.decoder.frames_buffered,
+            "playout_offset_ticks": -1 if offset is None else offset,
+            "slips": ep.slips,
+            "enforced_ticks": ep.enforced_samples,
+            "watchdog_trips": ep.watchdog_trips,
+            "rtt_ms_p50": _percentile(self._rtt_ns, 50, 1e6),
+            "rtt_ms_max": max(self._rtt_ns) / 1e6 if self._rtt_ns else -1.0,
+            "tx_bitrate_bps": tx_bps,
+            "rx_bitrate_bps": rx_bps,
+            "tick_lateness_us_p50": _percentile(self._lateness_ns, 50, 1e3),
+            "tick_lateness_us_p99": _percentile(self._lateness_ns, 99, 1e3),
+            "tick_lateness_us_max": max(self._lateness_ns) / 1e3 if self._lateness_ns else -1.0,
+        }
+        self._lateness_ns.clear()
+        self._rtt_ns.clear()
+        self._tx_bytes, self._rx_bytes = ep.tx.bytes_wire, ep.rx.bytes_wire
+        return message
