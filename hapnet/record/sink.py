@@ -10,8 +10,8 @@ What a SIGKILL can lose:
 - the daemon alone: nothing that it handed over (the writer sees the pipe close, writes the rest
   and the summary: the file is complete), only records still in its own buffer (normally none);
 - the daemon and the writer (``kill -9`` of the process group, systemd's final kill): the open
-  chunk, at most ``FLUSH_INTERVAL_S`` (1 s) of records, plus what sat in the pipe. The file then has no
-  summary; ``hapnet replay`` reads it up to its last complete chunk and warns.
+  chunk, at most ``FLUSH_INTERVAL_S`` (1 s) of records, plus what sat in the pipe. The file then
+  has no summary; ``hapnet replay`` reads it up to its last complete chunk and warns.
 """
 
 from __future__ import annotations
