@@ -78,6 +78,18 @@ def _lost(rx: Columns, accepted: np.ndarray) -> int:
     return max(0, int(seqs.max() - seqs.min() + 1) - int(in_last.sum()))
 
 
+def _reordered(rx: Columns, accepted: np.ndarray) -> int:
+    """Accepted datagrams that arrived after a later one of the same session."""
+    highest: dict[int, int] = {}
+    count = 0
+    sessions, seqs = rx.values.get("session", []), rx.values.get("seq", [])
+    for ok, session, seq in zip(accepted, sessions, seqs, strict=True):
+        if ok:
+            count += seq < highest.get(session, -1)
+            highest[session] = max(seq, highest.get(session, -1))
+    return count
+
+
 def _margins(log: LogData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per tick: the outgoing path's ``E_in − E_out`` and the incoming ledger's available energy,
     and the minima the live summary reports for them."""
@@ -152,11 +164,13 @@ def side_report(log: LogData) -> Report:
             "received": int(accepted.sum()),
             "late": statuses["late"],
             "lost": _lost(log.rx, accepted),
+            "reordered": _reordered(log.rx, accepted),
             "duplicate": statuses["duplicate"],
             "rejected": rejected,
             "statuses": dict(statuses),
             "bitrate_bps": rate(float(rx_wire.sum())),
             "bitrate_per_second_bps": series(rx_times, rx_wire),
+            "cr": k / get_codec(str(config["codec"])).values_per_frame,
             "min_margin_j": rx_min.tolist(),
             "energy_out_j": dec_out[-1].tolist() if ticks else [],
             "playout_offset_ticks": last_offset,

@@ -104,7 +104,11 @@ class McapSink:
             return True
         if self.dropped != self._reported and not self.failure:
             self._report_drops(batch[-1][1])
-        frame = pack_frame(batch)
+        try:
+            frame = pack_frame(batch)
+        except (OverflowError, TypeError, ValueError):  # a value msgpack cannot hold: never raise
+            self.dropped += len(batch)
+            return False
         if self.failure or len(self._buffer) + len(frame) > self._limit:
             self.dropped += len(batch)
             self._pump()

@@ -1,0 +1,300 @@
+"""MCAP logs of real daemons, read back by hapnet replay, by mcap's Python reader and by the
+independent TypeScript reader; SIGKILL, SIGTERM and --send on real processes."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from hapnet.core.energy import accumulate_energy
+from hapnet.record.reader import read_log
+from tests.cli.test_daemons import EXE, free_port
+
+JS = Path(__file__).parent.parent / "record" / "js"
+SECONDS = 3.0
+
+
+@pytest.fixture(scope="module")
+def loopback_logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
+    log_dir = tmp_path_factory.mktemp("logs")
+    done = subprocess.run(
+        [EXE, "loopback", "--seconds", str(SECONDS), "--log-dir", str(log_dir), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    return json.loads(done.stdout), log_dir
+
+
+def _replay(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([EXE, "replay", *args], capture_output=True, text=True, timeout=120)
+
+
+def _paths(summary: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    tx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+    rx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+    return tx, rx
+
+
+def test_every_datagram_appears_exactly_once_per_side(
+    loopback_logs: tuple[dict[str, Any], Path],
+) -> None:
+    summaries, log_dir = loopback_logs
+    logs = {role: read_log(log_dir / f"{role}.mcap") for role in summaries}
+    for role, log in logs.items():
+        tx, rx = _paths(summaries[role])
+        assert log.complete and not log.warning
+        assert len(log.tx) == tx["sent"]
+        keys = list(zip(log.tx.values["session"], log.tx.values["seq"], strict=True))
+        assert len(set(keys)) == len(keys)
+        assert Counter(log.rx.values["status"]) == Counter(rx["statuses"])
+        assert sum(rx["statuses"].values()) == len(log.rx)
+        assert summaries[role]["log"]["dropped"] == 0
+    # what one side sent is, datagram for datagram, what the other logged as received
+    for sender, receiver in (("operator", "teleoperator"), ("teleoperator", "operator")):
+        with (log_dir / f"{sender}.mcap").open("rb") as f:
+            sent = [
+                json.loads(m.data)["datagram"]
+                for _, ch, m in make_reader(f).iter_messages(topics=["/hapnet/tx"])
+            ]
+        with (log_dir / f"{receiver}.mcap").open("rb") as f:
+            got = [
+                json.loads(m.data)["datagram"]
+                for _, ch, m in make_reader(f).iter_messages(topics=["/hapnet/rx"])
+            ]
+        assert Counter(got) - Counter(sent) == Counter(), "nothing received that was not sent"
+        assert len(got) == len(set(got))
+        assert all(base64.b64decode(d) for d in got)
+
+
+def test_energies_recomputed_from_signals_match_the_energy_topic(
+    loopback_logs: tuple[dict[str, Any], Path],
+) -> None:
+    _, log_dir = loopback_logs
+    for role in ("operator", "teleoperator"):
+        log = read_log(log_dir / f"{role}.mcap")
+        enc_in = accumulate_energy(np.zeros(1), log.signals.array("wave_out"), 1e-3)
+        dec_out = accumulate_energy(np.zeros(1), log.signals.array("wave_in"), 1e-3)
+        np.testing.assert_allclose(enc_in, log.energy.array("enc_in_j"), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(dec_out, log.energy.array("dec_out_j"), rtol=1e-12, atol=1e-15)
+        assert (log.energy.array("dec_credit_j") - log.energy.array("dec_out_j") >= 0).all()
+
+
+def test_files_pass_mcap_validation_and_never_hold_the_key(
+    loopback_logs: tuple[dict[str, Any], Path],
+) -> None:
+    from hapnet.keys import LOOPBACK_KEY
+
+    _, log_dir = loopback_logs
+    for role in ("operator", "teleoperator"):
+        with (log_dir / f"{role}.mcap").open("rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            summary = reader.get_summary()
+            assert summary is not None and summary.statistics is not None
+            count = sum(1 for _ in reader.iter_messages())
+            assert count == summary.statistics.message_count
+            assert summary.chunk_indexes and all(
+                c.compression == "zstd" for c in summary.chunk_indexes
+            )
+            texts = [m.data for _, _, m in reader.iter_messages()]
+        blob = b"".join(texts)
+        for form in (LOOPBACK_KEY, LOOPBACK_KEY.hex().encode(), base64.b64encode(LOOPBACK_KEY)):
+            assert form not in blob
+
+
+def test_an_independent_reader_reads_them(loopback_logs: tuple[dict[str, Any], Path]) -> None:
+    if not (JS / "node_modules" / "@mcap" / "core").is_dir():
+        if os.environ.get("HAPNET_CI"):
+            pytest.fail("CI must install the TypeScript reader: npm ci --prefix tests/record/js")
+        pytest.skip("TypeScript MCAP reader not installed: npm ci --prefix tests/record/js")
+    node = shutil.which("node")
+    assert node is not None, "node is needed for the independent reader"
+    summaries, log_dir = loopback_logs
+    for role in ("operator", "teleoperator"):
+        path = log_dir / f"{role}.mcap"
+        done = subprocess.run(
+            [node, str(JS / "read.mjs"), str(path)], capture_output=True, text=True, timeout=60
+        )
+        assert done.returncode == 0, done.stderr
+        seen = json.loads(done.stdout)
+        log = read_log(path)
+        assert seen["profile"] == "hapnet"
+        assert seen["messageCount"] == log.messages == sum(seen["topics"].values())
+        assert seen["topics"]["/hapnet/energy"] == len(log.energy) == round(SECONDS * 1000)
+        assert seen["topics"]["/hapnet/tx"] == _paths(summaries[role])[0]["sent"]
+        assert seen["config"]["role"] == role
+        assert {s["type"] for s in seen["schemas"].values()} == {"object"}
+
+
+def test_replay_report_matches_the_live_summary(
+    loopback_logs: tuple[dict[str, Any], Path],
+) -> None:
+    summaries, log_dir = loopback_logs
+    done = _replay(str(log_dir / "operator.mcap"), str(log_dir / "teleoperator.mcap"), "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["passive"] is True
+    for role, live in summaries.items():
+        side = report["sides"][role]
+        for key in ("ticks", "seconds", "codec", "k", "watchdog_trips", "tick_lateness_us"):
+            assert side[key] == live[key], key
+        assert side["rtt_ms"] == pytest.approx(live["rtt_ms"])
+        for name in ("command", "reflection"):
+            for key, value in live[name].items():
+                assert side[name][key] == value, (role, name, key)
+    for name, path in report["paths"].items():
+        assert path["lost"] == 0 and path["energy_claims_altered"] == 0, name
+        assert path["passive"] is True and min(path["min_margin_j"]) >= 0
+
+
+def test_replay_text_plot_and_recode(loopback_logs: tuple[dict[str, Any], Path]) -> None:
+    _, log_dir = loopback_logs
+    png = log_dir / "replay.png"
+    done = _replay(str(log_dir / "operator.mcap"), "--plot", str(png), "--recode", "ids:k=5")
+    assert done.returncode == 0, done.stderr
+    assert "passivity: PASSIVE" in done.stdout
+    assert "ids k=5" in done.stdout and "eds k=10" in done.stdout
+    assert png.stat().st_size > 10_000
+    done = _replay(str(log_dir / "operator.mcap"), "--recode", "ids:k=5", "--json")
+    recode = json.loads(done.stdout)["recode"][0]
+    check = recode["reproduces_log"]
+    assert check["identical"] == check["frames_logged"] == round(SECONDS * 1000) // 10
+    assert recode["recoded"]["frames"] == round(SECONDS * 1000) // 5
+    assert min(recode["recoded"]["min_margin_j"]) >= 0
+
+
+def test_replay_rejects_bad_arguments_clearly(loopback_logs: tuple[dict[str, Any], Path]) -> None:
+    _, log_dir = loopback_logs
+    op = str(log_dir / "operator.mcap")
+    done = _replay(op, "--recode", "eds:q=3")
+    assert done.returncode != 0 and "recode" in done.stderr and "CODEC:k=K" in done.stderr
+    done = _replay(op, op)
+    assert done.returncode != 0 and "one operator's and one teleoperator's" in done.stderr
+
+
+def test_send_resends_the_logged_datagrams(loopback_logs: tuple[dict[str, Any], Path]) -> None:
+    _, log_dir = loopback_logs
+    log = read_log(log_dir / "operator.mcap", keep_datagrams=True)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        sink.settimeout(5)
+        port = sink.getsockname()[1]
+        proc = subprocess.Popen(
+            [
+                EXE,
+                "replay",
+                str(log_dir / "operator.mcap"),
+                "--send",
+                f"127.0.0.1:{port}",
+                "--speed",
+                "4",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        got = [sink.recv(2048) for _ in range(len(log.tx_datagrams))]
+        _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert got == log.tx_datagrams
+    assert f"sent {len(got)}" in err
+
+
+def _start_operator(key_file: Path, log: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [
+            EXE,
+            "operator",
+            "--listen",
+            "127.0.0.1:0",
+            "--peer",
+            f"127.0.0.1:{free_port()}",
+            "--key-file",
+            str(key_file),
+            "--log",
+            str(log),
+            "--json",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _wait_for_ticks(proc: subprocess.Popen[str], log: Path, size: int) -> None:
+    deadline = time.monotonic() + 30
+    while not (log.exists() and log.stat().st_size > size):
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert time.monotonic() < deadline, "the log never grew"
+        time.sleep(0.1)
+
+
+def test_sigkill_of_daemon_and_writer_leaves_a_readable_file(
+    tmp_path: Path, key_file: Path
+) -> None:
+    log = tmp_path / "op.mcap"
+    proc = _start_operator(key_file, log)
+    _wait_for_ticks(proc, log, 150_000)  # at least one flushed chunk (flushes are 1 s apart)
+    os.killpg(proc.pid, signal.SIGKILL)  # the daemon and its writer, like systemd's final kill
+    proc.wait(timeout=10)
+    done = _replay(str(log), "--json")
+    assert done.returncode == 0, done.stderr
+    assert "ends early" in done.stderr
+    side = json.loads(done.stdout)["sides"]["operator"]
+    assert side["complete"] is False and side["ticks"] >= 1000
+
+
+def test_sigkill_of_the_daemon_alone_leaves_a_complete_file(tmp_path: Path, key_file: Path) -> None:
+    log = tmp_path / "op.mcap"
+    proc = _start_operator(key_file, log)
+    _wait_for_ticks(proc, log, 150_000)
+    proc.kill()  # the writer sees its input end and finishes the file
+    proc.wait(timeout=10)
+    deadline = time.monotonic() + 20
+    while read_log(log).complete is False:
+        assert time.monotonic() < deadline, "the writer never finished the file"
+        time.sleep(0.2)
+    assert len(read_log(log).energy) >= 1000
+
+
+def test_sigterm_closes_the_log_cleanly_and_never_overwrites(
+    tmp_path: Path, key_file: Path
+) -> None:
+    log = tmp_path / "op.mcap"
+    log.write_bytes(b"keep me")
+    proc = _start_operator(key_file, log)
+    written = tmp_path / "op-1.mcap"
+    _wait_for_ticks(proc, written, 50_000)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert log.read_bytes() == b"keep me"
+    summary = json.loads(out)
+    data = read_log(written)
+    assert data.complete and not data.warning
+    assert len(data.energy) == summary["ticks"]
+    assert summary["log"]["written"] == data.messages and summary["log"]["dropped"] == 0
+
+
+@pytest.fixture
+def key_file(tmp_path: Path) -> Path:
+    from hapnet.keys import generate_key_file
+
+    path = tmp_path / "link.key"
+    generate_key_file(path)
+    return path

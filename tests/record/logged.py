@@ -1,0 +1,82 @@
+"""A pure endpoint pair with a recorder on each side, the way the shell drives them (no I/O)."""
+
+from __future__ import annotations
+
+import base64
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hapnet.core.endpoint import Endpoint
+from hapnet.record.topics import Recorder
+from hapnet.record.writer import Record
+from tests.core.pair import MS, Pair
+
+CLOCK_OFFSET_NS = 1_700_000_000 * 10**9
+
+
+@dataclass
+class Side:
+    """One side's records and what really happened there."""
+
+    endpoint: Endpoint
+    recorder: Recorder
+    records: list[Record] = field(default_factory=list)
+    received: list[tuple[bytes, str]] = field(default_factory=list)
+    """Every datagram handed to receive_datagram, with the status it returned."""
+    sent: list[bytes] = field(default_factory=list)
+
+    def topic(self, name: str) -> list[dict]:  # type: ignore[type-arg]
+        return [message for topic, _, message in self.records if topic == name]
+
+    def times(self, name: str) -> list[int]:
+        return [t for topic, t, _ in self.records if topic == name]
+
+
+def _drain(side: Side, now: int) -> None:
+    while (event := side.endpoint.next_event()) is not None:
+        side.records.append(side.recorder.event(event, now))
+
+
+def _receive(side: Side, data: bytes, now: int) -> None:
+    status = side.endpoint.receive_datagram(data, now)
+    side.received.append((data, status))
+    side.records.append(side.recorder.received(data, status, now))
+    _drain(side, now)
+
+
+def run_logged(
+    pair: Pair,
+    ticks: int,
+    inject: Callable[[int], list[bytes]] = lambda n: [],
+) -> tuple[Side, Side]:
+    """Run ``ticks`` ticks; ``inject(n)`` gives extra datagrams for the teleoperator at tick n."""
+    op = Side(pair.op, Recorder(pair.op, CLOCK_OFFSET_NS))
+    to = Side(pair.to, Recorder(pair.to, CLOCK_OFFSET_NS))
+    op.records.append(op.recorder.config({"role": "operator", "k": pair.op.config.k}, 0))
+    to.records.append(to.recorder.config({"role": "teleoperator", "k": pair.to.config.k}, 0))
+    for n in range(ticks):
+        now = n * MS
+        for data in pair.to_link.deliver(now):
+            _receive(to, data, now)
+        for data in inject(n):
+            _receive(to, data, now)
+        for data in pair.op_link.deliver(now):
+            _receive(op, data, now)
+        for side, device, link in ((op, pair.hsi, pair.to_link), (to, pair.robot, pair.op_link)):
+            wave_in = side.endpoint.tick(now, device)
+            for data in side.endpoint.datagrams_to_send():
+                side.sent.append(data)
+                link.send(now, data, len(data) + 28)
+            _drain(side, now)
+            side.records.extend(side.recorder.ticked(now, 7_000, device, wave_in))
+    return op, to
+
+
+def decoded(message: dict) -> bytes:  # type: ignore[type-arg]
+    return base64.b64decode(message["datagram"])
+
+
+def column(messages: list[dict], name: str) -> np.ndarray:  # type: ignore[type-arg]
+    return np.array([m[name] for m in messages], dtype=np.float64)

@@ -1,0 +1,159 @@
+"""The pure recorder: every datagram once, energies that add up, schemas that hold (no I/O)."""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import jsonschema
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hapnet.core import events
+from hapnet.core.energy import accumulate_energy
+from hapnet.record.schema import SCHEMAS, config_schema
+from hapnet.record.topics import config_message, describe
+from hapnet.sim.link import LinkConfig
+from tests.core.pair import MS, make_pair
+from tests.record.logged import CLOCK_OFFSET_NS, Side, column, decoded, run_logged
+
+
+def _walk(node: Any) -> list[dict[str, Any]]:
+    if isinstance(node, dict):
+        return [node, *(n for value in node.values() for n in _walk(value))]
+    if isinstance(node, list):
+        return [n for value in node for n in _walk(value)]
+    return []
+
+
+@pytest.mark.parametrize("topic", list(SCHEMAS))
+def test_schemas_are_foxglove_plottable(topic: str) -> None:
+    schema = SCHEMAS[topic]
+    jsonschema.Draft7Validator.check_schema(schema)
+    assert schema["type"] == "object" and set(schema["required"]) == set(schema["properties"])
+    for node in _walk(schema):
+        assert not {"anyOf", "oneOf", "allOf"} & set(node), "no union types"
+        if "type" in node:
+            assert isinstance(node["type"], str) and node["type"] != "null", node
+
+
+def test_config_message_has_no_nulls_and_its_schema_follows_the_values() -> None:
+    message = config_message({"peer": None, "k": 10, "b": 40.0, "codec": "eds", "flag": True})
+    assert message["peer"] == ""
+    schema = config_schema(message)
+    jsonschema.validate(message, schema)
+    assert schema["properties"]["k"] == {"type": "integer"}
+    assert schema["properties"]["flag"] == {"type": "boolean"}
+
+
+VALIDATORS = {topic: jsonschema.Draft7Validator(schema) for topic, schema in SCHEMAS.items()}
+
+
+def _validate(side: Side) -> None:
+    for topic, _, message in side.records:
+        if topic != "/hapnet/config":
+            VALIDATORS[topic].validate(message)
+
+
+def test_every_record_matches_its_schema_on_a_lossy_jittery_link() -> None:
+    link = LinkConfig(delay_ns=3 * MS, jitter_ns=4 * MS, loss=0.05, duplicate=0.02, reorder=0.02)
+    op, to = run_logged(make_pair("eds", 10, link, seed=3), 1500)
+    for side in (op, to):
+        _validate(side)
+        statuses = Counter(m["status"] for m in side.topic("/hapnet/rx"))
+        assert statuses["ok"] > 0
+    assert sum(len(s.topic("/hapnet/events")) for s in (op, to)) > 0
+
+
+def test_every_datagram_appears_exactly_once_per_side() -> None:
+    link = LinkConfig(delay_ns=2 * MS, loss=0.1, duplicate=0.05)
+    op, to = run_logged(make_pair("ids", 5, link, seed=1), 2000)
+    for side in (op, to):
+        tx = side.topic("/hapnet/tx")
+        assert [decoded(m) for m in tx] == side.sent
+        assert [m["seq"] for m in tx] == list(range(len(tx)))
+        assert len(tx) == side.endpoint.tx.datagrams == 2000 // 5
+        rx = side.topic("/hapnet/rx")
+        assert [(decoded(m), m["status"]) for m in rx] == side.received
+        assert Counter(m["status"] for m in rx) == side.endpoint.statuses
+    # the sent bytes of one side are what the other side logged as received (the link's losses
+    # and duplicates aside): nothing altered on the way into the log
+    assert {decoded(m) for m in to.topic("/hapnet/rx")} <= set(op.sent)
+
+
+def test_log_times_are_the_tick_times_on_the_epoch() -> None:
+    op, _ = run_logged(make_pair(), 1200)
+    ticks = [m["tick"] for m in op.topic("/hapnet/energy")]
+    assert ticks == list(range(1200))
+    assert op.times("/hapnet/energy") == [CLOCK_OFFSET_NS + n * MS for n in range(1200)]
+    assert [m["tick"] for m in op.topic("/hapnet/stats")] == [999]
+
+
+def test_energies_recomputed_from_the_signals_match_the_energy_topic() -> None:
+    op, to = run_logged(make_pair("eds", 10, LinkConfig(delay_ns=4 * MS), seed=2), 3000)
+    for side in (op, to):
+        signals, energy = side.topic("/hapnet/signals"), side.topic("/hapnet/energy")
+        wave_out = column(signals, "wave_out")
+        wave_in = column(signals, "wave_in")
+        enc_in = accumulate_energy(np.zeros(1), wave_out, 1e-3)
+        dec_out = accumulate_energy(np.zeros(1), wave_in, 1e-3)
+        np.testing.assert_allclose(enc_in, column(energy, "enc_in_j"), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(dec_out, column(energy, "dec_out_j"), rtol=1e-12, atol=1e-15)
+        assert enc_in[-1, 0] > 0.1 and dec_out[-1, 0] > 0.1
+
+
+def test_playout_tick_is_first_sample_plus_the_offset() -> None:
+    op, _ = run_logged(make_pair("eds", 10, LinkConfig(delay_ns=3 * MS, jitter_ns=2 * MS)), 1500)
+    offsets = [m["playout_offset_ticks"] for m in op.topic("/hapnet/energy")]
+    played = [m for m in op.topic("/hapnet/rx") if m["status"] == "ok"]
+    assert played
+    for m in played:
+        if m["playout_tick"] < 0:
+            continue  # arrived before playout started
+        offset = m["playout_tick"] - m["first_sample"]
+        assert offset in set(offsets)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    loss=st.floats(0, 0.5),
+    jitter_ms=st.integers(0, 20),
+    garbage=st.lists(st.binary(max_size=120), max_size=30),
+    seed=st.integers(0, 2**16),
+)
+def test_logged_ledger_is_never_negative(
+    loss: float, jitter_ms: int, garbage: list[bytes], seed: int
+) -> None:
+    link = LinkConfig(delay_ns=2 * MS, jitter_ns=jitter_ms * MS, loss=loss, reorder=0.05)
+    pair = make_pair("eds", 10, link, seed=seed)
+    op, to = run_logged(pair, 800, inject=lambda n: garbage if n == 300 else [])
+    for side in (op, to):
+        for m in side.topic("/hapnet/energy"):
+            assert all(c - d >= 0 for c, d in zip(m["dec_credit_j"], m["dec_out_j"], strict=True))
+            assert all(i - o >= 0 for i, o in zip(m["enc_in_j"], m["enc_out_j"], strict=True))
+    rejected = [m for m in to.topic("/hapnet/rx") if m["status"] in ("malformed", "bad_auth")]
+    assert len(rejected) == sum(1 for data, s in to.received if s in ("malformed", "bad_auth"))
+    for m in rejected:
+        assert m["seq"] == -1 or m["status"] == "malformed"
+        assert m["playout_tick"] == -1
+
+
+@pytest.mark.parametrize(
+    "event",
+    [
+        events.DatagramRejected(1, "bad_auth", "tag mismatch"),
+        events.FrameLate(2, 30),
+        events.ClockSlipped(3, 1, 7),
+        events.ClockSlipped(3, -1, 5),
+        events.WatchdogTripped(4, 251_000_000),
+        events.WatchdogCleared(5),
+        events.PeerRestarted(6, 1, 2),
+        events.PassivityEnforced(7, 1),
+        events.PlayoutStarted(8, 6),
+    ],
+)
+def test_every_event_has_a_reason(event: events.Event) -> None:
+    reason = describe(event)
+    assert reason and reason != type(event).__name__

@@ -1,0 +1,175 @@
+"""The writer process's framing and MCAP output, the sink's bounded pipe, and truncated reads."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+
+from hapnet.record.reader import LogError, read_log
+from hapnet.record.sink import McapSink, unique_paths
+from hapnet.record.writer import LogWriter, Record, pack_frame, unpack_frames
+
+CONFIG: Record = ("/hapnet/config", 1, {"role": "operator", "k": 10, "fs_hz": 1000.0, "dof": 1})
+
+records_st = st.lists(
+    st.tuples(
+        st.sampled_from(["/hapnet/events", "/hapnet/log"]),
+        st.integers(0, 2**63 - 1),
+        st.dictionaries(
+            st.text(max_size=8), st.integers(-(2**63), 2**63 - 1) | st.text(max_size=20), max_size=4
+        ),
+    ),
+    max_size=6,
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(batches=st.lists(records_st, max_size=8), cuts=st.lists(st.integers(0, 10_000)))
+def test_frames_round_trip_however_the_pipe_splits_them(
+    batches: list[list[Record]], cuts: list[int]
+) -> None:
+    stream = b"".join(pack_frame(b) for b in batches)
+    buffer = bytearray()
+    out: list[list[Record]] = []
+    points = sorted({c % (len(stream) + 1) for c in cuts} | {len(stream)})
+    start = 0
+    for point in points:
+        buffer += stream[start:point]
+        start = point
+        out += unpack_frames(buffer)
+    assert [[tuple(r) for r in batch] for batch in out] == [
+        [tuple(r) for r in batch] for batch in batches
+    ]
+    assert not buffer
+
+
+def _events(n: int, start: int = 0) -> list[Record]:
+    return [
+        ("/hapnet/events", 10 + i, {"tick": i, "kind": "K", "reason": "r"}) for i in range(start, n)
+    ]
+
+
+def _write(path: Path, chunks: int, per_chunk: int = 50) -> None:
+    with path.open("wb") as stream:
+        writer = LogWriter(stream, CONFIG)
+        for c in range(chunks):
+            writer.write(_events((c + 1) * per_chunk, c * per_chunk))
+            writer.flush()
+        writer.finish()
+
+
+def test_a_finished_log_is_chunked_compressed_indexed_and_valid(tmp_path: Path) -> None:
+    path = tmp_path / "a.mcap"
+    _write(path, 4)
+    with path.open("rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.statistics.message_count == 201
+        assert len(summary.chunk_indexes) == 4
+        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+        assert all(c.message_index_length > 0 for c in summary.chunk_indexes)
+        topics = {ch.topic for ch in summary.channels.values()}
+        assert "/hapnet/energy" in topics and "/hapnet/config" in topics
+        messages = list(reader.iter_messages())
+    assert len(messages) == 201
+    assert json.loads(messages[-1][2].data) == {"tick": 199, "kind": "K", "reason": "r"}
+
+
+def test_a_truncated_log_reads_up_to_its_last_complete_chunk(tmp_path: Path) -> None:
+    full = tmp_path / "full.mcap"
+    _write(full, 5)
+    data = full.read_bytes()
+    complete = read_log(full)
+    assert complete.complete and not complete.warning and len(complete.events) == 250
+    seen = set()
+    for cut in range(len(data) // 3, len(data) - 1, max(1, len(data) // 40)):
+        part = tmp_path / f"cut{cut}.mcap"
+        part.write_bytes(data[:cut])
+        log = read_log(part)
+        assert not log.complete and "ends early" in log.warning
+        assert log.events == complete.events[: len(log.events)], "a prefix, nothing invented"
+        assert len(log.events) % 50 == 0, "whole chunks only"
+        seen.add(len(log.events))
+    assert len(seen) > 2
+
+
+def test_not_a_log_is_a_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "x.mcap"
+    path.write_bytes(b"not an mcap file at all")
+    with pytest.raises(LogError, match="not a readable MCAP log"):
+        read_log(path)
+
+
+def test_unknown_topics_and_unserialisable_values_are_counted_not_fatal() -> None:
+    writer = LogWriter(io.BytesIO(), CONFIG)
+    writer.write([("/nope", 1, {}), ("/hapnet/events", 2, {"x": float("nan")}), *_events(2)])
+    assert (writer.written, writer.errors) == (3, 2)
+
+
+def _drain(fd: int) -> list[list[Record]]:
+    buffer = bytearray()
+    os.set_blocking(fd, False)
+    while True:
+        try:
+            chunk = os.read(fd, 1 << 16)
+        except BlockingIOError:
+            break
+        if not chunk:
+            break
+        buffer += chunk
+    return unpack_frames(buffer)
+
+
+def test_sink_never_blocks_and_counts_what_it_drops() -> None:
+    read_fd, write_fd = os.pipe()
+    sink = McapSink(write_fd, buffer_limit_bytes=20_000)
+    batch = _events(20)
+    offered = 2000  # far more than the pipe and the buffer hold while nobody reads
+    results = [sink.put(batch) for _ in range(offered)]
+    assert not all(results) and any(results)
+    assert sink.accepted + sink.dropped == offered * len(batch)
+    frames = _drain(read_fd)
+    sink.put(batch)  # room again: the drop count goes out first
+    sink.close()
+    frames += _drain(read_fd)
+    os.close(read_fd)
+    data = [f for f in frames if f[0][0] != "/hapnet/log"]
+    reports = [f[0][2] for f in frames if f[0][0] == "/hapnet/log"]
+    assert sum(len(f) for f in data) == sink.accepted
+    assert reports and reports[-1]["dropped"] == sink.dropped
+
+
+def test_sink_after_the_writer_died_drops_and_says_why() -> None:
+    read_fd, write_fd = os.pipe()
+    sink = McapSink(write_fd)
+    os.close(read_fd)
+    sink.put(_events(5))  # accepted into the buffer, then lost when the pipe is found broken
+    assert "stopped" in sink.failure and sink.dropped == 5
+    assert not sink.put(_events(5))
+    assert sink.dropped == 10
+    sink.close()
+
+
+def test_a_record_msgpack_cannot_hold_is_dropped_not_raised() -> None:
+    read_fd, write_fd = os.pipe()
+    sink = McapSink(write_fd)
+    assert not sink.put([("/hapnet/events", 1, {"tick": 2**70})])
+    assert sink.dropped == 1
+    assert sink.put(_events(3))
+    sink.close()
+    os.close(read_fd)
+
+
+def test_unique_paths_never_overwrite_and_keep_pairs_together(tmp_path: Path) -> None:
+    a, b = tmp_path / "operator.mcap", tmp_path / "teleoperator.mcap"
+    assert unique_paths([a, b]) == [a, b]
+    b.write_bytes(b"")
+    assert [p.name for p in unique_paths([a, b])] == ["operator-1.mcap", "teleoperator-1.mcap"]
