@@ -31,7 +31,8 @@ MS = 1_000_000
 
 
 def control_path(codec: str, k: int, ticks: int) -> tuple[float, float, list[bytes]]:
-    """Mean µs per tick of the endpoint tick and of recording it; the frames the sink got."""
+    """Mean µs per tick of the endpoint (its tick and receives) and of recording them (recorder
+    and packing); the frames the sink got."""
     env = environment("medium")
     op = Endpoint(EndpointConfig(role="operator", codec=codec, k=k), LOOPBACK_KEY, 1)
     to = Endpoint(EndpointConfig(role="teleoperator", codec=codec, k=k), LOOPBACK_KEY, 2)
@@ -47,8 +48,10 @@ def control_path(codec: str, k: int, ticks: int) -> tuple[float, float, list[byt
         for data in to.datagrams_to_send():
             t0 = time.perf_counter()
             status = op.receive_datagram(data, now)
+            t1 = time.perf_counter()
             batch.append(recorder.received(data, status, now))
-            record_s += time.perf_counter() - t0
+            tick_s += t1 - t0
+            record_s += time.perf_counter() - t1
         t0 = time.perf_counter()
         wave_in = op.tick(now, hsi)
         t1 = time.perf_counter()
