@@ -305,8 +305,8 @@ def format_summaries(summaries: dict[str, dict[str, Any]]) -> str:
     first = next(iter(summaries.values()))
     lines = [
         f"{first['codec']} k={first['k']}, {first['seconds']:g} s",
-        f"{'':30}" + "".join(f"{n:>20}" for n in names),
+        f"{'':30}" + "".join(f"{n:>22}" for n in names),
     ]
     for label, get in ROWS:
-        lines.append(f"{label:30}" + "".join(f"{get(summaries[n])!s:>20}" for n in names))
+        lines.append(f"{label:30}" + "".join(f"{get(summaries[n])!s:>22}" for n in names))
     return "\n".join(lines)

@@ -8,6 +8,8 @@ from hapnet import __version__
 
 from .codec_cmd import codec
 from .daemon_cmd import keygen, loopback, operator, teleoperator
+from .impair_cmd import impair
+from .lab_cmd import lab
 from .replay_cmd import replay
 from .simulate_cmd import simulate
 
@@ -24,5 +26,9 @@ def main() -> None:
 
 main.add_command(codec)
 main.add_command(simulate)
-for _command in (loopback, operator, teleoperator, keygen, replay):
+for _command in (loopback, operator, teleoperator, keygen, replay, impair, lab):
     main.add_command(_command)
+
+
+if __name__ == "__main__":
+    main()

@@ -77,7 +77,7 @@ def format_report(report: Report) -> str:
     text = [format_summaries(sides)]
     names = list(sides)
     for label, get in extra:
-        text.append(f"{label:30}" + "".join(f"{get(sides[n])!s:>20}" for n in names))
+        text.append(f"{label:30}" + "".join(f"{get(sides[n])!s:>22}" for n in names))
     if report["paths"]:
         text += ["", format_paths(report)]
     verdict = "PASSIVE" if report["passive"] else "NOT PASSIVE"

@@ -5,11 +5,20 @@ transit of that frame (arrival time minus the sender sample's nominal time on ou
 includes the unknown clock offset between the hosts; no clock sync is needed) plus the jitter
 margin, rounded up to whole ticks. It is then held.
 
-Drift: the lowest transit seen in each window of ``drift_window_ticks`` is compared with a
-reference, the lowest transit of the first full window (not the first frame's, which carries its
-own jitter). When the hosts' clocks have drifted apart by a whole tick, the offset moves by one, a
-single-sample slip: repeat a sample when the peer's clock is slow, skip one when it is fast; it is
-reported as an event. One slip per window corrects up to 500 ppm at the default 2 s window.
+Drift: the lowest transit seen in each window of ``drift_window_ticks`` is smoothed
+(exponentially, weight ``DRIFT_SMOOTHING`` per window). Its value after ``DRIFT_WARMUP_WINDOWS``
+windows is the reference (not the first frame's transit, which carries its own jitter, nor one
+window's minimum). When the smoothed value has moved from the reference by more than
+``DRIFT_THRESHOLD_TICKS`` in two consecutive windows (the same way), the offset moves by one, a
+single-sample slip: repeat a sample when the peer's clock is slow, skip one when it is fast; it
+is reported as an event, and the reference moves by the tick.
+
+Why so careful: a window's minimum is itself noisy. Under 20 ± 5 ms of normal jitter it moved by
+more than a tick between 2 s windows, and the first rule (each window's raw minimum against the
+first window's) slipped with no drift at all; the namespace lab found it, a test keeps it fixed.
+The half tick of hysteresis also keeps quantized arrivals from slipping back and forth. The
+tracker follows drift of up to 250 ppm at the default 2 s window (one slip per two windows), more
+than twice a poor crystal's, after an 8 s warm-up.
 
 Frames that miss their playout tick are late; the decoder's ledger decides what plays instead.
 """
@@ -20,6 +29,13 @@ import math
 from dataclasses import dataclass, field
 
 from hapnet.core.codecs import Decoder, Frame, PlayResult, ReceiveOutcome
+
+DRIFT_SMOOTHING = 0.25
+"""Weight of each new window's lowest transit in the smoothed drift estimate."""
+DRIFT_WARMUP_WINDOWS = 4
+"""Windows smoothed before the reference is taken."""
+DRIFT_THRESHOLD_TICKS = 1.5
+"""Drift beyond which (in two consecutive windows) a slip is made."""
 
 
 @dataclass(slots=True)
@@ -33,11 +49,15 @@ class JitterBuffer:
     offset_ticks: int | None = field(init=False, default=None)
     slips: int = field(init=False, default=0)
     _t0_ns: int | None = field(init=False, default=None)
-    _base_transit_ns: int | None = field(init=False, default=None)
-    """The lowest transit of the first full window: the reference drift is measured against."""
+    _base_transit_ns: float | None = field(init=False, default=None)
+    """The smoothed lowest transit after the warm-up: the reference drift is measured against."""
     _window_min_ns: int | None = field(init=False, default=None)
     _window_start: int = field(init=False, default=0)
     _pending_slips: list[int] = field(init=False, default_factory=list)
+    _smoothed_ns: float | None = field(init=False, default=None)
+    _windows: int = field(init=False, default=0)
+    _suspect: int = field(init=False, default=0)
+    """The sign of the last window's drift beyond a tick (0: none): a slip needs two in a row."""
 
     def start_clock(self, t0_ns: int) -> None:
         """Anchor local tick 0 at ``t0_ns``; tick ``n`` is nominally at ``t0 + n·tick_ns``."""
@@ -65,15 +85,24 @@ class JitterBuffer:
             return
         window_min, self._window_min_ns = self._window_min_ns, None
         self._window_start = tick
+        self._windows += 1
+        if self._smoothed_ns is None:
+            self._smoothed_ns = float(window_min)
+        else:
+            self._smoothed_ns += DRIFT_SMOOTHING * (window_min - self._smoothed_ns)
         if self._base_transit_ns is None:
-            # The first frame's transit includes its own jitter; the first window's lowest
-            # transit is the reference, so jitter alone never looks like drift.
-            self._base_transit_ns = window_min
+            if self._windows >= DRIFT_WARMUP_WINDOWS:
+                self._base_transit_ns = self._smoothed_ns
             return
-        drift = window_min - self._base_transit_ns
-        if abs(drift) < self.tick_ns:
+        drift = self._smoothed_ns - self._base_transit_ns
+        if abs(drift) <= DRIFT_THRESHOLD_TICKS * self.tick_ns:
+            self._suspect = 0
             return
         step = 1 if drift > 0 else -1
+        if self._suspect != step:
+            self._suspect = step  # confirm in the next window before slipping
+            return
+        self._suspect = 0
         assert self.offset_ticks is not None
         self.offset_ticks += step
         self._base_transit_ns += step * self.tick_ns

@@ -104,7 +104,9 @@ class _Counting:
 def _dispatch(log: LogData, topic: str, time_ns: int, message: dict[str, Any], keep: bool) -> None:
     if topic == "/hapnet/energy":
         log.energy.add(
-            time_ns, message, ("tick", *_ENERGY_ARRAYS, "playing", "playout_offset_ticks")
+            time_ns,
+            message,
+            ("tick", *_ENERGY_ARRAYS, "playing", "playout_started", "playout_offset_ticks"),
         )
     elif topic == "/hapnet/signals":
         log.signals.add(time_ns, message, ("tick", *_SIGNAL_ARRAYS, "safe", "tick_lateness_ns"))

@@ -123,8 +123,9 @@ def side_report(log: LogData) -> Report:
     rtt = log.rx.array("rtt_ns", np.int64)
     rtt = rtt[rtt >= 0] / 1e6
     lateness_us = log.signals.array("tick_lateness_ns") / 1e3
+    started = log.energy.array("playout_started", bool)
     offsets = log.energy.array("playout_offset_ticks", np.int64)
-    last_offset = int(offsets[-1]) if offsets.size and offsets[-1] >= 0 else None
+    last_offset = int(offsets[-1]) if started.size and started[-1] else None
 
     def rate(total_bytes: float) -> float:
         return total_bytes * 8 / seconds if seconds else 0.0

@@ -82,7 +82,12 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "dec_out_j": _doc(_NUMS, "incoming path: cumulative decoder output energy, J"),
             "dec_credit_j": _doc(_NUMS, "incoming path: the ledger's credit (peer's E_in), J"),
             "playing": _doc(_BOOL, "the incoming wave came from the decoder this tick"),
-            "playout_offset_ticks": _doc(_INT, "local tick − sender sample; -1 before playout"),
+            "playout_started": _doc(_BOOL, "the incoming path's playout offset is fixed"),
+            "playout_offset_ticks": _doc(
+                _INT,
+                "local tick − sender sample (any sign: it holds the clocks' offset); 0 "
+                "until playout_started",
+            ),
         },
     ),
     "/hapnet/signals": _object(
@@ -108,7 +113,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "lost": _INT,
             "reordered": _INT,
             "buffer_frames": _doc(_INT, "frames held for samples not yet played"),
-            "playout_offset_ticks": _doc(_INT, "-1 before playout starts"),
+            "playout_started": _BOOL,
+            "playout_offset_ticks": _doc(_INT, "0 until playout_started"),
             "slips": _INT,
             "enforced_ticks": _INT,
             "watchdog_trips": _INT,

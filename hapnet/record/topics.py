@@ -172,7 +172,8 @@ class Recorder:
                     "dec_out_j": _floats(ledger.debit_j),
                     "dec_credit_j": _floats(ledger.credit_j),
                     "playing": ep.last_playing,
-                    "playout_offset_ticks": -1 if offset is None else offset,
+                    "playout_started": offset is not None,
+                    "playout_offset_ticks": 0 if offset is None else offset,
                 },
             )
         )
@@ -212,7 +213,8 @@ class Recorder:
             "lost": ep.lost,
             "reordered": ep.reordered,
             "buffer_frames": ep.jitter.decoder.frames_buffered,
-            "playout_offset_ticks": -1 if offset is None else offset,
+            "playout_started": offset is not None,
+            "playout_offset_ticks": 0 if offset is None else offset,
             "slips": ep.slips,
             "enforced_ticks": ep.enforced_samples,
             "watchdog_trips": ep.watchdog_trips,

@@ -2,12 +2,16 @@
 
 Per datagram, in this order:
 
-1. **loss**: dropped with probability ``loss`` (independent, Bernoulli);
+1. **loss**: dropped with probability ``loss``: independent (Bernoulli) when ``loss_burst`` is 1,
+   else bursty by the Gilbert model, a two-state chain whose bad state loses everything, with the
+   long-run rate ``loss`` and mean burst length ``loss_burst`` datagrams (good→bad with
+   probability ``loss/(loss_burst·(1−loss))``, bad→good with ``1/loss_burst``);
 2. **bandwidth cap**: if ``rate_bps > 0`` the datagram is serialized at that rate behind the ones
    already queued; if the queue already holds ``queue_limit_bytes`` it is tail-dropped (counted as
    an overflow, as a router's drop-tail queue would);
-3. **delay**: it arrives ``delay_ns`` plus a jitter draw after it leaves the queue; jitter is
-   ``uniform`` on ``[0, jitter_ns]`` or ``normal`` with σ = ``jitter_ns/2`` truncated at 0;
+3. **delay**: it arrives ``delay_ns`` plus a jitter draw after it leaves the queue; jitter lies in
+   ``[0, jitter_ns]``: ``uniform``, or ``normal`` centred at ``jitter_ns/2`` with σ =
+   ``jitter_ns/6``, clipped to the range (so "D ± J" is ``delay D−J``, ``jitter 2J``);
 4. **reordering**: with probability ``reorder`` it is held an extra ``reorder_ns`` (later ones
    overtake it); without that, and with ``fifo`` (the default), arrivals keep the send order;
 5. **duplication**: with probability ``duplicate`` a second copy follows with its own jitter.
@@ -38,11 +42,13 @@ class LinkConfig:
     delay_ns: int = 0
     """Constant one-way delay."""
     jitter_ns: int = 0
-    """Jitter scale: the width of the uniform draw, or twice the normal σ."""
+    """Jitter range: every draw lies in ``[0, jitter_ns]``."""
     jitter_distribution: str = "uniform"
     """``uniform`` or ``normal``."""
     loss: float = 0.0
-    """Probability of losing a datagram."""
+    """Probability of losing a datagram (the long-run rate)."""
+    loss_burst: float = 1.0
+    """Mean length of a loss burst in datagrams (1: independent losses)."""
     duplicate: float = 0.0
     """Probability of delivering a datagram twice."""
     reorder: float = 0.0
@@ -64,6 +70,10 @@ class LinkConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise ConfigError(f"link.{name}", value, "a probability from 0 to 1")
+        if not (math.isfinite(self.loss_burst) and 1.0 <= self.loss_burst <= 1e6):
+            raise ConfigError("link.loss_burst", self.loss_burst, "1 (independent) to 1e6")
+        if self.loss_burst > 1 and self.loss >= 1:
+            raise ConfigError("link.loss", self.loss, "below 1 when losses are bursty")
         if self.jitter_distribution not in ("uniform", "normal"):
             raise ConfigError(
                 "link.jitter_distribution", self.jitter_distribution, "uniform or normal"
@@ -101,6 +111,7 @@ class Link(Generic[T]):
     _in_flight: list[tuple[int, int, T, int]] = field(init=False)
     _last_arrival_ns: int = field(init=False, default=0)
     _order: int = field(init=False, default=0)
+    _in_burst: bool = field(init=False, default=False)
 
     def __post_init__(self) -> None:
         self._rng = np.random.default_rng(self.seed)
@@ -113,7 +124,20 @@ class Link(Generic[T]):
             return 0
         if c.jitter_distribution == "uniform":
             return int(self._rng.integers(0, c.jitter_ns + 1))
-        return max(0, round(abs(self._rng.normal(0.0, c.jitter_ns / 2.0))))
+        draw = self._rng.normal(c.jitter_ns / 2.0, c.jitter_ns / 6.0)
+        return int(min(c.jitter_ns, max(0, round(draw))))
+
+    def _lost(self) -> bool:
+        c = self.config
+        if not c.loss:
+            return False
+        if c.loss_burst == 1:
+            return bool(self._rng.random() < c.loss)
+        if self._in_burst:
+            self._in_burst = bool(self._rng.random() >= 1.0 / c.loss_burst)
+        else:
+            self._in_burst = bool(self._rng.random() < c.loss / (c.loss_burst * (1.0 - c.loss)))
+        return self._in_burst
 
     def _queue_departure_ns(self, now_ns: int, size_bytes: int) -> int | None:
         """When the datagram leaves the cap's queue, or None if the queue is full."""
@@ -136,7 +160,7 @@ class Link(Generic[T]):
         c = self.config
         self.stats.sent += 1
         self.stats.bytes_sent += size_bytes
-        if c.loss and self._rng.random() < c.loss:
+        if self._lost():
             self.stats.lost += 1
             return
         departure = self._queue_departure_ns(now_ns, size_bytes)

@@ -298,3 +298,20 @@ def key_file(tmp_path: Path) -> Path:
     path = tmp_path / "link.key"
     generate_key_file(path)
     return path
+
+
+def test_long_files_show_a_progress_bar(
+    loopback_logs: tuple[dict[str, Any], Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from click.testing import CliRunner
+    from hapnet.cli import replay_cmd
+    from hapnet.cli.main import main
+
+    _, log_dir = loopback_logs
+    monkeypatch.setattr(replay_cmd, "_PROGRESS_BYTES", 0)
+    result = CliRunner().invoke(main, ["replay", str(log_dir / "operator.mcap")])
+    assert result.exit_code == 0, result.output
+    assert "reading operator.mcap" in result.output + (result.stderr or "")
+    monkeypatch.setattr(replay_cmd, "_PROGRESS_BYTES", 1 << 40)
+    result = CliRunner().invoke(main, ["replay", str(log_dir / "operator.mcap")])
+    assert "reading operator.mcap" not in result.output + (result.stderr or "")

@@ -193,9 +193,9 @@ def test_safe_state_displays_zero_force_and_commands_zero_velocity() -> None:
 
 def test_clock_drift_is_corrected_by_single_sample_slips() -> None:
     pair = make_pair("eds", 10, LinkConfig(delay_ns=2 * MS))
-    fast = MS - 250  # the teleoperator's clock runs 250 ppm fast
+    fast = MS - 200  # the teleoperator's clock runs 200 ppm fast
     op_n = to_n = 0
-    while op_n < 12_000:
+    while op_n < 30_000:
         # Global time; each host stamps events with its own clock (the teleoperator's runs fast,
         # so its local time is global × MS/fast and its ticks fall every `fast` global ns).
         op_t, to_t = op_n * MS, to_n * fast
@@ -216,8 +216,8 @@ def test_clock_drift_is_corrected_by_single_sample_slips() -> None:
                 pair.op_link.send(to_t, data, len(data) + 28)
             to_n += 1
 
-    # 12 s at 250 ppm is 3 ticks of drift; the reference is the first 2 s window's lowest
-    # transit, and at most one slip is made per window (enough for up to 500 ppm).
+    # 30 s at 200 ppm is 6 ticks of drift. The reference is taken after an 8 s warm-up (1.6 ticks
+    # in), a slip needs 1.5 ticks more confirmed in two windows: about 3 slips each way.
     def steps(endpoint: Endpoint) -> list[int]:
         out = []
         while (event := endpoint.next_event()) is not None:
@@ -226,10 +226,20 @@ def test_clock_drift_is_corrected_by_single_sample_slips() -> None:
         return out
 
     op_steps, to_steps = steps(pair.op), steps(pair.to)
-    assert len(op_steps) >= 2 and set(op_steps) == {-1}, "fast peer: skip samples"
-    assert len(to_steps) >= 2 and set(to_steps) == {+1}, "slow peer: repeat samples"
+    assert 2 <= len(op_steps) <= 5 and set(op_steps) == {-1}, "fast peer: skip samples"
+    assert 2 <= len(to_steps) <= 5 and set(to_steps) == {+1}, "slow peer: repeat samples"
     assert np.all(pair.op.jitter.decoder.ledger.available_j >= 0)
     assert np.all(pair.to.jitter.decoder.ledger.available_j >= 0)
+
+
+@pytest.mark.parametrize("distribution", ["uniform", "normal"])
+def test_jitter_without_drift_never_slips(distribution: str) -> None:
+    # 20 ms ± 5 ms, the namespace lab's profile: a window's lowest transit moves by more than a
+    # tick between windows under normal jitter, which alone once caused slips.
+    link = LinkConfig(delay_ns=15 * MS, jitter_ns=10 * MS, jitter_distribution=distribution)
+    for seed in range(3):
+        pair = run_pair(make_pair("eds", 10, link, seed=seed, margin_ms=12.0), 30_000)
+        assert pair.op.slips == pair.to.slips == 0, seed
 
 
 @pytest.mark.parametrize(

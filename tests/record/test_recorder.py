@@ -106,7 +106,9 @@ def test_energies_recomputed_from_the_signals_match_the_energy_topic() -> None:
 
 def test_playout_tick_is_first_sample_plus_the_offset() -> None:
     op, _ = run_logged(make_pair("eds", 10, LinkConfig(delay_ns=3 * MS, jitter_ns=2 * MS)), 1500)
-    offsets = [m["playout_offset_ticks"] for m in op.topic("/hapnet/energy")]
+    offsets = [
+        m["playout_offset_ticks"] for m in op.topic("/hapnet/energy") if m["playout_started"]
+    ]
     played = [m for m in op.topic("/hapnet/rx") if m["status"] == "ok"]
     assert played
     for m in played:

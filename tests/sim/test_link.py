@@ -32,6 +32,7 @@ configs = st.builds(
     jitter_ns=st.integers(0, 20 * MS),
     jitter_distribution=st.sampled_from(["uniform", "normal"]),
     loss=st.floats(0, 0.5),
+    loss_burst=st.sampled_from([1.0, 3.0]),
     duplicate=st.floats(0, 0.3),
     reorder=st.floats(0, 0.3),
     rate_bps=st.sampled_from([0.0, 50e3, 200e3, 1e6]),
@@ -91,6 +92,28 @@ def test_loss_rate_is_near_its_probability() -> None:
     assert abs(link.stats.lost / 20_000 - 0.2) < 0.02
 
 
+@pytest.mark.parametrize(("loss", "burst"), [(0.05, 4.0), (0.2, 10.0), (0.01, 2.0)])
+def test_bursty_loss_has_the_asked_rate_and_burst_length(loss: float, burst: float) -> None:
+    link = Link[int](LinkConfig(loss=loss, loss_burst=burst), seed=3)
+    lost = []
+    for i in range(100_000):
+        before = link.stats.lost
+        link.send(i * MS, i, 100)
+        lost.append(link.stats.lost > before)
+    runs = [len(r) for r in "".join("x" if x else "." for x in lost).split(".") if r]
+    assert abs(sum(lost) / len(lost) - loss) < 0.25 * loss
+    assert abs(sum(runs) / len(runs) - burst) < 0.25 * burst
+
+
+@pytest.mark.parametrize("distribution", ["uniform", "normal"])
+def test_jitter_stays_in_its_range_and_centres_on_half(distribution: str) -> None:
+    config = LinkConfig(delay_ns=10 * MS, jitter_ns=8 * MS, jitter_distribution=distribution)
+    link = Link[int](config, seed=1)
+    draws = [link._jitter_ns() for _ in range(20_000)]
+    assert min(draws) >= 0 and max(draws) <= 8 * MS
+    assert abs(sum(draws) / len(draws) - 4 * MS) < 0.05 * MS
+
+
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [
@@ -98,6 +121,8 @@ def test_loss_rate_is_near_its_probability() -> None:
         ({"delay_ns": -1}, "link.delay_ns"),
         ({"rate_bps": -5.0}, "link.rate_bps"),
         ({"jitter_distribution": "pareto"}, "link.jitter_distribution"),
+        ({"loss_burst": 0.5}, "link.loss_burst"),
+        ({"loss": 1.0, "loss_burst": 3.0}, "link.loss"),
     ],
 )
 def test_bad_link_config_names_the_field(kwargs: dict[str, object], field: str) -> None:

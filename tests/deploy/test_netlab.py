@@ -1,0 +1,156 @@
+"""deploy/: the profiles and hapnet-link's tc commands; the namespace lab end to end."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hapnet.netlab import PROFILES, Lab, PairRun, Profile, get_profile, run_pair, tc_commands
+from hapnet.record.reader import read_log
+from hapnet.record.report import run_report
+
+DEPLOY = Path(__file__).parents[2] / "deploy"
+LINK = DEPLOY / "netem" / "hapnet-link"
+
+
+def _conf_profiles() -> dict[str, Profile]:
+    profiles = {}
+    for line in (DEPLOY / "netem" / "profiles.conf").read_text().splitlines():
+        fields = line.split()
+        if fields and not line.startswith("#"):
+            name, *numbers = fields
+            profiles[name] = Profile(name, *(float(v) for v in numbers))
+    return profiles
+
+
+def test_the_script_and_the_lab_share_one_profile_table() -> None:
+    assert _conf_profiles() == PROFILES
+
+
+@pytest.mark.parametrize("name", list(PROFILES))
+@pytest.mark.parametrize("rate_only", [False, True])
+def test_hapnet_link_runs_exactly_the_labs_tc_commands(name: str, rate_only: bool) -> None:
+    args = [str(LINK), "apply", "eth9", name, "--dry-run"] + (["--rate-only"] if rate_only else [])
+    done = subprocess.run(args, capture_output=True, text=True, check=True)
+    assert done.stdout.splitlines() == tc_commands(get_profile(name), "eth9", not rate_only)
+
+
+def test_hapnet_link_refuses_an_unknown_profile_by_name() -> None:
+    done = subprocess.run([str(LINK), "apply", "eth9", "nope"], capture_output=True, text=True)
+    assert done.returncode == 2 and "unknown profile 'nope'" in done.stderr
+    assert "cap200k" in done.stderr
+
+
+def _show(lab: Lab) -> str:
+    return lab.qdiscs(lab.op_ns, lab.op_dev)
+
+
+def test_hapnet_link_applies_a_cap_in_a_namespace(namespaces: None) -> None:
+    with Lab(get_profile("clean")) as lab:
+        base = ["ip", "netns", "exec", lab.op_ns, str(LINK)]
+        subprocess.run([*base, "apply", lab.op_dev, "cap200k"], check=True, capture_output=True)
+        assert "tbf" in _show(lab) and "200Kbit" in _show(lab)
+        done = subprocess.run([*base, "apply", lab.op_dev, "wan20"], capture_output=True, text=True)
+        if lab.netem:
+            assert done.returncode == 0 and "netem" in _show(lab)
+        else:
+            assert done.returncode == 2 and "no netem" in done.stderr and "impair" in done.stderr
+        subprocess.run([*base, "clear", lab.op_dev], check=True, capture_output=True)
+        assert "tbf" not in _show(lab) and "netem" not in _show(lab)
+
+
+def _namespaces() -> str:
+    return subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+
+
+def test_the_lab_tears_down_even_after_a_failure(namespaces: None) -> None:
+    with pytest.raises(RuntimeError, match="boom"), Lab(get_profile("cap200k")) as lab:
+        names = (lab.op_ns, lab.to_ns)
+        assert all(n in _namespaces() for n in names)
+        assert "200Kbit" in _show(lab) and "200Kbit" in lab.qdiscs(lab.to_ns, lab.to_dev)
+        lab.spawn(lab.op_ns, ["sleep", "300"])
+        raise RuntimeError("boom")
+    assert not any(n in _namespaces() for n in names)
+    assert all(p.poll() is not None for p in lab.processes)
+
+
+def _rx(summary: dict[str, Any]) -> dict[str, Any]:
+    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+
+
+def _tx(summary: dict[str, Any]) -> dict[str, Any]:
+    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+
+
+def _offsets(path: Path) -> set[int]:
+    log = read_log(path)
+    started = log.energy.array("playout_started", bool)
+    assert started.any()
+    return set(log.energy.array("playout_offset_ticks", np.int64)[started].tolist())
+
+
+def _lab_run(profile: str, lab_key: str, tmp_path: Path, **kwargs: Any) -> dict[str, Any]:
+    with Lab(get_profile(profile)) as lab:
+        return run_pair(lab, lab_key, PairRun(log_dir=str(tmp_path), **kwargs))
+
+
+def test_raw_overflows_a_200_kbit_cap_counted_passive_and_safe(
+    namespaces: None, lab_key: str, tmp_path: Path
+) -> None:
+    result = _lab_run("cap200k", lab_key, tmp_path, codec="raw", k=1, seconds=4.0)
+    for role in ("operator", "teleoperator"):
+        s = result[role]
+        rx, tx = _rx(s), _tx(s)
+        assert tx["sent"] == 4000 and tx["bitrate_bps"] > 800e3, "raw offers 4x the cap"
+        assert rx["lost"] > 0.5 * tx["sent"], "the cap drops most of it, and it is counted"
+        assert rx["bitrate_bps"] < 200e3 * 1.05
+        assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0
+        log = read_log(tmp_path / f"{role}.mcap")
+        force = log.signals.array("force_n")
+        assert np.isfinite(force).all() and np.abs(force).max() < 312, "within the actuator"
+        credit, out = log.energy.array("dec_credit_j"), log.energy.array("dec_out_j")
+        assert (credit - out >= 0).all()
+    report = run_report([read_log(tmp_path / f"{r}.mcap") for r in ("operator", "teleoperator")])
+    assert all(p["passive"] for p in report["paths"].values())
+
+
+@pytest.mark.parametrize("codec", ["eds", "ids"])
+def test_compressed_fits_the_cap_with_zero_loss_and_constant_delay(
+    namespaces: None, lab_key: str, tmp_path: Path, codec: str
+) -> None:
+    result = _lab_run("cap200k", lab_key, tmp_path, codec=codec, k=10, seconds=4.0)
+    for role in ("operator", "teleoperator"):
+        rx = _rx(result[role])
+        assert rx["lost"] == 0 and rx["rejected"] == 0
+        # Late is not lost: a frame behind a tick stall of this shared 2-core VM longer than the
+        # 5 ms margin (p99 lateness runs 1-5 ms here, see README); seen 0-1 in 400.
+        assert rx["late"] <= 2
+        assert rx["slips"] == 0 and rx["bitrate_bps"] < 100e3
+        assert len(_offsets(tmp_path / f"{role}.mcap")) == 1, "one playout offset: constant delay"
+
+
+def test_impairment_relay_20ms_5ms_5pct_loss_stays_passive_with_constant_delay(
+    namespaces: None, lab_key: str, tmp_path: Path
+) -> None:
+    result = _lab_run("wan20", lab_key, tmp_path, codec="eds", k=10, seconds=6.0, delay_ms=12.0)
+    with Lab(get_profile("wan20")) as lab:
+        uses_relay = lab.uses_relay
+    assert ("relay" in result) == uses_relay
+    if uses_relay:
+        relay = result["relay"]
+        assert result["notes"] and "no netem" in result["notes"][0]
+        for direction in ("up", "down"):
+            lost = relay[direction]["lost"] / relay[direction]["received"]
+            assert 0.02 < lost < 0.09, "about 5 % lost each way"
+    for role in ("operator", "teleoperator"):
+        s = result[role]
+        assert min(_tx(s)["min_margin_j"]) >= 0 and min(_rx(s)["min_margin_j"]) >= 0
+        assert _rx(s)["lost"] > 0 and _rx(s)["slips"] == 0
+        assert 35 < s["rtt_ms"]["p50"] < 48, "two 20 ms paths"
+        assert len(_offsets(tmp_path / f"{role}.mcap")) == 1
+    report = run_report([read_log(tmp_path / f"{r}.mcap") for r in ("operator", "teleoperator")])
+    assert report["passive"] and all(p["passive"] for p in report["paths"].values())
