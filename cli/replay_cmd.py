@@ -50,10 +50,12 @@ def format_paths(report: Report) -> str:
         ("sent", lambda p: p["sent"]),
         ("delivered", lambda p: p["delivered"]),
         ("lost", lambda p: p["lost"]),
+        ("sent before receiver started", lambda p: p["sent_before_receiver_started"]),
         ("sent after receiver stopped", lambda p: p["sent_after_receiver_stopped"]),
         ("transit ms p50/p99/max", lambda p: _triple(p["transit_ms"], ".3f")),
         ("energy claims altered", lambda p: p["energy_claims_altered"]),
         ("min margin J (E_in − E_out)", lambda p: f"{min(p['min_margin_j']):.4g}"),
+        ("final margin J", lambda p: f"{min(p['final_margin_j']):.4g}"),
         ("passive", lambda p: p["passive"]),
     ]
     names = list(report["paths"])

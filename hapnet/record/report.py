@@ -208,10 +208,11 @@ def path_report(sender: LogData, receiver: LogData) -> Report:
         if accepted[i] and key not in arrivals:
             arrivals[key] = i
     tx_times, rx_times = sender.tx.times(), receiver.rx.times()
+    start_ns = int(receiver.energy.time_ns[0]) if len(receiver.energy) else 0
     end_ns = int(receiver.energy.time_ns[-1]) if len(receiver.energy) else 0
     transit_ms: list[float] = []
     mismatched = 0
-    missing = after_end = 0
+    missing = after_end = before_start = 0
     tx_energy = sender.tx.values.get("energy_in_j", [])
     rx_energy = receiver.rx.values.get("energy_in_j", [])
     for i, key in enumerate(sent_keys):
@@ -219,40 +220,45 @@ def path_report(sender: LogData, receiver: LogData) -> Report:
         if j is None:
             if tx_times[i] > end_ns:
                 after_end += 1
+            elif tx_times[i] < start_ns:
+                before_start += 1
             else:
                 missing += 1
             continue
         transit_ms.append((rx_times[j] - tx_times[i]) / 1e6)
         mismatched += tx_energy[i] != rx_energy[j]
-    margin = _end_to_end_margin(sender, receiver)
+    margin, final = _end_to_end_margin(sender, receiver)
     return {
         "path": name,
         "from": sender.role,
         "to": receiver.role,
         "sent": len(sent_keys),
-        "delivered": len(sent_keys) - missing - after_end,
+        "delivered": len(sent_keys) - missing - after_end - before_start,
         "lost": missing,
+        "sent_before_receiver_started": before_start,
         "sent_after_receiver_stopped": after_end,
         "receiver_statuses": dict(Counter(receiver.rx.values.get("status", []))),
         "transit_ms": _percentiles(np.asarray(transit_ms)),
         "energy_claims_altered": int(mismatched),
         "min_margin_j": margin.tolist(),
+        "final_margin_j": final.tolist(),
         "passive": bool((margin >= 0).all()) and mismatched == 0,
     }
 
 
-def _end_to_end_margin(sender: LogData, receiver: LogData) -> np.ndarray:
-    """min over the receiver's ticks of ``E_in`` (sender, same instant) − ``E_out`` (receiver)."""
+def _end_to_end_margin(sender: LogData, receiver: LogData) -> tuple[np.ndarray, np.ndarray]:
+    """``E_in`` (sender, same instant) − ``E_out`` (receiver): its minimum over the receiver's
+    ticks, and its value at the receiver's last tick (the energy still in the path)."""
     dof = int(sender.config.get("dof", 1))
     if not len(sender.energy) or not len(receiver.energy):
-        return np.zeros(dof)
+        return np.zeros(dof), np.zeros(dof)
     sent_t, recv_t = sender.energy.times(), receiver.energy.times()
     enc_in = sender.energy.array("enc_in_j")
     dec_out = receiver.energy.array("dec_out_j")
     index = np.searchsorted(sent_t, recv_t, side="right") - 1
     e_in = np.where(index[:, None] >= 0, enc_in[np.maximum(index, 0)], 0.0)
-    result: np.ndarray = (e_in - dec_out).min(axis=0)
-    return result
+    margins: np.ndarray = e_in - dec_out
+    return margins.min(axis=0), margins[-1]
 
 
 def run_report(logs: list[LogData]) -> Report:
