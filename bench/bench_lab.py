@@ -31,7 +31,9 @@ def one(profile: str, codec: str, k: int, seconds: float, delay_ms: float) -> st
         key = Path(tmp) / "k.key"
         generate_key_file(key)
         with Lab(get_profile(profile)) as lab:
-            result = run_pair(lab, str(key), PairRun(codec, k, seconds, delay_ms, log_dir=tmp))
+            result: dict[str, Any] = run_pair(
+                lab, str(key), PairRun(codec, k, seconds, delay_ms, log_dir=tmp)
+            )
         logs = [read_log(Path(tmp) / f"{r}.mcap") for r in ("operator", "teleoperator")]
     report = run_report(logs)
     rows = []
