@@ -84,6 +84,7 @@ class McapSink:
         # the first ticks for the CPU.
         if process.stdout.readline().strip() != b"ready":
             process.kill()
+            path.unlink(missing_ok=True)  # empty: nothing was written to it
             raise OSError(f"the log writer did not start (exit code {process.wait()})")
         fd = process.stdin.fileno()
         with contextlib.suppress(OSError):  # a larger pipe rides out longer disk stalls

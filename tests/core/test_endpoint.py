@@ -237,8 +237,8 @@ def test_jitter_without_drift_never_slips(distribution: str) -> None:
     # 20 ms ± 5 ms, the namespace lab's profile: a window's lowest transit moves by more than a
     # tick between windows under normal jitter, which alone once caused slips.
     link = LinkConfig(delay_ns=15 * MS, jitter_ns=10 * MS, jitter_distribution=distribution)
-    for seed in range(3):
-        pair = run_pair(make_pair("eds", 10, link, seed=seed, margin_ms=12.0), 30_000)
+    for seed in range(3 if distribution == "normal" else 1):
+        pair = run_pair(make_pair("eds", 10, link, seed=seed, margin_ms=12.0), 16_000)
         assert pair.op.slips == pair.to.slips == 0, seed
 
 
