@@ -315,3 +315,28 @@ def test_long_files_show_a_progress_bar(
     monkeypatch.setattr(replay_cmd, "_PROGRESS_BYTES", 1 << 40)
     result = CliRunner().invoke(main, ["replay", str(log_dir / "operator.mcap")])
     assert "reading operator.mcap" not in result.output + (result.stderr or "")
+
+
+def test_a_frozen_writer_never_stalls_the_control_loop(tmp_path: Path, key_file: Path) -> None:
+    log = tmp_path / "op.mcap"
+    proc = subprocess.Popen(
+        [EXE, "operator", "--listen", "127.0.0.1:0", "--peer", f"127.0.0.1:{free_port()}",
+         "--key-file", str(key_file), "--log", str(log), "--json", "--seconds", "4"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+    _wait_for_ticks(proc, log, 1000)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+    assert len(children) == 1, "one writer process"
+    writer = int(children[0])
+    os.kill(writer, signal.SIGSTOP)  # the disk (or the writer) stops keeping up for 2 s
+    time.sleep(2.0)
+    os.kill(writer, signal.SIGCONT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["ticks"] == 4000, "the loop kept its rate"
+    assert summary["log"]["dropped"] == 0, "2 s fit in the pipe and the buffer"
+    data = read_log(log)
+    assert data.complete and [int(t) for t in data.energy.array("tick")] == list(range(4000))
