@@ -18,6 +18,7 @@ from hapnet.record.recode import parse_recode, recode
 from hapnet.record.report import Report, run_report
 
 from .daemon_cmd import format_summaries
+from .plotting import save_plot
 
 _PROGRESS_BYTES = 4 << 20
 """Files at least this large show a progress bar while they are read."""
@@ -125,18 +126,9 @@ def format_recode(result: dict[str, Any]) -> str:
 
 
 def _plot(logs: list[LogData], path: Path) -> None:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:
-        raise click.ClickException("--plot needs matplotlib: pip install 'hapnet[plot]'") from exc
     from hapnet.record.plot import draw_logs
 
-    figure = draw_logs(logs, plt)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_plot(lambda plt: draw_logs(logs, plt), path)
     click.echo(f"wrote {path}", err=True)
 
 

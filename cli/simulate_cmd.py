@@ -17,6 +17,8 @@ from hapnet.plant.operator import SCENARIOS
 from hapnet.sim.loop import SimConfig, SimRun
 from hapnet.sim.report import report, run_with_reference, sweep
 
+from .plotting import save_plot
+
 
 def _num(value: object, fmt: str) -> str:
     return "-" if value is None else format(value, fmt)
@@ -79,18 +81,9 @@ def format_sweep_row(rep: dict[str, Any]) -> str:
 
 
 def _plot(run: SimRun, path: Path) -> None:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:
-        raise click.ClickException("--plot needs matplotlib: pip install 'hapnet[plot]'") from exc
     from hapnet.sim.plot import draw_run
 
-    figure = draw_run(run, plt)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_plot(lambda plt: draw_run(run, plt), path)
 
 
 @click.command()

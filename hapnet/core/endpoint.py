@@ -422,12 +422,13 @@ class Endpoint:
                 "slips": self.slips,
                 "enforced_ticks": self.enforced_samples,
             },
-            "rtt_ms": _percentiles(rtt),
+            "rtt_ms": percentiles(rtt),
             "watchdog_trips": self.watchdog_trips,
         }
 
 
-def _percentiles(values: np.ndarray) -> dict[str, float | None]:
+def percentiles(values: np.ndarray) -> dict[str, float | None]:
+    """p50, p99 and max of ``values`` (all None when empty), as the summaries report them."""
     if values.size == 0:
         return {"p50": None, "p99": None, "max": None}
     return {

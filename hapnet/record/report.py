@@ -24,23 +24,13 @@ from typing import Any
 import numpy as np
 
 from hapnet.core.codecs import get_codec
-from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES
+from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES, percentiles
 from hapnet.record.reader import Columns, LogData
 
 ACCEPTED = ("ok", "late", "duplicate", "too_early")
 """Statuses of datagrams that passed authentication, session and replay checks."""
 
 Report = dict[str, Any]
-
-
-def _percentiles(values: np.ndarray) -> dict[str, float | None]:
-    if values.size == 0:
-        return {"p50": None, "p99": None, "max": None}
-    return {
-        "p50": float(np.percentile(values, 50)),
-        "p99": float(np.percentile(values, 99)),
-        "max": float(values.max()),
-    }
 
 
 def _per_second(times_ns: np.ndarray, sizes: np.ndarray, start_ns: int, bins: int) -> Any:
@@ -179,8 +169,8 @@ def side_report(log: LogData) -> Report:
             "enforced_ticks": events["PassivityEnforced"],
         },
         "passive": passive,
-        "rtt_ms": _percentiles(rtt),
-        "tick_lateness_us": _percentiles(lateness_us),
+        "rtt_ms": percentiles(rtt),
+        "tick_lateness_us": percentiles(lateness_us),
         "watchdog_trips": events["WatchdogTripped"],
         "events": dict(events),
         "log": {
@@ -238,7 +228,7 @@ def path_report(sender: LogData, receiver: LogData) -> Report:
         "sent_before_receiver_started": before_start,
         "sent_after_receiver_stopped": after_end,
         "receiver_statuses": dict(Counter(receiver.rx.values.get("status", []))),
-        "transit_ms": _percentiles(np.asarray(transit_ms)),
+        "transit_ms": percentiles(np.asarray(transit_ms)),
         "energy_claims_altered": int(mismatched),
         "min_margin_j": margin.tolist(),
         "final_margin_j": final.tolist(),

@@ -1,0 +1,23 @@
+"""Saving a figure for ``--plot`` options: matplotlib is an optional extra."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+
+def save_plot(draw: Callable[[Any], Any], path: Path) -> None:
+    """Write the figure ``draw(plt)`` returns to ``path``; a clear error without matplotlib."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise click.ClickException("--plot needs matplotlib: pip install 'hapnet[plot]'") from exc
+    figure = draw(plt)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
