@@ -28,7 +28,7 @@ def draw_logs(logs: list[LogData], plt: Any) -> Any:
         axes[3].plot(t, tx_margin, label=f"{role} tx: E_in − E_out (mirror)")
         axes[3].plot(t, rx_margin, label=f"{role} rx: credit − debit", linestyle="--")
         seconds, bps = per_second_bitrate(log, start_ns)
-        axes[4].stairs(bps / 1e3, [*seconds, len(seconds)], label=f"{role} tx")
+        axes[4].stairs(bps / 1e3, [*seconds, len(seconds)], baseline=None, label=f"{role} tx")
     axes[0].set_ylabel("position (mm)")
     axes[1].set_ylabel("force (N)")
     axes[2].set_ylabel("wave (√W)")
