@@ -18,7 +18,9 @@ more than a tick between 2 s windows, and the first rule (each window's raw mini
 first window's) slipped with no drift at all; the namespace lab found it, a test keeps it fixed.
 The half tick of hysteresis also keeps quantized arrivals from slipping back and forth. The
 tracker follows drift of up to 250 ppm at the default 2 s window (one slip per two windows), more
-than twice a poor crystal's, after an 8 s warm-up.
+than twice a poor crystal's, after an 8 s warm-up; the price is lag: at 200 ppm the offset runs
+up to about 3 ticks behind the drift (2 slips in 30 s for 6 ticks of drift), eating into the
+playout margin; at a typical 20-50 ppm, by the same arithmetic (not measured), under 2 ticks.
 
 Frames that miss their playout tick are late; the decoder's ledger decides what plays instead.
 """

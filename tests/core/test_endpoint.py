@@ -217,7 +217,8 @@ def test_clock_drift_is_corrected_by_single_sample_slips() -> None:
             to_n += 1
 
     # 30 s at 200 ppm is 6 ticks of drift. The reference is taken after an 8 s warm-up (1.6 ticks
-    # in), a slip needs 1.5 ticks more confirmed in two windows: about 3 slips each way.
+    # in), and the smoothing, the 1.5-tick threshold and the confirming window keep the offset up
+    # to ~3 ticks behind the drift: 2 slips each way by 30 s.
     def steps(endpoint: Endpoint) -> list[int]:
         out = []
         while (event := endpoint.next_event()) is not None:
