@@ -237,7 +237,6 @@ class Lab:
             with contextlib.suppress(Exception):
                 proc.communicate(timeout=10)
         for ns in self._created:
-            _run("ip", "netns", "pids", ns, check=False)
             pids = _run("ip", "netns", "pids", ns, check=False).stdout.split()
             for pid in pids:
                 with contextlib.suppress(ProcessLookupError, ValueError):
