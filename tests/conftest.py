@@ -7,8 +7,12 @@ Hypothesis runs derandomized by default so that CI is reproducible; set
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, settings
+
+from hapnet.keys import generate_key_file
 
 settings.register_profile(
     "ci",
@@ -24,3 +28,11 @@ settings.register_profile(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture
+def key_file(tmp_path: Path) -> Path:
+    """A fresh pre-shared key file (mode 600)."""
+    path = tmp_path / "link.key"
+    generate_key_file(path)
+    return path

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from hapnet.core.endpoint import Endpoint, WavePort
+from hapnet.core.endpoint import Endpoint, WavePort, percentiles
 from hapnet.record.sink import McapSink
 from hapnet.record.topics import Recorder
 from hapnet.record.writer import Record
@@ -132,16 +132,10 @@ class Service:
     def summary(self) -> dict[str, object]:
         """The endpoint's summary plus tick lateness, socket errors and event counts."""
         result = self.endpoint.summary()
-        late_us = np.array(self.lateness_ns, dtype=np.float64) / 1e3
-        result["tick_lateness_us"] = (
-            {
-                "p50": float(np.percentile(late_us, 50)),
-                "p99": float(np.percentile(late_us, 99)),
-                "max": self._max_lateness_ns / 1e3,
-            }
-            if late_us.size
-            else {"p50": None, "p99": None, "max": None}
-        )
+        lateness = percentiles(np.array(self.lateness_ns, dtype=np.float64) / 1e3)
+        if lateness["max"] is not None:
+            lateness["max"] = self._max_lateness_ns / 1e3  # the whole run, not only the window
+        result["tick_lateness_us"] = lateness
         result["socket_errors"] = self.socket_errors
         result["unsent_no_peer"] = self.unsent
         result["events"] = dict(self.event_counts)

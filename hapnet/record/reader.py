@@ -27,6 +27,8 @@ from hapnet.errors import HapnetError
 Progress = Callable[[int], None]
 """Called with the number of bytes read since the last call."""
 
+CONFIG_KEYS = ("role", "codec", "k", "dof", "fs_hz")
+"""What replay needs from ``/hapnet/config`` (every daemon logs them)."""
 _TX_FIELDS = ("session", "seq", "first_sample", "size_bytes", "wire_bytes")
 _RX_FIELDS = ("session", "seq", "first_sample", "size_bytes", "playout_tick", "rtt_ns")
 _ENERGY_ARRAYS = ("enc_in_j", "enc_out_j", "dec_out_j", "dec_credit_j")
@@ -158,4 +160,7 @@ def read_log(
             )
     if not log.config:
         raise LogError(f"{path} has no /hapnet/config message: not a hapnet log")
+    missing = [key for key in CONFIG_KEYS if key not in log.config]
+    if missing:
+        raise LogError(f"{path}: /hapnet/config lacks {', '.join(missing)}")
     return log

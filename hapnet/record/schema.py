@@ -144,8 +144,6 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     ),
 }
 
-TOPICS = ("/hapnet/config", *SCHEMAS)
-
 
 def config_schema(config: Mapping[str, object]) -> dict[str, Any]:
     """The schema of a config message, from its values' types (bool, int, float, str only)."""

@@ -17,7 +17,7 @@ from hapnet.cli.main import main
 
 from hapnet.config import load_config
 from hapnet.errors import ConfigError
-from hapnet.keys import generate_key_file, load_key_file
+from hapnet.keys import load_key_file
 
 EXE = shutil.which("hapnet") or "hapnet"
 
@@ -26,13 +26,6 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-@pytest.fixture
-def key_file(tmp_path: Path) -> Path:
-    path = tmp_path / "link.key"
-    generate_key_file(path)
-    return path
 
 
 def check_side(summary: dict, seconds: float, k: int) -> None:  # type: ignore[type-arg]
@@ -99,23 +92,20 @@ def test_operator_and_teleoperator_as_separate_processes(
     check_side(json.loads(out_to), 3.0, k)
 
 
-def test_sigterm_stops_cleanly_with_a_summary(key_file: Path) -> None:
-    proc = subprocess.Popen(
-        [
-            EXE,
-            "operator",
-            "--listen",
-            "127.0.0.1:0",
-            "--peer",
-            f"127.0.0.1:{free_port()}",
-            "--key-file",
-            str(key_file),
-            "--json",
-        ],
+def start_operator(key_file: Path, *args: str) -> subprocess.Popen[str]:
+    """An operator daemon with no peer up, in its own process group (a killpg hits its writer)."""
+    return subprocess.Popen(
+        [EXE, "operator", "--listen", "127.0.0.1:0", "--peer", f"127.0.0.1:{free_port()}",
+         "--key-file", str(key_file), "--json", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-    )
+        start_new_session=True,
+    )  # fmt: skip
+
+
+def test_sigterm_stops_cleanly_with_a_summary(key_file: Path) -> None:
+    proc = start_operator(key_file)
     time.sleep(1.5)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=20)

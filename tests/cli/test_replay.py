@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 
 from hapnet.core.energy import accumulate_energy
 from hapnet.record.reader import read_log
-from tests.cli.test_daemons import EXE, free_port
+from tests.cli.test_daemons import EXE, start_operator
 
 JS = Path(__file__).parent.parent / "record" / "js"
 SECONDS = 3.0
@@ -215,25 +215,7 @@ def test_send_resends_the_logged_datagrams(loopback_logs: tuple[dict[str, Any], 
 
 
 def _start_operator(key_file: Path, log: Path) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [
-            EXE,
-            "operator",
-            "--listen",
-            "127.0.0.1:0",
-            "--peer",
-            f"127.0.0.1:{free_port()}",
-            "--key-file",
-            str(key_file),
-            "--log",
-            str(log),
-            "--json",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    return start_operator(key_file, "--log", str(log))
 
 
 def _wait_for_ticks(proc: subprocess.Popen[str], log: Path, size: int) -> None:
@@ -291,15 +273,6 @@ def test_sigterm_closes_the_log_cleanly_and_never_overwrites(
     assert summary["log"]["written"] == data.messages and summary["log"]["dropped"] == 0
 
 
-@pytest.fixture
-def key_file(tmp_path: Path) -> Path:
-    from hapnet.keys import generate_key_file
-
-    path = tmp_path / "link.key"
-    generate_key_file(path)
-    return path
-
-
 def test_long_files_show_a_progress_bar(
     loopback_logs: tuple[dict[str, Any], Path], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -319,13 +292,7 @@ def test_long_files_show_a_progress_bar(
 
 def test_a_frozen_writer_never_stalls_the_control_loop(tmp_path: Path, key_file: Path) -> None:
     log = tmp_path / "op.mcap"
-    proc = subprocess.Popen(
-        [EXE, "operator", "--listen", "127.0.0.1:0", "--peer", f"127.0.0.1:{free_port()}",
-         "--key-file", str(key_file), "--log", str(log), "--json", "--seconds", "4"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )  # fmt: skip
+    proc = start_operator(key_file, "--log", str(log), "--seconds", "4")
     _wait_for_ticks(proc, log, 1000)
     children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
     assert len(children) == 1, "one writer process"

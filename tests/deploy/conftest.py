@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-from hapnet.keys import generate_key_file
 from hapnet.netlab import can_make_namespaces
 
 
@@ -21,10 +18,3 @@ def namespaces() -> None:
     if os.environ.get("HAPNET_CI"):
         pytest.fail(f"CI runs as root and must run the namespace tests: {reason}")
     pytest.skip(f"network namespaces unavailable here: {reason}")
-
-
-@pytest.fixture
-def lab_key(tmp_path: Path) -> Iterator[str]:
-    path = tmp_path / "lab.key"
-    generate_key_file(path)
-    yield str(path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -93,15 +94,15 @@ def _offsets(path: Path) -> set[int]:
     return set(log.energy.array("playout_offset_ticks", np.int64)[started].tolist())
 
 
-def _lab_run(profile: str, lab_key: str, tmp_path: Path, **kwargs: Any) -> dict[str, Any]:
+def _lab_run(profile: str, key_file: Path, tmp_path: Path, **kwargs: Any) -> dict[str, Any]:
     with Lab(get_profile(profile)) as lab:
-        return run_pair(lab, lab_key, PairRun(log_dir=str(tmp_path), **kwargs))
+        return run_pair(lab, str(key_file), PairRun(log_dir=str(tmp_path), **kwargs))
 
 
 def test_raw_overflows_a_200_kbit_cap_counted_passive_and_safe(
-    namespaces: None, lab_key: str, tmp_path: Path
+    namespaces: None, key_file: Path, tmp_path: Path
 ) -> None:
-    result = _lab_run("cap200k", lab_key, tmp_path, codec="raw", k=1, seconds=4.0)
+    result = _lab_run("cap200k", key_file, tmp_path, codec="raw", k=1, seconds=4.0)
     for role in ("operator", "teleoperator"):
         s = result[role]
         rx, tx = _rx(s), _tx(s)
@@ -120,9 +121,9 @@ def test_raw_overflows_a_200_kbit_cap_counted_passive_and_safe(
 
 @pytest.mark.parametrize("codec", ["eds", "ids"])
 def test_compressed_fits_the_cap_with_zero_loss_and_constant_delay(
-    namespaces: None, lab_key: str, tmp_path: Path, codec: str
+    namespaces: None, key_file: Path, tmp_path: Path, codec: str
 ) -> None:
-    result = _lab_run("cap200k", lab_key, tmp_path, codec=codec, k=10, seconds=4.0)
+    result = _lab_run("cap200k", key_file, tmp_path, codec=codec, k=10, seconds=4.0)
     for role in ("operator", "teleoperator"):
         rx = _rx(result[role])
         assert rx["lost"] == 0 and rx["rejected"] == 0
@@ -134,9 +135,9 @@ def test_compressed_fits_the_cap_with_zero_loss_and_constant_delay(
 
 
 def test_impairment_relay_20ms_5ms_5pct_loss_stays_passive_with_constant_delay(
-    namespaces: None, lab_key: str, tmp_path: Path
+    namespaces: None, key_file: Path, tmp_path: Path
 ) -> None:
-    result = _lab_run("wan20", lab_key, tmp_path, codec="eds", k=10, seconds=6.0, delay_ms=12.0)
+    result = _lab_run("wan20", key_file, tmp_path, codec="eds", k=10, seconds=6.0, delay_ms=12.0)
     with Lab(get_profile("wan20")) as lab:
         uses_relay = lab.uses_relay
     assert ("relay" in result) == uses_relay
@@ -154,3 +155,21 @@ def test_impairment_relay_20ms_5ms_5pct_loss_stays_passive_with_constant_delay(
         assert len(_offsets(tmp_path / f"{role}.mcap")) == 1
     report = run_report([read_log(tmp_path / f"{r}.mcap") for r in ("operator", "teleoperator")])
     assert report["passive"] and all(p["passive"] for p in report["paths"].values())
+
+
+def test_hapnet_lab_command_prints_both_sides_and_the_relay(namespaces: None) -> None:
+    exe = shutil.which("hapnet") or "hapnet"
+    done = subprocess.run(
+        [exe, "lab", "--profile", "wan20", "--seconds", "2", "--delay-ms", "12"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "wan20: no cap, delay 20 ± 5 ms, loss 5 %" in done.stdout
+    assert "operator" in done.stdout and "teleoperator" in done.stdout
+    with Lab(get_profile("wan20")) as lab:
+        uses_relay = lab.uses_relay
+    if uses_relay:
+        assert "no netem" in done.stderr and "up (to forward)" in done.stdout
+    assert not any(n.startswith(("hnop", "hnto")) for n in _namespaces().split())

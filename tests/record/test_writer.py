@@ -16,7 +16,11 @@ from hapnet.record.reader import LogError, read_log
 from hapnet.record.sink import McapSink, unique_paths
 from hapnet.record.writer import LogWriter, Record, pack_frame, unpack_frames
 
-CONFIG: Record = ("/hapnet/config", 1, {"role": "operator", "k": 10, "fs_hz": 1000.0, "dof": 1})
+CONFIG: Record = (
+    "/hapnet/config",
+    1,
+    {"role": "operator", "codec": "eds", "k": 10, "fs_hz": 1000.0, "dof": 1},
+)
 
 records_st = st.lists(
     st.tuples(
@@ -106,6 +110,11 @@ def test_not_a_log_is_a_clear_error(tmp_path: Path) -> None:
     path.write_bytes(b"not an mcap file at all")
     with pytest.raises(LogError, match="not a readable MCAP log"):
         read_log(path)
+    other = tmp_path / "other.mcap"
+    with other.open("wb") as stream:
+        LogWriter(stream, ("/hapnet/config", 1, {"role": "operator"})).finish()
+    with pytest.raises(LogError, match="lacks codec, k, dof, fs_hz"):
+        read_log(other)
 
 
 def test_unknown_topics_and_unserialisable_values_are_counted_not_fatal() -> None:
@@ -173,3 +182,13 @@ def test_unique_paths_never_overwrite_and_keep_pairs_together(tmp_path: Path) ->
     assert unique_paths([a, b]) == [a, b]
     b.write_bytes(b"")
     assert [p.name for p in unique_paths([a, b])] == ["operator-1.mcap", "teleoperator-1.mcap"]
+
+
+def test_a_log_with_no_ticks_still_reports(tmp_path: Path) -> None:
+    from hapnet.record.report import run_report
+
+    path = tmp_path / "empty.mcap"
+    _write(path, 0)
+    report = run_report([read_log(path)])
+    side = report["sides"]["operator"]
+    assert side["ticks"] == 0 and side["command"]["sent"] == 0 and report["passive"]
