@@ -11,9 +11,11 @@ last ten minutes of tick lateness, so the two differ only on longer runs.
 
 Two logs (an operator's and a teleoperator's) join each path end to end by session and sequence
 number: what was sent against what arrived, one-way transit, whether every frame's claimed energy
-arrived unchanged, and the path's true passivity margin, ``E_in`` at the sender minus ``E_out`` at
-the receiver at the same instant (eq. 8). The instants come from the two hosts' clocks; on one
-host (``hapnet loopback``) they are exact, across hosts they are as good as the clocks' sync.
+arrived unchanged, and the path's true passivity margin (eq. 8): ``E_out`` at the receiver after
+each tick against ``E_in`` at the sender when it sent the newest frame the receiver had by then.
+That bound is causal and needs no clock sync: each side's times are compared only with its own.
+Transit alone compares the two hosts' clocks (exact on one host, ``hapnet loopback``; across
+hosts it includes their offset).
 """
 
 from __future__ import annotations
@@ -201,6 +203,8 @@ def path_report(sender: LogData, receiver: LogData) -> Report:
     start_ns = int(receiver.energy.time_ns[0]) if len(receiver.energy) else 0
     end_ns = int(receiver.energy.time_ns[-1]) if len(receiver.energy) else 0
     transit_ms: list[float] = []
+    matched: list[tuple[int, int]] = []
+    """(receiver time, sender time) of each datagram that arrived."""
     mismatched = 0
     missing = after_end = before_start = 0
     tx_energy = sender.tx.values.get("energy_in_j", [])
@@ -216,8 +220,9 @@ def path_report(sender: LogData, receiver: LogData) -> Report:
                 missing += 1
             continue
         transit_ms.append((rx_times[j] - tx_times[i]) / 1e6)
+        matched.append((int(rx_times[j]), int(tx_times[i])))
         mismatched += tx_energy[i] != rx_energy[j]
-    margin, final = _end_to_end_margin(sender, receiver)
+    margin, final = _end_to_end_margin(sender, receiver, matched)
     return {
         "path": name,
         "from": sender.role,
@@ -236,17 +241,28 @@ def path_report(sender: LogData, receiver: LogData) -> Report:
     }
 
 
-def _end_to_end_margin(sender: LogData, receiver: LogData) -> tuple[np.ndarray, np.ndarray]:
-    """``E_in`` (sender, same instant) − ``E_out`` (receiver): its minimum over the receiver's
-    ticks, and its value at the receiver's last tick (the energy still in the path)."""
+def _end_to_end_margin(
+    sender: LogData, receiver: LogData, matched: list[tuple[int, int]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``E_in`` at the sender (when it sent the newest frame received so far) − ``E_out`` at the
+    receiver, after each receiver tick: its minimum, and its value at the last tick (the energy
+    still in the path). ``matched`` pairs each arrival's receiver time with its send time."""
     dof = int(sender.config.get("dof", 1))
     if not len(sender.energy) or not len(receiver.energy):
         return np.zeros(dof), np.zeros(dof)
-    sent_t, recv_t = sender.energy.times(), receiver.energy.times()
-    enc_in = sender.energy.array("enc_in_j")
     dec_out = receiver.energy.array("dec_out_j")
-    index = np.searchsorted(sent_t, recv_t, side="right") - 1
-    e_in = np.where(index[:, None] >= 0, enc_in[np.maximum(index, 0)], 0.0)
+    e_in = np.zeros_like(dec_out)
+    if matched:
+        arrivals = np.array(sorted(matched), dtype=np.int64)
+        newest_sent = np.maximum.accumulate(arrivals[:, 1])
+        # The newest frame the receiver had at each tick (receiver clock only) ...
+        had = np.searchsorted(arrivals[:, 0], receiver.energy.times(), side="right") - 1
+        # ... and the sender's E_in when it sent it (sender clock only; its tick logs the sent
+        # frame and its energy at the same time, so side="right" takes that tick).
+        tick = np.searchsorted(sender.energy.times(), newest_sent[np.maximum(had, 0)], "right") - 1
+        enc_in = sender.energy.array("enc_in_j")
+        known = (had >= 0) & (tick >= 0)
+        e_in[known] = enc_in[tick[known]]
     margins: np.ndarray = e_in - dec_out
     return margins.min(axis=0), margins[-1]
 

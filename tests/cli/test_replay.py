@@ -307,3 +307,23 @@ def test_a_frozen_writer_never_stalls_the_control_loop(tmp_path: Path, key_file:
     assert summary["log"]["dropped"] == 0, "2 s fit in the pipe and the buffer"
     data = read_log(log)
     assert data.complete and [int(t) for t in data.energy.array("tick")] == list(range(4000))
+
+
+def test_end_to_end_margin_needs_no_clock_sync(
+    loopback_logs: tuple[dict[str, Any], Path],
+) -> None:
+    from hapnet.record.report import run_report
+
+    _, log_dir = loopback_logs
+    logs = [read_log(log_dir / f"{r}.mcap") for r in ("operator", "teleoperator")]
+    before = run_report(logs)["paths"]
+    # The teleoperator's clock 80 ms behind the operator's (far more than any transit here).
+    to = logs[1]
+    for columns in (to.energy, to.rx, to.tx, to.signals):
+        columns.time_ns = [t - 80_000_000 for t in columns.time_ns]
+    after = run_report(logs)["paths"]
+    for name in ("command", "reflection"):
+        assert after[name]["min_margin_j"] == before[name]["min_margin_j"]
+        assert after[name]["final_margin_j"] == before[name]["final_margin_j"]
+        assert after[name]["passive"] is True
+        assert min(before[name]["min_margin_j"]) >= 0
