@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import platform
 import shutil
 import subprocess
@@ -21,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hapnet.core.endpoint import Endpoint, EndpointConfig
+from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.keys import LOOPBACK_KEY
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
 from hapnet.record.topics import Recorder
@@ -34,8 +35,11 @@ def control_path(codec: str, k: int, ticks: int) -> tuple[float, float, list[byt
     """Mean µs per tick of the endpoint (its tick and receives) and of recording them (recorder
     and packing); the frames the sink got."""
     env = environment("medium")
-    op = Endpoint(EndpointConfig(role="operator", codec=codec, k=k), LOOPBACK_KEY, 1)
-    to = Endpoint(EndpointConfig(role="teleoperator", codec=codec, k=k), LOOPBACK_KEY, 2)
+    op_addr, to_addr = ("127.0.0.1", 1), ("127.0.0.1", 2)
+    op = Endpoint(
+        EndpointConfig(role="operator", codec=codec, k=k), LOOPBACK_KEY, os.urandom, peer=to_addr
+    )
+    to = Endpoint(EndpointConfig(role="teleoperator", codec=codec, k=k), LOOPBACK_KEY, os.urandom)
     hsi = HsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, 1, 0))
     robot = Teleoperator(40.0, 1e-3, env, (1,))
     recorder = Recorder(op)
@@ -45,9 +49,9 @@ def control_path(codec: str, k: int, ticks: int) -> tuple[float, float, list[byt
     for n in range(ticks):
         now = n * MS
         batch: list[Record] = []
-        for data in to.datagrams_to_send():
+        for data, _ in to.datagrams_to_send():
             t0 = time.perf_counter()
-            status = op.receive_datagram(data, now)
+            status = op.receive_datagram(data, now, to_addr)
             t1 = time.perf_counter()
             batch.append(recorder.received(data, status, now))
             tick_s += t1 - t0
@@ -61,8 +65,8 @@ def control_path(codec: str, k: int, ticks: int) -> tuple[float, float, list[byt
         tick_s += t1 - t0
         record_s += t2 - t1
         to.tick(now, robot)
-        for data in op.datagrams_to_send():
-            to.receive_datagram(data, now)
+        for data, _ in op.datagrams_to_send():
+            to.receive_datagram(data, now, op_addr)
     return tick_s / ticks * 1e6, record_s / ticks * 1e6, frames
 
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import secrets
+import os
+import socket
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -12,10 +14,17 @@ from typing import Any
 import click
 
 from hapnet.aio.run import run, serve
-from hapnet.aio.service import Service, attach_log
+from hapnet.aio.service import (
+    CLOCK_OFFSET_NS,
+    ResolveError,
+    Service,
+    attach_log,
+    describe_os_error,
+    resolve,
+)
 from hapnet.config import DaemonConfig, load_config, parse_address
 from hapnet.core.codecs import codec_names
-from hapnet.core.endpoint import Endpoint, WavePort
+from hapnet.endpoint import Endpoint, WavePort
 from hapnet.errors import HapnetError
 from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
@@ -67,13 +76,34 @@ def _device(config: DaemonConfig) -> WavePort:
     return Teleoperator(config.b, ts, env, (config.dof,))
 
 
-def _service(config: DaemonConfig, key: bytes, log: Path | None = None) -> Service:
-    endpoint = Endpoint(config.endpoint(), key, secrets.randbits(32))
-    ticks = None if config.seconds is None else round(config.seconds * config.fs_hz)
-    peer = parse_address("peer", config.peer) if config.peer else None
-    service = Service(
-        endpoint, _device(config), parse_address("listen", config.listen), peer, ticks
+def _addresses(config: DaemonConfig) -> tuple[tuple[str, int], tuple[str, int] | None]:
+    """``--listen`` and ``--peer`` resolved once, here (a name that does not resolve exits)."""
+    family, listen = resolve("--listen", *parse_address("listen", config.listen))
+    if config.peer is None:
+        if config.role == "operator":
+            raise click.UsageError(
+                "the operator needs --peer HOST:PORT (the teleoperator's address): the operator "
+                "starts the handshake"
+            )
+        return listen, None
+    _, peer = resolve("--peer", *parse_address("peer", config.peer), family=family)
+    if family == socket.AF_INET6 and "." in peer[0] and ":" not in peer[0]:
+        peer = (f"::ffff:{peer[0]}", peer[1])
+    return listen, peer
+
+
+def _service(
+    config: DaemonConfig,
+    key: bytes,
+    log: Path | None = None,
+    addresses: tuple[tuple[str, int], tuple[str, int] | None] | None = None,
+) -> Service:
+    listen, peer = addresses if addresses is not None else _addresses(config)
+    endpoint = Endpoint(
+        config.endpoint(), key, os.urandom, peer=peer, wall_offset_ns=CLOCK_OFFSET_NS
     )
+    ticks = None if config.seconds is None else round(config.seconds * config.fs_hz)
+    service = Service(endpoint, _device(config), listen, ticks)
     if log is not None:
         _open_log(service, config, log)
     return service
@@ -112,23 +142,54 @@ def _daemon(
         key = load_key_file(config.key_file)
     except HapnetError as exc:
         raise click.ClickException(str(exc)) from exc
+    try:
+        addresses = _addresses(config)
+    except ResolveError as exc:
+        raise click.UsageError(str(exc)) from exc
     log = None if config.log is None else unique_paths([Path(config.log)])[0]
-    service = _service(config, key, log)
+    service = _service(config, key, log, addresses)
 
-    async def main() -> dict[str, Any]:
+    async def main() -> tuple[dict[str, Any], int]:
         try:
             bound = await service.open()
         except OSError as exc:
-            raise click.ClickException(f"cannot bind {config.listen}: {exc.strerror}") from exc
+            detail = describe_os_error(exc)
+            raise click.ClickException(f"cannot bind {config.listen}: {detail}") from exc
         click.echo(f"{role} listening on {bound[0]}:{bound[1]}", err=True)
-        await serve([service])
-        return service.summary()
+        errors = await serve([service])
+        return service.summary(), errors
 
     try:
-        summary = run(main)
+        summary, errors = run(main)
     finally:
         _close_logs([service])
     click.echo(json.dumps(summary) if as_json else format_summaries({role: summary}))
+    _exit_verdict({role: (service, summary)}, errors)
+
+
+def _exit_verdict(sides: dict[str, tuple[Service, dict[str, Any]]], internal_errors: int) -> None:
+    """Headlines on stderr for what the user must know, and exit 1 if the run failed."""
+    failed = internal_errors > 0
+    if internal_errors:
+        click.echo(f"hapnet: {internal_errors} internal error(s); see above", err=True)
+    for role, (service, summary) in sides.items():
+        statuses = _path(summary, "rx")["statuses"]
+        if service.failure:
+            click.echo(f"{role}: {service.failure}", err=True)
+            failed = True
+        elif service.endpoint.refusal:
+            click.echo(f"{role}: refused a handshake: {service.endpoint.refusal}", err=True)
+            failed = True
+        if statuses.get("bad_version"):
+            click.echo(
+                f"{role}: {statuses['bad_version']} datagram(s) of another wire version refused "
+                "(is the peer an older hapnet?)",
+                err=True,
+            )
+        if not summary["session"]["sessions"] and not service.failure:
+            click.echo(f"{role}: no session was established with the peer", err=True)
+    if failed:
+        sys.exit(1)
 
 
 def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
@@ -145,7 +206,14 @@ def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
         + """.
 
     Exchanges compressed waves with its peer over UDP at one datagram per k ticks per path,
-    and prints a summary at exit. Options override the --config file.
+    and prints a summary at exit. Options override the --config file. The operator starts an
+    authenticated handshake (Noise NNpsk0 with the key file) to --peer; the teleoperator answers
+    it, and learns the operator's address from it unless --peer is set.
+
+    Both sides must agree on --codec, --k, --dof, --b and the rate: a peer that differs is refused
+    by name ("peer has k = 20; this side k = 10"). Exit status: 0 ok; 1 a runtime failure (a
+    refused handshake: the operator exits at once, the teleoperator at the end of its run; an
+    internal error); 2 a usage error (a bad flag, a --peer that does not resolve).
     """
     )
     decorators: list[Callable[[F], F]] = [
@@ -159,7 +227,9 @@ def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
         click.option(
             "--peer",
             default=None,
-            help="HOST:PORT of the other side [learnt from its first datagram].",
+            help="HOST:PORT of the other side, a name or an IPv4/IPv6 address resolved once at "
+            "start. Required for the operator; the teleoperator answers handshakes only from it "
+            "if given, else learns it from the handshake that completes.",
         ),
         click.option("--key-file", default=None, help="Pre-shared key (mode 600)."),
         click.option(
@@ -234,19 +304,23 @@ def loopback(
     services: list[Service] = []
     try:
         for config, log in zip(configs, logs, strict=True):
-            services.append(_service(config, LOOPBACK_KEY, log))
+            listen = parse_address("listen", config.listen)
+            services.append(_service(config, LOOPBACK_KEY, log, (listen, None)))
 
-        async def main() -> dict[str, Any]:
+        async def main() -> tuple[dict[str, Any], int]:
             op, to = services
-            op.peer = await to.open()
-            to.peer = await op.open()
-            await serve(services)
-            return {"operator": op.summary(), "teleoperator": to.summary()}
+            op.endpoint.set_peer(await to.open())
+            to.endpoint.set_peer(await op.open())
+            errors = await serve(services)
+            return {"operator": op.summary(), "teleoperator": to.summary()}, errors
 
-        summaries = run(main)
+        summaries, errors = run(main)
     finally:
         _close_logs(services)
     click.echo(json.dumps(summaries) if as_json else format_summaries(summaries))
+    _exit_verdict(
+        {s.endpoint.config.role: (s, summaries[s.endpoint.config.role]) for s in services}, errors
+    )
 
 
 @click.command()

@@ -10,9 +10,10 @@ from typing import Any
 
 import click
 
-from hapnet.aio.resend import resend
+from hapnet.aio.resend import log_link_params, logged_frames, resend
 from hapnet.config import parse_address
 from hapnet.errors import HapnetError
+from hapnet.keys import load_key_file
 from hapnet.record.reader import LogData, read_log
 from hapnet.record.recode import parse_recode, recode
 from hapnet.record.report import Report, run_report
@@ -24,13 +25,13 @@ _PROGRESS_BYTES = 4 << 20
 """Files at least this large show a progress bar while they are read."""
 
 
-def _read(path: Path, keep_datagrams: bool) -> LogData:
+def _read(path: Path) -> LogData:
     size = path.stat().st_size
     if size < _PROGRESS_BYTES:
-        log = read_log(path, keep_datagrams=keep_datagrams)
+        log = read_log(path)
     else:
         with click.progressbar(length=size, label=f"reading {path.name}", file=sys.stderr) as bar:
-            log = read_log(path, progress=bar.update, keep_datagrams=keep_datagrams)
+            log = read_log(path, progress=bar.update)
     if log.warning:
         click.echo(f"warning: {log.warning}", err=True)
     return log
@@ -154,7 +155,16 @@ def _plot(logs: list[LogData], path: Path) -> None:
     "--send",
     default=None,
     metavar="HOST:PORT",
-    help="Send the (first) log's sent datagrams again to HOST:PORT with their original timing.",
+    help="Send the (first) log's frames again to a running peer at HOST:PORT, with their original "
+    "timing, in a new session: an operator's log starts the handshake; a teleoperator's log waits "
+    "on --listen for the operator's HELLO. Needs --key-file.",
+)
+@click.option("--key-file", default=None, help="--send: the link's pre-shared key (mode 600).")
+@click.option(
+    "--listen",
+    default="0.0.0.0:0",
+    show_default=True,
+    help="--send: HOST:PORT to send from (a teleoperator's log: where the operator's --peer is).",
 )
 @click.option(
     "--speed",
@@ -169,6 +179,8 @@ def replay(
     plot: Path | None,
     recode_spec: str | None,
     send: str | None,
+    key_file: str | None,
+    listen: str,
     speed: float,
 ) -> None:
     """Report on one log, or on the operator's and teleoperator's logs of one run (both paths
@@ -180,10 +192,14 @@ def replay(
         raise click.UsageError("give one log, or the two logs (operator, teleoperator) of a run")
     if not 0 < speed <= 1000:
         raise click.BadParameter(f"{speed} is out of range; allowed: more than 0, up to 1000")
+    if send and key_file is None:
+        raise click.UsageError("--send needs --key-file: the peer only accepts a fresh session")
     try:
         target = parse_address("send", send) if send else None
+        source = parse_address("listen", listen)
+        key = load_key_file(key_file) if key_file else b""
         codec_k = parse_recode(recode_spec) if recode_spec else None
-        data = [_read(path, keep_datagrams=target is not None) for path in logs]
+        data = [_read(path) for path in logs]
         report = run_report(data)
         recoded = [recode(log, *codec_k) for log in data] if codec_k else []
     except (HapnetError, ValueError) as exc:
@@ -197,11 +213,22 @@ def replay(
     if plot is not None:
         _plot(data, plot)
     if target is not None:
-        first = data[0]
-        click.echo(f"sending {len(first.tx_datagrams)} datagrams to {send}", err=True)
-        result = resend(first.tx_datagrams, first.tx.time_ns, target, speed)
-        click.echo(
-            f"sent {result['sent']}; lateness µs p50 {result['lateness_us_p50']:.0f}, "
-            f"max {result['lateness_us_max']:.0f}",
-            err=True,
-        )
+        _send(data[0], key, target, source, speed)
+
+
+def _send(
+    log: LogData, key: bytes, target: tuple[str, int], listen: tuple[str, int], speed: float
+) -> None:
+    try:
+        frames = logged_frames(log)
+        params = log_link_params(log)
+        click.echo(f"handshake with {target[0]}:{target[1]} as the {log.role}", err=True)
+        result = resend(frames, log.role, params, key, target, listen, speed)
+    except (HapnetError, OSError) as exc:
+        raise click.ClickException(f"--send: {exc}") from exc
+    click.echo(
+        f"session {result['session_id']:#010x} after {result['handshake_ms']:.1f} ms; "
+        f"sent {result['sent']} frames; lateness µs p50 {result['lateness_us_p50']:.0f}, "
+        f"max {result['lateness_us_max']:.0f}; send errors {result['send_errors']}",
+        err=True,
+    )

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hapnet.core.endpoint import EndpointConfig
+from hapnet.endpoint import EndpointConfig
 from hapnet.errors import ConfigError
 from hapnet.plant.environment import ENVIRONMENTS
 from hapnet.plant.operator import SCENARIOS

@@ -25,13 +25,17 @@ FORBIDDEN = {
     "selectors",
     "os",
     "subprocess",
+    "secrets",
 }
 PURE_PACKAGES = ["core", "wire", "plant", "sim", "perceive"]
+PURE_MODULES = ["session.py", "endpoint.py"]
+"""The session layer and the endpoint: sans-I/O, driven by ``now`` and bytes; the shell passes
+entropy in."""
 ROOT = Path(hapnet.__file__).parent
 
 
 def pure_modules() -> list[Path]:
-    found = []
+    found = [ROOT / name for name in PURE_MODULES]
     for package in PURE_PACKAGES:
         found += sorted((ROOT / package).rglob("*.py"))
     return found

@@ -18,8 +18,8 @@ import socket
 import time
 from dataclasses import dataclass, field
 
-from hapnet.core.endpoint import UDP_IP_HEADER_BYTES
 from hapnet.sim.link import Link, LinkConfig
+from hapnet.wire import UDP_IP_HEADER_BYTES
 
 Address = tuple[str, int]
 _MAX_WAIT_S = 0.05

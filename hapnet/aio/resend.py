@@ -1,37 +1,181 @@
-"""``hapnet replay --send``: send logged datagrams again, with their original spacing."""
+"""``hapnet replay --send``: send a log's frames again, in a session of their own.
+
+Old bytes cannot be sent again: every DATA datagram is sealed under the keys of the session it
+was sent in, which a fresh peer never has (and must refuse, or a replay attack would work). So the
+resender runs the handshake as the logged role (:class:`~hapnet.session.Session`, the daemons'
+own session layer), then re-seals each logged frame (first sample, values, ``E_in`` and modes,
+exactly as logged) under the new session with its original spacing. An operator's log starts the
+handshake to the target; a teleoperator's log waits for the target's HELLO on ``listen``.
+"""
 
 from __future__ import annotations
 
+import os
+import select
 import socket
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from hapnet.core.codecs import Frame, get_codec
+from hapnet.errors import HapnetError
+from hapnet.record.reader import LogData
+from hapnet.session import Session
+from hapnet.wire import VERSION, LinkParams
 
 Address = tuple[str, int]
+_POLL_S = 0.01
+
+
+class ResendError(HapnetError):
+    """The resender could not establish a session with the target in time."""
+
+
+@dataclass(frozen=True, slots=True)
+class LoggedFrame:
+    """One frame as ``/hapnet/tx`` logged it, and when it was sent (ns on the log's clock)."""
+
+    time_ns: int
+    frame: Frame
+
+
+def logged_frames(log: LogData) -> list[LoggedFrame]:
+    """The frames of ``/hapnet/tx`` as they were sent (ResendError for a log before wire v2)."""
+    dof = int(log.config["dof"])
+    tx = log.tx.values
+    if any(m is None for m in tx.get("modes", [])):
+        raise ResendError(f"{log.path} predates wire v2 (its frames have no modes): not resendable")
+    frames = []
+    for time_ns, first, values, energy, modes in zip(
+        log.tx.time_ns,
+        tx.get("first_sample", []),
+        tx.get("values", []),
+        tx.get("energy_in_j", []),
+        tx.get("modes", []),
+        strict=True,
+    ):
+        frame = Frame(
+            int(first),
+            np.asarray(values, dtype=np.float64).reshape(-1, dof),
+            np.asarray(energy, dtype=np.float64),
+            np.asarray(modes, dtype=np.uint8),
+        )
+        frames.append(LoggedFrame(int(time_ns), frame))
+    return frames
+
+
+def log_link_params(log: LogData) -> LinkParams:
+    """The link parameters the logged side ran with (what the target must agree to)."""
+    c = log.config
+    spec = get_codec(str(c["codec"]))
+    b = float(c.get("b", 40.0))
+    return LinkParams(VERSION, spec.wire_id, int(c["k"]), int(c["dof"]), b, float(c["fs_hz"]))
 
 
 def resend(
-    datagrams: Sequence[bytes], times_ns: Sequence[int], target: Address, speed: float = 1.0
+    frames: Sequence[LoggedFrame],
+    role: str,
+    params: LinkParams,
+    key: bytes,
+    target: Address,
+    listen: Address = ("0.0.0.0", 0),
+    speed: float = 1.0,
+    handshake_timeout_s: float = 5.0,
 ) -> dict[str, float | int]:
-    """Send each datagram at its logged time relative to the first (divided by ``speed``).
-
-    Deadlines are absolute, so the run keeps the original rate however long a send takes; returns
-    the count sent and how late the sends were against their deadlines (µs).
-    """
+    """Handshake with ``target`` as ``role``, then send every frame at its logged time relative
+    to the first (divided by ``speed``); returns counts and send lateness (µs)."""
     family = socket.getaddrinfo(target[0], target[1], type=socket.SOCK_DGRAM)[0][0]
-    lateness_us: list[float] = []
+    if family == socket.AF_INET6 and listen == ("0.0.0.0", 0):
+        listen = ("::", 0)
+    _send_errors["count"] = 0
     with socket.socket(family, socket.SOCK_DGRAM) as sock:
+        sock.bind(listen)
+        sock.setblocking(False)
+        peer = target if role == "operator" else None
+        session = Session(role, params, key, os.urandom, peer=peer)
+        session.wall_offset_ns = time.time_ns() - time.monotonic_ns()
         start = time.monotonic_ns()
-        base = times_ns[0] if times_ns else 0
-        for data, at_ns in zip(datagrams, times_ns, strict=True):
-            deadline = start + round((at_ns - base) / speed)
-            wait = deadline - time.monotonic_ns()
-            if wait > 0:
-                time.sleep(wait / 1e9)
-            lateness_us.append((time.monotonic_ns() - deadline) / 1e3)
-            sock.sendto(data, target)
+        handshake_ms = _establish(sock, session, handshake_timeout_s)
+        lateness_us = _send_frames(sock, session, frames, speed)
+        _drain(sock, session)  # answer anything that arrived meanwhile (a retried HELLO)
     lateness_us.sort()
     return {
         "sent": len(lateness_us),
+        "session_id": session.session_id or 0,
+        "send_errors": _send_errors["count"],
+        "handshake_ms": handshake_ms,
+        "elapsed_s": (time.monotonic_ns() - start) / 1e9,
         "lateness_us_p50": lateness_us[len(lateness_us) // 2] if lateness_us else 0.0,
         "lateness_us_max": lateness_us[-1] if lateness_us else 0.0,
     }
+
+
+_send_errors = {"count": 0}
+
+
+def _sendto(sock: socket.socket, data: bytes, addr: Address) -> None:
+    try:
+        sock.sendto(data, addr)
+    except OSError:  # counted; a refused HELLO (target not up yet) is retried by its timer
+        _send_errors["count"] += 1
+
+
+def _flush(sock: socket.socket, session: Session) -> None:
+    for data, addr in session.outbox:
+        _sendto(sock, data, addr)
+    session.outbox.clear()
+
+
+def _drain(sock: socket.socket, session: Session) -> None:
+    while True:
+        try:
+            data, addr = sock.recvfrom(65_535)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:  # ICMP port unreachable surfacing on the socket
+            continue
+        session.receive(data, (str(addr[0]), int(addr[1])), time.monotonic_ns())
+        _flush(sock, session)
+
+
+def _establish(sock: socket.socket, session: Session, timeout_s: float) -> float:
+    """Run the handshake until this side can send; returns how long it took (ms)."""
+    start = time.monotonic_ns()
+    deadline = start + round(timeout_s * 1e9)
+    while session.current is None or session.current.peer is None:
+        now = time.monotonic_ns()
+        if session.refusal is not None:
+            raise ResendError(f"the target refused the handshake: {session.refusal}")
+        if now > deadline:
+            what = "answer" if session.role_name == "operator" else "HELLO"
+            raise ResendError(f"no handshake {what} from the target within {timeout_s:g} s")
+        session.poll(now)
+        _flush(sock, session)
+        select.select([sock], [], [], _POLL_S)
+        _drain(sock, session)
+    return (time.monotonic_ns() - start) / 1e6
+
+
+def _send_frames(
+    sock: socket.socket, session: Session, frames: Sequence[LoggedFrame], speed: float
+) -> list[float]:
+    lateness_us: list[float] = []
+    start = time.monotonic_ns()
+    base = frames[0].time_ns if frames else 0
+    echo_ns = 0
+    for logged in frames:
+        deadline = start + round((logged.time_ns - base) / speed)
+        while (wait := deadline - time.monotonic_ns()) > 0:
+            select.select([sock], [], [], wait / 1e9)
+            _drain(sock, session)
+        now = time.monotonic_ns()
+        lateness_us.append((now - deadline) / 1e3)
+        codec, k = session.params.codec, session.params.k
+        sealed = session.seal(codec, k, logged.frame, now, echo_ns, 0)
+        if sealed is None:  # the session went away (cannot happen without a new handshake)
+            raise ResendError("the session ended while sending")
+        _, data, addr = sealed
+        _sendto(sock, data, addr)
+    return lateness_us

@@ -1,9 +1,10 @@
-"""An asyncio service around one pure :class:`~hapnet.core.endpoint.Endpoint`.
+"""An asyncio service around one pure :class:`~hapnet.endpoint.Endpoint`.
 
 It owns a UDP socket, a :class:`~hapnet.aio.ticker.Ticker` and the device, passes ``now`` in,
 sends what the endpoint returns, and counts events. Bad datagrams never raise here: the endpoint
-drops and counts them. The peer's address is fixed by ``--peer`` or, if absent, learnt from the
-first datagram that authenticates.
+drops and counts them. A send never fails a tick: ``sendto`` errors are counted by errno
+(``socket_errors``). Where datagrams go is the session's decision (the handshake sets the peer);
+the shell only resolves host names, once, at start (:func:`resolve`).
 
 With a log, the pure :class:`~hapnet.record.topics.Recorder` turns each receive and tick into
 records and the :class:`~hapnet.record.sink.McapSink` takes them without blocking (one batch per
@@ -13,6 +14,9 @@ tick): the control loop never waits for the disk.
 from __future__ import annotations
 
 import asyncio
+import errno
+import os
+import socket
 import time
 from collections import Counter, deque
 from collections.abc import Mapping
@@ -22,13 +26,56 @@ from typing import Any
 
 import numpy as np
 
-from hapnet.core.endpoint import Endpoint, WavePort, percentiles
+from hapnet.endpoint import Endpoint, WavePort, percentiles
+from hapnet.errors import HapnetError
 from hapnet.record.sink import McapSink
 from hapnet.record.topics import Recorder
 from hapnet.record.writer import Record
 
 Address = tuple[str, int]
 _LATENESS_WINDOW = 600_000
+
+
+def errno_name(exc: BaseException) -> str:
+    """``ECONNREFUSED``-style name of an OSError (or the exception's type for anything else)."""
+    number = getattr(exc, "errno", None)
+    if isinstance(number, int):
+        return errno.errorcode.get(number, f"errno {number}")
+    return type(exc).__name__
+
+
+def describe_os_error(exc: OSError) -> str:
+    """``[Errno 98] Address already in use``, also where uvloop leaves ``strerror`` None."""
+    number = exc.errno
+    if isinstance(number, int):
+        return f"[Errno {number}] {exc.strerror or os.strerror(number)}"
+    return str(exc) or type(exc).__name__
+
+
+class ResolveError(HapnetError):
+    """A ``--listen`` or ``--peer`` host name that does not resolve (the message names the flag)."""
+
+
+def resolve(flag: str, host: str, port: int, family: int = 0) -> tuple[int, Address]:
+    """Resolve ``host`` once (IPv4 or IPv6, ``getaddrinfo``): the socket family and address.
+
+    ``family`` 0 takes the first answer; otherwise only that family (IPv4 peers of an IPv6 socket
+    as mapped addresses). A name that does not resolve raises :class:`ResolveError` naming
+    ``flag``, so the daemon exits at start instead of failing every send.
+    """
+    flags = socket.AI_V4MAPPED if family == socket.AF_INET6 else 0
+    shown = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+    try:
+        infos = socket.getaddrinfo(host, port, family, socket.SOCK_DGRAM, 0, flags)
+    except (socket.gaierror, UnicodeError) as exc:
+        reason = (exc.strerror if isinstance(exc, socket.gaierror) else None) or str(exc)
+        if family and isinstance(exc, socket.gaierror) and exc.errno == socket.EAI_ADDRFAMILY:
+            reason += f"; the socket is {'IPv6' if family == socket.AF_INET6 else 'IPv4'}"
+        raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} ({reason})") from None
+    if not infos:
+        raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} (no address)")
+    found_family, _, _, _, sockaddr = infos[0]
+    return int(found_family), (str(sockaddr[0]), int(sockaddr[1]))
 
 
 class _Protocol(asyncio.DatagramProtocol):
@@ -40,23 +87,21 @@ class _Protocol(asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable while the peer is not up yet: counted, never fatal.
-        self.service.socket_errors += 1
+        self.service.socket_errors[errno_name(exc)] += 1
 
 
-@dataclass
+@dataclass(repr=False)  # never print a repr: it would hold the lateness window
 class Service:
     """One daemon: endpoint + device + socket + ticker."""
 
     endpoint: Endpoint
     device: WavePort
     listen: Address
-    peer: Address | None = None
     ticks_limit: int | None = None
     """Stop after this many ticks (None: until stopped)."""
     transport: asyncio.DatagramTransport | None = None
-    socket_errors: int = 0
-    unsent: int = 0
-    """Datagrams the endpoint produced before the peer's address was known (not sent)."""
+    socket_errors: Counter[str] = field(default_factory=Counter)
+    """Send and receive errors of the socket, by errno name (``ECONNREFUSED``: peer not up)."""
     event_counts: Counter[str] = field(default_factory=Counter)
     lateness_ns: deque[int] = field(default_factory=lambda: deque(maxlen=_LATENESS_WINDOW))
     """Tick lateness of the last ten minutes (the maximum covers the whole run)."""
@@ -64,15 +109,26 @@ class Service:
     recorder: Recorder | None = None
     sink: McapSink | None = None
     """Where records go when logging (both or neither)."""
+    failure: str | None = None
+    """Why the daemon stopped before its time (the operator's refused handshake), if it did."""
     _max_lateness_ns: int = 0
     _pending: list[Record] = field(default_factory=list)
 
     async def open(self) -> Address:
-        """Bind the socket; returns the bound address (port 0 picks a free one)."""
+        """Bind the socket; returns the bound address (port 0 picks a free one).
+
+        The socket is bound here, not by the event loop, so a bind error keeps its errno (uvloop's
+        own says only "could not bind")."""
         loop = asyncio.get_running_loop()
-        transport, _ = await loop.create_datagram_endpoint(
-            lambda: _Protocol(self), local_addr=self.listen
-        )
+        family = socket.AF_INET6 if ":" in self.listen[0] else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            sock.bind(self.listen)
+        except OSError:
+            sock.close()
+            raise
+        sock.setblocking(False)
+        transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=sock)
         self.transport = transport
         host, port = transport.get_extra_info("sockname")[:2]
         self.listen = (host, port)
@@ -81,31 +137,45 @@ class Service:
     def on_datagram(self, data: bytes, addr: Address) -> None:
         """A datagram from the socket."""
         now = time.monotonic_ns()
-        status = self.endpoint.receive_datagram(data, now)
-        if self.peer is None and status == "ok":
-            self.peer = addr
+        status = self.endpoint.receive_datagram(data, now, addr)
         if self.recorder is not None:
             self._pending.append(self.recorder.received(data, status, now))
+            self._pending.extend(self.recorder.handshakes(now))
+        self._send_all()  # a handshake answer goes out at once, not at the next tick
         self._drain_events(now)
+        refusal = self.endpoint.refusal
+        if refusal is not None and self.endpoint.config.role == "operator":
+            # The initiator cannot go on with a peer that disagrees (an authenticated answer,
+            # bound to our fresh HELLO, so nobody else can cause this): stop at once.
+            self.failure = f"handshake refused: {refusal}"
+            self.done.set()
+
+    def _send_all(self) -> None:
+        transport = self.transport
+        for data, addr in self.endpoint.datagrams_to_send():
+            if transport is None:
+                self.socket_errors["not_open"] += 1
+                continue
+            try:
+                transport.sendto(data, addr)
+            except (OSError, ValueError, TypeError) as exc:  # never let a send fail a tick
+                self.socket_errors[errno_name(exc)] += 1
 
     def on_tick(self, deadline_ns: int) -> None:
         """One tick, called on the loop by the ticker thread."""
         if self.done.is_set():
             return
+        self.endpoint.start_clock(deadline_ns)
         now = time.monotonic_ns()
         late = now - deadline_ns
         self.lateness_ns.append(late)
         self._max_lateness_ns = max(self._max_lateness_ns, late)
         wave_in = self.endpoint.tick(now, self.device)
-        outgoing = self.endpoint.datagrams_to_send()
-        if self.transport is not None and self.peer is not None:
-            for data in outgoing:
-                self.transport.sendto(data, self.peer)
-        else:
-            self.unsent += len(outgoing)
+        self._send_all()
         self._drain_events(now)
         if self.recorder is not None and self.sink is not None:
             # Received datagrams and events since the last tick, then this tick: one batch.
+            self._pending.extend(self.recorder.handshakes(now))
             self._pending.extend(self.recorder.ticked(now, late, self.device, wave_in))
             self.sink.put(self._pending)
             self._pending = []
@@ -136,8 +206,8 @@ class Service:
         if lateness["max"] is not None:
             lateness["max"] = self._max_lateness_ns / 1e3  # the whole run, not only the window
         result["tick_lateness_us"] = lateness
-        result["socket_errors"] = self.socket_errors
-        result["unsent_no_peer"] = self.unsent
+        result["socket_errors"] = sum(self.socket_errors.values())
+        result["socket_errors_by_errno"] = dict(self.socket_errors)
         result["events"] = dict(self.event_counts)
         if self.sink is not None:
             result["log"] = self.sink.summary()

@@ -56,7 +56,8 @@ class WatchdogCleared(Event):
 
 @dataclass(frozen=True, slots=True)
 class PeerRestarted(Event):
-    """A new, authenticated session id: the peer restarted; receive state was reset."""
+    """A handshake replaced the session (a peer restarted, or the link came back after
+    silence); receive state and encoder were reset."""
 
     old_session: int
     new_session: int
@@ -67,3 +68,19 @@ class PassivityEnforced(Event):
     """The ledger scaled output samples down this tick (loss, lateness or a hold)."""
 
     channels: int
+
+
+@dataclass(frozen=True, slots=True)
+class SessionEstablished(Event):
+    """A handshake completed: DATA now goes under ``session_id``'s keys to ``peer``."""
+
+    session_id: int
+    peer: str
+    """``HOST:PORT``; empty if not known yet."""
+
+
+@dataclass(frozen=True, slots=True)
+class HandshakeRefused(Event):
+    """An authenticated peer's handshake was refused; ``reason`` names what differs."""
+
+    reason: str

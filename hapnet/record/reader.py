@@ -2,13 +2,13 @@
 
 The file is read as a stream (``mcap``'s :class:`~mcap.stream_reader.StreamReader`, with CRCs
 checked), so a file a SIGKILL left without its summary is read up to its last complete chunk; the
-result then says ``complete = False`` and why it stopped. Datagram bytes are kept only on request
-(``keep_datagrams``, for ``hapnet replay --send``): they are most of a log's size.
+result then says ``complete = False`` and why it stopped. Datagram bytes are not kept: they are
+most of a log's size, and sealed under session keys no later session has (``hapnet replay --send``
+re-seals the logged frames instead).
 """
 
 from __future__ import annotations
 
-import base64
 import json
 import struct
 from collections.abc import Callable
@@ -78,7 +78,6 @@ class LogData:
     stats: list[dict[str, Any]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     writer: list[dict[str, Any]] = field(default_factory=list)
-    tx_datagrams: list[bytes] = field(default_factory=list)
     messages: int = 0
     complete: bool = False
     warning: str = ""
@@ -103,7 +102,7 @@ class _Counting:
         return data
 
 
-def _dispatch(log: LogData, topic: str, time_ns: int, message: dict[str, Any], keep: bool) -> None:
+def _dispatch(log: LogData, topic: str, time_ns: int, message: dict[str, Any]) -> None:
     if topic == "/hapnet/energy":
         log.energy.add(
             time_ns,
@@ -114,8 +113,8 @@ def _dispatch(log: LogData, topic: str, time_ns: int, message: dict[str, Any], k
         log.signals.add(time_ns, message, ("tick", *_SIGNAL_ARRAYS, "safe", "tick_lateness_ns"))
     elif topic == "/hapnet/tx":
         log.tx.add(time_ns, message, (*_TX_FIELDS, "values", "energy_in_j"))
-        if keep:
-            log.tx_datagrams.append(base64.b64decode(message["datagram"]))
+        # Logs before wire v2 have no modes; replay --send needs them and says so.
+        log.tx.values.setdefault("modes", []).append(message.get("modes"))
     elif topic == "/hapnet/rx":
         log.rx.add(time_ns, message, (*_RX_FIELDS, "status", "energy_in_j"))
     elif topic == "/hapnet/stats":
@@ -128,9 +127,7 @@ def _dispatch(log: LogData, topic: str, time_ns: int, message: dict[str, Any], k
         log.config = message
 
 
-def read_log(
-    path: str | Path, progress: Progress | None = None, keep_datagrams: bool = False
-) -> LogData:
+def read_log(path: str | Path, progress: Progress | None = None) -> LogData:
     """Read a log; a damaged or truncated tail ends the read with ``log.warning`` set."""
     path = Path(path)
     try:
@@ -147,7 +144,7 @@ def read_log(
                     channels[record.id] = record.topic
                 elif isinstance(record, Message):
                     topic = channels.get(record.channel_id, "")
-                    _dispatch(log, topic, record.log_time, json.loads(record.data), keep_datagrams)
+                    _dispatch(log, topic, record.log_time, json.loads(record.data))
                     log.messages += 1
                 elif isinstance(record, Footer):
                     log.complete = True

@@ -57,12 +57,23 @@ def _codec_result(codec: str, k: int, x: FloatArray, fs_hz: float) -> dict[str, 
     }
 
 
+def session_starts(log: LogData) -> list[int]:
+    """Ticks at which a session was established: the encoder starts afresh at each (the
+    ``SessionEstablished`` events; a session that completes between ticks is stamped with the
+    next tick, the first whose wave the new encoder takes)."""
+    return [int(e["tick"]) for e in log.events if e.get("kind") == "SessionEstablished"]
+
+
 def _reproduces(log: LogData, x: FloatArray) -> dict[str, int]:
-    """Re-encode with the logged codec and compare frame by frame with ``/hapnet/tx``."""
+    """Re-encode with the logged codec, afresh from each session's start as the endpoint does,
+    and compare frame by frame with ``/hapnet/tx``."""
     config = log.config
     spec = get_codec(str(config["codec"]))
-    encoder = spec.make_encoder(int(config["k"]), x.shape[1:], 1.0 / float(config["fs_hz"]))
-    frames = [e.frame for e in encoder.push(x)]
+    starts = session_starts(log)
+    frames = []
+    for start, end in zip(starts, [*starts[1:], x.shape[0]], strict=True):
+        encoder = spec.make_encoder(int(config["k"]), x.shape[1:], 1.0 / float(config["fs_hz"]))
+        frames += [e.frame for e in encoder.push(x[start:end])]
     logged = list(
         zip(log.tx.values.get("first_sample", []), log.tx.values.get("values", []), strict=True)
     )
@@ -76,9 +87,14 @@ def _reproduces(log: LogData, x: FloatArray) -> dict[str, int]:
 
 def recode(log: LogData, codec: str, k: int) -> dict[str, Any]:
     """Both results side by side, and whether the logged codec reproduces the log."""
-    x = log.signals.array("wave_out")
-    if x.ndim != 2 or x.shape[0] == 0:
+    signals = log.signals.array("wave_out")
+    if signals.ndim != 2 or signals.shape[0] == 0:
         raise ConfigError("recode", log.path, "a log with /hapnet/signals messages")
+    starts = session_starts(log)
+    # What went on the wire: the waves from the first session on (none is sent before it).
+    x = signals[starts[0] :] if starts else signals[:0]
+    if x.shape[0] == 0:
+        raise ConfigError("recode", log.path, "a log in which a session was established")
     fs_hz = float(log.config["fs_hz"])
     return {
         "path": log.path,
@@ -86,5 +102,5 @@ def recode(log: LogData, codec: str, k: int) -> dict[str, Any]:
         "samples": int(x.shape[0]),
         "logged": _codec_result(str(log.config["codec"]), int(log.config["k"]), x, fs_hz),
         "recoded": _codec_result(codec, k, x, fs_hz),
-        "reproduces_log": _reproduces(log, x),
+        "reproduces_log": _reproduces(log, signals),
     }

@@ -26,11 +26,13 @@ from typing import Any
 import numpy as np
 
 from hapnet.core.codecs import get_codec
-from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES, percentiles
+from hapnet.endpoint import ACCEPTED_STATUSES, RECEIVE_STATUSES, percentiles
 from hapnet.record.reader import Columns, LogData
+from hapnet.wire import UDP_IP_HEADER_BYTES
 
 ACCEPTED = ("ok", "late", "duplicate", "too_early")
-"""Statuses of datagrams that passed authentication, session and replay checks."""
+"""Statuses of DATA datagrams that passed authentication, session and replay checks (handshake
+messages are accepted too, but carry no frame)."""
 
 Report = dict[str, Any]
 
@@ -131,7 +133,7 @@ def side_report(log: LogData) -> Report:
 
     enc_in = log.energy.array("enc_in_j")
     dec_out = log.energy.array("dec_out_j")
-    rejected = sum(statuses[s] for s in RECEIVE_STATUSES if s not in ACCEPTED)
+    rejected = sum(statuses[s] for s in RECEIVE_STATUSES if s not in ACCEPTED_STATUSES)
     passive = bool((tx_margin >= 0).all() and (rx_margin >= 0).all())
     return {
         "path": log.path,

@@ -11,7 +11,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES
+from hapnet.endpoint import RECEIVE_STATUSES
+from hapnet.wire import UDP_IP_HEADER_BYTES
 
 PROFILE = "hapnet"
 SCHEMA_ENCODING = "jsonschema"
@@ -22,6 +23,7 @@ _NUM: dict[str, Any] = {"type": "number"}
 _STR: dict[str, Any] = {"type": "string"}
 _BOOL: dict[str, Any] = {"type": "boolean"}
 _NUMS: dict[str, Any] = {"type": "array", "items": {"type": "number"}}
+_INTS: dict[str, Any] = {"type": "array", "items": {"type": "integer"}}
 
 
 def _doc(schema: dict[str, Any], text: str) -> dict[str, Any]:
@@ -47,23 +49,24 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/hapnet/tx": _object(
         "hapnet.Tx",
         {
-            "session": _doc(_INT, "sender's session id"),
-            "seq": _INT,
+            "session": _doc(_INT, "session id (both sides derive it from the handshake)"),
+            "seq": _doc(_INT, "per-session sequence number of this direction"),
             "first_sample": _doc(_INT, "sender sample index of the frame's first sample"),
             "codec": _STR,
             "k": _INT,
             "values": _doc(_NUMS, "the frame's values, value-major then DoF"),
             "energy_in_j": _doc(_NUMS, f"cumulative encoder input energy, J, {_PER_DOF}"),
+            "modes": _doc(_INTS, f"FrameMode {_PER_DOF} (what replay --send re-seals)"),
             "size_bytes": _doc(_INT, "UDP payload bytes"),
             "wire_bytes": _doc(_INT, f"with IPv4 and UDP headers (+{UDP_IP_HEADER_BYTES})"),
-            "datagram": _doc(_STR, "the exact datagram, base64"),
+            "datagram": _doc(_STR, "the exact datagram (sealed: no key is ever logged), base64"),
         },
     ),
     "/hapnet/rx": _object(
         "hapnet.Rx",
         {
-            "session": _doc(_INT, "sender's session id; -1 if the datagram did not decode"),
-            "seq": _doc(_INT, "-1 if the datagram did not decode"),
+            "session": _doc(_INT, "session id; -1 if not an accepted DATA datagram"),
+            "seq": _doc(_INT, "-1 if not an accepted DATA datagram"),
             "first_sample": _doc(_INT, "-1 if the datagram did not decode"),
             "status": _doc(_STR, "receive status: " + ", ".join(RECEIVE_STATUSES)),
             "playout_tick": _doc(_INT, "local tick its first playable sample plays at; -1: none"),
@@ -71,6 +74,15 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "energy_in_j": _doc(_NUMS, "the sender's claimed E_in, J; empty if not decoded"),
             "size_bytes": _doc(_INT, "UDP payload bytes"),
             "datagram": _doc(_STR, "the exact datagram, base64"),
+        },
+    ),
+    "/hapnet/handshake": _object(
+        "hapnet.Handshake",
+        {
+            "kind": _doc(_STR, "HELLO or RESPONSE (what this side sent; received ones are in rx)"),
+            "to": _doc(_STR, "HOST:PORT it went to"),
+            "size_bytes": _doc(_INT, "UDP payload bytes"),
+            "datagram": _doc(_STR, "the exact datagram, base64 (ephemeral public keys only)"),
         },
     ),
     "/hapnet/energy": _object(

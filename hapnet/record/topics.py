@@ -4,9 +4,11 @@ Topics (``log_time`` = ``publish_time`` = the tick's or the datagram's time, ns 
 epoch: the shell adds one wall-clock offset to its monotonic clock at start, so ticks stay evenly
 spaced and two hosts' logs line up as well as their clocks do):
 
-``/hapnet/config``  once at start: the effective configuration (never the key), the session id.
+``/hapnet/config``  once at start: the effective configuration (never the key, nor any session
+                    key: sessions appear as ``SessionEstablished`` events).
 ``/hapnet/tx``      every datagram sent: the frame, its cumulative ``E_in`` and its exact bytes.
 ``/hapnet/rx``      every datagram received, accepted or not, with its receive status.
+``/hapnet/handshake`` every handshake message sent (HELLO, RESPONSE); never any key.
 ``/hapnet/energy``  every tick: ``E_in`` of the encoder and its mirror of the peer decoder's output;
                     the local decoder's credit and debit (eq. 8-9, 15). ``dec_credit_j −
                     dec_out_j ≥ 0`` at every tick is the ledger's guarantee.
@@ -31,9 +33,10 @@ from typing import Any
 import numpy as np
 
 from hapnet.core import events
-from hapnet.core.endpoint import RECEIVE_STATUSES, UDP_IP_HEADER_BYTES, Endpoint, WavePort
 from hapnet.core.energy import FloatArray
+from hapnet.endpoint import RECEIVE_STATUSES, Endpoint, WavePort
 from hapnet.record.writer import Record
+from hapnet.wire import UDP_IP_HEADER_BYTES, MessageType
 
 Message = dict[str, Any]
 
@@ -58,7 +61,11 @@ def describe(event: events.Event) -> str:
         case events.WatchdogCleared():
             return "valid datagrams again: left the safe state"
         case events.PeerRestarted(old_session=old, new_session=new):
-            return f"peer restarted: session {old:#010x} -> {new:#010x}; receive state reset"
+            return f"new handshake: session {old:#010x} -> {new:#010x}; receive state reset"
+        case events.SessionEstablished(session_id=session, peer=peer):
+            return f"session {session:#010x} established with {peer or 'the peer'}"
+        case events.HandshakeRefused(reason=reason):
+            return f"handshake refused: {reason}"
         case events.PassivityEnforced(channels=channels):
             return f"ledger scaled the output down on {channels} channel(s)"
         case events.PlayoutStarted(offset_ticks=offset):
@@ -105,7 +112,6 @@ class Recorder:
     def config(self, config: Mapping[str, object], now_ns: int) -> Record:
         """The ``/hapnet/config`` record (call once, first)."""
         message = config_message(config)
-        message["session_id"] = self.endpoint.session_id
         return ("/hapnet/config", now_ns + self.clock_offset_ns, message)
 
     def received(self, data: bytes, status: str, now_ns: int) -> Record:
@@ -126,6 +132,23 @@ class Recorder:
             "datagram": _b64(data),
         }
         return ("/hapnet/rx", now_ns + self.clock_offset_ns, message)
+
+    def handshakes(self, now_ns: int) -> list[Record]:
+        """The ``/hapnet/handshake`` records of the handshake messages sent since the last call."""
+        at = now_ns + self.clock_offset_ns
+        return [
+            (
+                "/hapnet/handshake",
+                at,
+                {
+                    "kind": "HELLO" if data[1] == MessageType.HELLO else "RESPONSE",
+                    "to": f"{addr[0]}:{addr[1]}",
+                    "size_bytes": len(data),
+                    "datagram": _b64(data),
+                },
+            )
+            for data, addr in self.endpoint.take_handshakes_sent()
+        ]
 
     def event(self, event: events.Event, now_ns: int) -> Record:
         """The ``/hapnet/events`` record of one event."""
@@ -154,6 +177,7 @@ class Recorder:
                     "k": datagram.k,
                     "values": _floats(datagram.frame.values),
                     "energy_in_j": _floats(datagram.frame.energy_in_j),
+                    "modes": [int(m) for m in datagram.frame.modes],
                     "size_bytes": len(data),
                     "wire_bytes": len(data) + UDP_IP_HEADER_BYTES,
                     "datagram": _b64(data),

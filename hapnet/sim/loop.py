@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hapnet.core.codecs import Frame, HoldPolicy, get_codec
-from hapnet.core.endpoint import UDP_IP_HEADER_BYTES
 from hapnet.core.energy import FloatArray
 from hapnet.core.wave import check_impedance
 from hapnet.errors import ConfigError
@@ -32,14 +31,13 @@ from hapnet.plant.device import HsiArm, Teleoperator, TeleoperatorParams
 from hapnet.plant.environment import Environment, environment
 from hapnet.plant.operator import ArmParams, make_intent
 from hapnet.sim.link import Link, LinkConfig, LinkStats
-from hapnet.wire import Datagram, encode
+from hapnet.wire import UDP_IP_HEADER_BYTES, Datagram, sealed_size
 
 # Datagrams are sized by encoding them with the daemons' wire format (PROTOCOL.md), plus the IPv4
 # and UDP headers, so simulated bit rates are the ones a real link carries. The two timestamps take
 # their widest msgpack form (a real monotonic clock in ns needs 9 bytes; the simulated clock,
-# starting at 0, would not), sequence number and hold time the 5-byte form of any run under 2**32
-# datagrams: a rate judged against a hard cap should err high, not low.
-_SIZE_KEY = bytes(32)
+# starting at 0, would not), the hold time the 5-byte form (the session id and sequence number are
+# a fixed 12-byte header in wire v2): a rate judged against a hard cap should err high, not low.
 _CLOCK = 1 << 62
 _U32 = (1 << 32) - 1
 
@@ -51,7 +49,7 @@ PEAK_FORCE_N = 312.0
 def datagram_bytes(frame: Frame, codec_wire_id: int, k: int) -> int:
     """Size on the wire of the datagram carrying ``frame``, IPv4 and UDP headers included."""
     datagram = Datagram(0xFFFFFFFF, _U32, codec_wire_id, k, frame, _CLOCK, _CLOCK, _U32)
-    return len(encode(datagram, _SIZE_KEY)) + UDP_IP_HEADER_BYTES
+    return sealed_size(datagram) + UDP_IP_HEADER_BYTES
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,27 +1,50 @@
-"""The wire (pure): datagram encode and strict decode, authentication, replay window."""
+"""The wire (pure): datagram layout and strict decode, the Noise handshake, the replay window."""
 
 from hapnet.wire.packet import (
+    DATA_HEADER_BYTES,
     KEY_BYTES,
     MAX_DATAGRAM_BYTES,
+    PROLOGUE,
     TAG_BYTES,
+    UDP_IP_HEADER_BYTES,
     VERSION,
     Datagram,
-    DatagramType,
-    decode,
-    encode,
+    HandshakePayload,
+    Header,
+    LinkParams,
+    MessageType,
+    body,
+    decode_body,
+    mismatch,
+    open_data,
     parse_key,
+    peek,
+    seal,
+    sealed_size,
 )
-from hapnet.wire.replay import ReplayWindow
+from hapnet.wire.replay import MAX_SEQ_JUMP, ReplayWindow
 
 __all__ = [
+    "DATA_HEADER_BYTES",
     "KEY_BYTES",
     "MAX_DATAGRAM_BYTES",
+    "MAX_SEQ_JUMP",
+    "PROLOGUE",
     "TAG_BYTES",
+    "UDP_IP_HEADER_BYTES",
     "VERSION",
     "Datagram",
-    "DatagramType",
+    "HandshakePayload",
+    "Header",
+    "LinkParams",
+    "MessageType",
     "ReplayWindow",
-    "decode",
-    "encode",
+    "body",
+    "decode_body",
+    "mismatch",
+    "open_data",
     "parse_key",
+    "peek",
+    "seal",
+    "sealed_size",
 ]

@@ -1,60 +1,157 @@
-"""hapnet datagrams, version 1 (PROTOCOL.md documents the bytes).
+"""hapnet datagrams, version 2 (PROTOCOL.md documents the bytes).
 
-A datagram is a msgpack array followed by a 16-byte keyed-BLAKE2b tag over everything before it::
+Every datagram starts with ``version`` (2) and ``type``; then:
 
-    [version, type, session, seq, first_sample, codec, k, dof,
-     values, energy_in_j, modes, send_ns, echo_ns, hold_ns]  ‖  tag
+* ``HELLO`` (1) and ``RESPONSE`` (2): a 4-byte hello id, then the Noise ``NNpsk0`` message
+  (:mod:`hapnet.wire.noise`), whose payload is a msgpack :class:`HandshakePayload`.
+* ``DATA`` (3): a 4-byte session id and an 8-byte sequence number in the clear, then the msgpack
+  frame body sealed with ChaCha20-Poly1305 under the direction's session key, with the sequence
+  number as the nonce and the 14 header bytes as associated data.
 
-``values`` and ``energy_in_j`` are msgpack ``bin`` of little-endian float64 (exact, 8 bytes
-each), ``modes`` a ``bin`` of one byte per DoF. The tag is checked first, in constant time, so an
-unauthenticated datagram costs one hash and is never parsed. Decoding is strict: bounded size,
-exact types (``bool`` is not an ``int``), ranges, lengths, finite floats, non-negative energies,
-frames aligned to ``k``. Anything else raises :class:`~hapnet.errors.WireError` and nothing else:
-any bytes either decode or raise that one error (h11's fuzz invariant, tested with hypothesis).
+Decoding is strict and cheap first: size, version and type, then (in the session layer) the
+session lookup, then the AEAD, and only then msgpack with exact types, ranges, lengths, finite
+floats, non-negative energies and aligned frames. Anything else raises
+:class:`~hapnet.errors.WireError` and nothing else: any bytes either decode or raise that one error
+(h11's fuzz invariant, tested with hypothesis).
 """
 
 from __future__ import annotations
 
-import hashlib
-import hmac
+import math
+import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
 import msgpack
 import numpy as np
+from cryptography.exceptions import InvalidTag
+from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
 
 from hapnet.core.codecs import FrameMode, codec_by_wire_id
 from hapnet.core.codecs.base import Frame
 from hapnet.core.energy import FloatArray
 from hapnet.errors import WireError
+from hapnet.wire.noise import AEAD_TAG_BYTES, DH_BYTES, nonce
 
-VERSION = 1
+VERSION = 2
 KEY_BYTES = 32
-TAG_BYTES = 16
+TAG_BYTES = AEAD_TAG_BYTES
 MAX_DATAGRAM_BYTES = 1400
 """Fits one Ethernet MTU with IP and UDP headers: the largest datagram sent or accepted."""
+UDP_IP_HEADER_BYTES = 28
+"""IPv4 (20) and UDP (8) headers: what a datagram costs on the wire beyond its payload."""
 MAX_DOF = 64
-_PERSON = b"hapnet-v1"
+PROLOGUE = b"hapnet wire v2"
+"""Mixed into every handshake (Noise's prologue): a peer of another protocol never agrees."""
+_V1_FIRST_BYTE = 0x9E
+"""Version 1 datagrams were a bare msgpack array of 14 fields."""
 _U32 = (1 << 32) - 1
 _U63 = (1 << 63) - 1
-_FIELDS = 14
+_BODY_FIELDS = 10
+_DATA_HEADER = struct.Struct(">BBIQ")
+_HANDSHAKE_HEADER = struct.Struct(">BBI")
+DATA_HEADER_BYTES = _DATA_HEADER.size
+HANDSHAKE_HEADER_BYTES = _HANDSHAKE_HEADER.size
 
 
-class DatagramType(IntEnum):
+class MessageType(IntEnum):
     """Wire values for the datagram type; never renumber."""
 
-    FRAME = 1
-    """One codec frame of one wave path."""
+    HELLO = 1
+    """Initiator (operator) → responder: Noise ``-> psk, e`` with the initiator's parameters."""
+    RESPONSE = 2
+    """Responder → initiator: Noise ``<- e, ee`` with the responder's link parameters."""
+    DATA = 3
+    """One codec frame of one wave path, sealed under the direction's session key."""
+
+
+@dataclass(frozen=True, slots=True)
+class LinkParams:
+    """What both sides must agree on, carried in both handshake messages."""
+
+    version: int
+    codec: int
+    """Codec wire id."""
+    k: int
+    dof: int
+    b_ns_per_m: float
+    """Wave impedance b, N·s/m."""
+    fs_hz: float
+
+    def describe(self, name: str) -> str:
+        """One field, as a user would write it (``k = 20``, ``codec = ids``)."""
+        value = getattr(self, name)
+        if name == "codec":
+            spec = codec_by_wire_id(value)
+            return f"codec = {spec.name if spec else value}"
+        label = {"b_ns_per_m": "b", "version": "wire version"}.get(name, name)
+        return f"{label} = {value:g}" if isinstance(value, float) else f"{label} = {value}"
+
+
+PARAM_FIELDS = ("version", "codec", "k", "dof", "b_ns_per_m", "fs_hz")
+
+
+def mismatch(ours: LinkParams, theirs: LinkParams) -> str | None:
+    """``peer has k = 20; this side k = 10`` for every differing field, or None if they agree."""
+    fields = [n for n in PARAM_FIELDS if getattr(ours, n) != getattr(theirs, n)]
+    if not fields:
+        return None
+    return "; ".join(f"peer has {theirs.describe(n)}; this side {ours.describe(n)}" for n in fields)
+
+
+ROLE_IDS = {"operator": 1, "teleoperator": 2}
+_ROLE_NAMES = {v: k for k, v in ROLE_IDS.items()}
+
+
+@dataclass(frozen=True, slots=True)
+class HandshakePayload:
+    """The encrypted payload of HELLO and RESPONSE."""
+
+    role: str
+    params: LinkParams
+    timestamp_ns: int
+    """Sender's wall clock (Unix ns) when sent; the responder refuses hellos not newer than the
+    newest it answered while its session is alive (WireGuard's TAI64N rule, without clock sync)."""
+
+    def pack(self) -> bytes:
+        p = self.params
+        packed: bytes = msgpack.packb(
+            [
+                ROLE_IDS[self.role],
+                p.version,
+                p.codec,
+                p.k,
+                p.dof,
+                float(p.b_ns_per_m),
+                float(p.fs_hz),
+                self.timestamp_ns,
+            ],
+            use_bin_type=True,
+        )
+        return packed
+
+    @classmethod
+    def unpack(cls, data: bytes) -> HandshakePayload:
+        fields = _unpack(data, 8)
+        role = _ROLE_NAMES.get(_int(fields[0], "role", 1, 2), "")
+        version = _int(fields[1], "version", 0, 255)
+        codec = _int(fields[2], "codec", 0, 255)
+        k = _int(fields[3], "k", 1, 1_000_000)
+        dof = _int(fields[4], "dof", 1, MAX_DOF)
+        b = _float(fields[5], "b")
+        fs = _float(fields[6], "fs_hz")
+        timestamp = _int(fields[7], "timestamp_ns", 0, _U63)
+        return cls(role, LinkParams(version, codec, k, dof, b, fs), timestamp)
 
 
 @dataclass(frozen=True, slots=True)
 class Datagram:
-    """One decoded datagram."""
+    """One decoded DATA datagram."""
 
     session: int
-    """The sender's session id (random per start): a new one means the peer restarted."""
+    """The session id both sides derived from the handshake."""
     seq: int
-    """Per-session sequence number, +1 per datagram (the replay window's key)."""
+    """Per-session, per-direction sequence number, +1 per datagram (nonce and replay key)."""
     codec: int
     """Codec wire id."""
     k: int
@@ -65,6 +162,17 @@ class Datagram:
     """The last ``send_ns`` the sender received from us (0: none yet)."""
     hold_ns: int
     """How long the sender held that echo before this send, for the round-trip estimate."""
+
+
+@dataclass(frozen=True, slots=True)
+class Header:
+    """What can be read of a datagram before any cryptography."""
+
+    type: MessageType
+    index: int
+    """DATA: the session id; HELLO and RESPONSE: the hello id."""
+    seq: int
+    """DATA: the sequence number; 0 otherwise."""
 
 
 def parse_key(data: bytes) -> bytes:
@@ -79,19 +187,55 @@ def parse_key(data: bytes) -> bytes:
     return key
 
 
-def _tag(key: bytes, body: bytes) -> bytes:
-    return hashlib.blake2b(body, digest_size=TAG_BYTES, key=key, person=_PERSON).digest()
+def peek(data: bytes) -> Header:
+    """Size, version, type and the clear header fields: the cheapest rejection, no crypto."""
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise WireError("not bytes")
+    size = len(data)
+    if size > MAX_DATAGRAM_BYTES:
+        raise WireError(f"size {size} exceeds {MAX_DATAGRAM_BYTES}")
+    if size < 2:
+        raise WireError(f"size {size}: too short for a header")
+    version, kind = data[0], data[1]
+    if version != VERSION:
+        if version == _V1_FIRST_BYTE:
+            raise WireError(
+                "a wire v1 datagram (hapnet before the handshake); this build speaks v2",
+                "bad_version",
+            )
+        if 1 <= version < 16 and kind in set(MessageType):
+            raise WireError(f"wire version {version}; this build speaks {VERSION}", "bad_version")
+        raise WireError(f"first byte {version:#04x} is no hapnet version")
+    if kind == MessageType.DATA:
+        if size < DATA_HEADER_BYTES + TAG_BYTES + 1:
+            raise WireError(f"size {size}: too short for DATA")
+        _, _, session, seq = _DATA_HEADER.unpack_from(data)
+        if seq > _U63:
+            raise WireError(f"seq {seq} exceeds 2^63 - 1")
+        return Header(MessageType.DATA, session, seq)
+    if kind in (MessageType.HELLO, MessageType.RESPONSE):
+        if size < HANDSHAKE_HEADER_BYTES + DH_BYTES + TAG_BYTES:
+            raise WireError(f"size {size}: too short for a handshake message")
+        _, _, hello_id = _HANDSHAKE_HEADER.unpack_from(data)
+        return Header(MessageType(kind), hello_id, 0)
+    raise WireError(f"type {kind} unknown")
 
 
-def encode(datagram: Datagram, key: bytes) -> bytes:
-    """The bytes of ``datagram``, authenticated with ``key``."""
+def handshake_message(kind: MessageType, hello_id: int, noise_message: bytes) -> bytes:
+    """A HELLO or RESPONSE datagram around a Noise message."""
+    return _HANDSHAKE_HEADER.pack(VERSION, int(kind), hello_id & _U32) + noise_message
+
+
+def noise_part(data: bytes) -> bytes:
+    """The Noise message inside a HELLO or RESPONSE (after :func:`peek` accepted it)."""
+    return bytes(data[HANDSHAKE_HEADER_BYTES:])
+
+
+def body(datagram: Datagram) -> bytes:
+    """The frame body (the plaintext a DATA datagram seals)."""
     frame = datagram.frame
-    body = msgpack.packb(
+    packed: bytes = msgpack.packb(
         [
-            VERSION,
-            int(DatagramType.FRAME),
-            datagram.session,
-            datagram.seq,
             frame.first_sample,
             datagram.codec,
             datagram.k,
@@ -105,15 +249,92 @@ def encode(datagram: Datagram, key: bytes) -> bytes:
         ],
         use_bin_type=True,
     )
-    data: bytes = body + _tag(key, body)
+    return packed
+
+
+def sealed_size(datagram: Datagram) -> int:
+    """The size of the DATA datagram :func:`seal` would make (no key needed)."""
+    return DATA_HEADER_BYTES + len(body(datagram)) + TAG_BYTES
+
+
+def seal(datagram: Datagram, cipher: ChaCha20Poly1305) -> bytes:
+    """The DATA datagram of ``datagram`` under its direction's session ``cipher``."""
+    header = _DATA_HEADER.pack(VERSION, int(MessageType.DATA), datagram.session, datagram.seq)
+    data = header + cipher.encrypt(nonce(datagram.seq), body(datagram), header)
     if len(data) > MAX_DATAGRAM_BYTES:
         raise ValueError(f"datagram of {len(data)} bytes exceeds {MAX_DATAGRAM_BYTES}")
     return data
 
 
+def open_data(data: bytes, header: Header, cipher: ChaCha20Poly1305) -> Datagram:
+    """Authenticate, decrypt and strictly decode a DATA datagram; raises only WireError."""
+    data = bytes(data)
+    head = data[:DATA_HEADER_BYTES]
+    try:
+        plaintext = cipher.decrypt(nonce(header.seq), data[DATA_HEADER_BYTES:], head)
+    except InvalidTag:
+        raise WireError("does not authenticate under this session's key", "bad_auth") from None
+    return decode_body(plaintext, header.index, header.seq)
+
+
+def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
+    """Strictly decode a frame body; raises only WireError."""
+    fields = _unpack(plaintext, _BODY_FIELDS)
+    first_sample = _int(fields[0], "first_sample", 0, _U63)
+    codec_id = _int(fields[1], "codec", 0, 255)
+    spec = codec_by_wire_id(codec_id)
+    if spec is None:
+        raise WireError(f"codec {codec_id} unknown")
+    k = _int(fields[2], "k", 1, 1_000_000)
+    dof = _int(fields[3], "dof", 1, MAX_DOF)
+    if first_sample % spec.frame_k(k):
+        raise WireError(f"first_sample {first_sample} not aligned to k = {k}")
+    values = _floats(fields[4], "values", spec.values_per_frame * dof)
+    energy = _floats(fields[5], "energy_in_j", dof)
+    if np.any(energy < 0):
+        raise WireError("energy_in_j: negative")
+    modes_raw = fields[6]
+    if type(modes_raw) is not bytes or len(modes_raw) != dof:
+        raise WireError(f"modes: expected {dof} bytes")
+    modes = np.frombuffer(modes_raw, dtype=np.uint8).copy()
+    if np.any(modes > max(FrameMode)):
+        raise WireError("modes: unknown mode")
+    send_ns = _int(fields[7], "send_ns", 0, _U63)
+    echo_ns = _int(fields[8], "echo_ns", 0, _U63)
+    hold_ns = _int(fields[9], "hold_ns", 0, _U63)
+    frame = Frame(first_sample, values.reshape(spec.values_per_frame, dof), energy, modes)
+    return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns)
+
+
+def _unpack(data: bytes, count: int) -> list[object]:
+    try:
+        fields = msgpack.unpackb(
+            data,
+            raw=False,
+            use_list=True,
+            strict_map_key=True,
+            max_bin_len=MAX_DATAGRAM_BYTES,
+            max_array_len=count,
+            max_map_len=0,
+            max_str_len=0,
+            max_ext_len=0,
+        )
+    except Exception as exc:  # msgpack raises many types; all mean "malformed"
+        raise WireError(f"not msgpack: {type(exc).__name__}") from None
+    if type(fields) is not list or len(fields) != count:
+        raise WireError(f"expected an array of {count} fields")
+    return fields
+
+
 def _int(value: object, name: str, low: int, high: int) -> int:
     if type(value) is not int or not low <= value <= high:
         raise WireError(f"{name} = {value!r}: expected an integer in [{low}, {high}]")
+    return value
+
+
+def _float(value: object, name: str) -> float:
+    if type(value) is not float or not math.isfinite(value) or value <= 0:
+        raise WireError(f"{name} = {value!r}: expected a finite float > 0")
     return value
 
 
@@ -124,60 +345,3 @@ def _floats(value: object, name: str, count: int) -> FloatArray:
     if not np.all(np.isfinite(array)):
         raise WireError(f"{name}: non-finite value")
     return array
-
-
-def decode(data: bytes, key: bytes) -> Datagram:
-    """Authenticate and decode; raises only :class:`WireError`."""
-    if not isinstance(data, bytes | bytearray | memoryview):
-        raise WireError("not bytes")
-    data = bytes(data)
-    if not TAG_BYTES < len(data) <= MAX_DATAGRAM_BYTES:
-        raise WireError(f"size {len(data)} outside ({TAG_BYTES}, {MAX_DATAGRAM_BYTES}]")
-    body, tag = data[:-TAG_BYTES], data[-TAG_BYTES:]
-    if not hmac.compare_digest(tag, _tag(key, body)):
-        raise WireError("authentication tag does not match", reason="bad_auth")
-    try:
-        fields = msgpack.unpackb(
-            body,
-            raw=False,
-            use_list=True,
-            strict_map_key=True,
-            max_bin_len=MAX_DATAGRAM_BYTES,
-            max_array_len=_FIELDS,
-            max_map_len=0,
-            max_str_len=0,
-            max_ext_len=0,
-        )
-    except Exception as exc:  # msgpack raises many types; all mean "malformed"
-        raise WireError(f"not msgpack: {type(exc).__name__}") from None
-    if type(fields) is not list or len(fields) != _FIELDS:
-        raise WireError(f"expected an array of {_FIELDS} fields")
-    if fields[0] != VERSION or type(fields[0]) is not int:
-        raise WireError(f"version {fields[0]!r}; this build speaks {VERSION}")
-    _int(fields[1], "type", DatagramType.FRAME, DatagramType.FRAME)
-    session = _int(fields[2], "session", 0, _U32)
-    seq = _int(fields[3], "seq", 0, _U63)
-    first_sample = _int(fields[4], "first_sample", 0, _U63)
-    codec_id = _int(fields[5], "codec", 0, 255)
-    spec = codec_by_wire_id(codec_id)
-    if spec is None:
-        raise WireError(f"codec {codec_id} unknown")
-    k = _int(fields[6], "k", 1, 1_000_000)
-    dof = _int(fields[7], "dof", 1, MAX_DOF)
-    if first_sample % spec.frame_k(k):
-        raise WireError(f"first_sample {first_sample} not aligned to k = {k}")
-    values = _floats(fields[8], "values", spec.values_per_frame * dof)
-    energy = _floats(fields[9], "energy_in_j", dof)
-    if np.any(energy < 0):
-        raise WireError("energy_in_j: negative")
-    modes_raw = fields[10]
-    if type(modes_raw) is not bytes or len(modes_raw) != dof:
-        raise WireError(f"modes: expected {dof} bytes")
-    modes = np.frombuffer(modes_raw, dtype=np.uint8).copy()
-    if np.any(modes > max(FrameMode)):
-        raise WireError("modes: unknown mode")
-    send_ns = _int(fields[11], "send_ns", 0, _U63)
-    echo_ns = _int(fields[12], "echo_ns", 0, _U63)
-    hold_ns = _int(fields[13], "hold_ns", 0, _U63)
-    frame = Frame(first_sample, values.reshape(spec.values_per_frame, dof), energy, modes)
-    return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns)

@@ -33,9 +33,12 @@ def check_side(summary: dict, seconds: float, k: int) -> None:  # type: ignore[t
     tx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
     rx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
     assert summary["ticks"] == ticks
-    assert tx["sent"] == ticks // k, "exactly one datagram per k ticks"
+    session = summary["session"]
+    assert session["sessions"] == 1 and session["state"] == "established"
+    expected = (ticks - session["first_session_tick"]) // k
+    assert abs(tx["sent"] - expected) <= 1, "exactly one datagram per k ticks from the handshake"
     assert rx["rejected"] == 0
-    assert rx["received"] >= 0.8 * ticks // k
+    assert rx["received"] >= 0.8 * expected
     assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0
     for key in ("sent", "bitrate_bps", "cr", "min_margin_j"):
         assert key in tx

@@ -8,7 +8,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import time
 from collections import Counter
@@ -67,9 +66,10 @@ def test_every_datagram_appears_exactly_once_per_side(
     # what one side sent is, datagram for datagram, what the other logged as received
     for sender, receiver in (("operator", "teleoperator"), ("teleoperator", "operator")):
         with (log_dir / f"{sender}.mcap").open("rb") as f:
+            topics = ["/hapnet/tx", "/hapnet/handshake"]
             sent = [
                 json.loads(m.data)["datagram"]
-                for _, ch, m in make_reader(f).iter_messages(topics=["/hapnet/tx"])
+                for _, ch, m in make_reader(f).iter_messages(topics=topics)
             ]
         with (log_dir / f"{receiver}.mcap").open("rb") as f:
             got = [
@@ -162,7 +162,7 @@ def test_replay_report_matches_the_live_summary(
 
 
 def test_replay_text_plot_and_recode(loopback_logs: tuple[dict[str, Any], Path]) -> None:
-    _, log_dir = loopback_logs
+    summaries, log_dir = loopback_logs
     png = log_dir / "replay.png"
     done = _replay(str(log_dir / "operator.mcap"), "--plot", str(png), "--recode", "ids:k=5")
     assert done.returncode == 0, done.stderr
@@ -172,8 +172,10 @@ def test_replay_text_plot_and_recode(loopback_logs: tuple[dict[str, Any], Path])
     done = _replay(str(log_dir / "operator.mcap"), "--recode", "ids:k=5", "--json")
     recode = json.loads(done.stdout)["recode"][0]
     check = recode["reproduces_log"]
-    assert check["identical"] == check["frames_logged"] == round(SECONDS * 1000) // 10
-    assert recode["recoded"]["frames"] == round(SECONDS * 1000) // 5
+    start = summaries["operator"]["session"]["first_session_tick"]
+    ticks_on_the_wire = round(SECONDS * 1000) - start
+    assert check["identical"] == check["frames_logged"] == ticks_on_the_wire // 10
+    assert recode["recoded"]["frames"] == ticks_on_the_wire // 5
     assert min(recode["recoded"]["min_margin_j"]) >= 0
 
 
@@ -184,34 +186,6 @@ def test_replay_rejects_bad_arguments_clearly(loopback_logs: tuple[dict[str, Any
     assert done.returncode != 0 and "recode" in done.stderr and "CODEC:k=K" in done.stderr
     done = _replay(op, op)
     assert done.returncode != 0 and "one operator's and one teleoperator's" in done.stderr
-
-
-def test_send_resends_the_logged_datagrams(loopback_logs: tuple[dict[str, Any], Path]) -> None:
-    _, log_dir = loopback_logs
-    log = read_log(log_dir / "operator.mcap", keep_datagrams=True)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
-        sink.bind(("127.0.0.1", 0))
-        sink.settimeout(5)
-        port = sink.getsockname()[1]
-        proc = subprocess.Popen(
-            [
-                EXE,
-                "replay",
-                str(log_dir / "operator.mcap"),
-                "--send",
-                f"127.0.0.1:{port}",
-                "--speed",
-                "4",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        got = [sink.recv(2048) for _ in range(len(log.tx_datagrams))]
-        _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
-    assert got == log.tx_datagrams
-    assert f"sent {len(got)}" in err
 
 
 def _start_operator(key_file: Path, log: Path) -> subprocess.Popen[str]:

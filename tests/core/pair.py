@@ -2,17 +2,27 @@
 
 from __future__ import annotations
 
+import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from hapnet.core.endpoint import Endpoint, EndpointConfig
+from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
 from hapnet.sim.link import Link, LinkConfig
 
 KEY = bytes(range(32))
 MS = 1_000_000
+OP_ADDR = ("10.0.0.1", 47100)
+"""Opaque addresses: the pure endpoints never resolve or contact them."""
+TO_ADDR = ("10.0.0.2", 47100)
+
+
+def entropy(seed: int) -> Callable[[int], bytes]:
+    """Deterministic 'randomness' for reproducible handshakes (never for real keys)."""
+    rng = random.Random(seed)
+    return lambda n: rng.randbytes(n)
 
 
 @dataclass
@@ -54,8 +64,8 @@ def make_pair(
 
     e = environment(env)
     return Pair(
-        Endpoint(config("operator"), KEY, 0x0A0A0A0A),
-        Endpoint(config("teleoperator"), KEY, 0x0B0B0B0B),
+        Endpoint(config("operator"), KEY, entropy(2 * seed), peer=TO_ADDR),
+        Endpoint(config("teleoperator"), KEY, entropy(2 * seed + 1)),
         HsiArm(40.0, 1e-3, make_intent("probe", e.wall_m, 1, seed)),
         Teleoperator(40.0, 1e-3, e, (1,)),
         Link(link, seed=2 * seed + 1),
@@ -74,17 +84,17 @@ def run_pair(
     for n in range(start_tick, start_tick + ticks):
         now = n * MS
         for data in pair.to_link.deliver(now):
-            pair.to.receive_datagram(data, now)
+            pair.to.receive_datagram(data, now, OP_ADDR)
         for data in pair.op_link.deliver(now):
-            pair.op.receive_datagram(data, now)
+            pair.op.receive_datagram(data, now, TO_ADDR)
         if tamper is not None:
             tamper(n, pair)
         pair.op_wave_in.append(pair.op.tick(now, pair.hsi).copy())
         pair.to_wave_in.append(pair.to.tick(now, pair.robot).copy())
-        for data in pair.op.datagrams_to_send():
+        for data, _ in pair.op.datagrams_to_send():
             if not cut(n):
                 pair.to_link.send(now, data, len(data) + 28)
-        for data in pair.to.datagrams_to_send():
+        for data, _ in pair.to.datagrams_to_send():
             if not cut(n):
                 pair.op_link.send(now, data, len(data) + 28)
         pair.command_margin.append(

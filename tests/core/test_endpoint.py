@@ -8,15 +8,18 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hapnet.core import events
-from hapnet.core.endpoint import Endpoint, EndpointConfig
+from hapnet.core.codecs import Frame
+from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.errors import ConfigError
 from hapnet.sim.link import LinkConfig
-from hapnet.wire import decode, encode
-from tests.core.pair import KEY, MS, Pair, make_pair, run_pair
+from hapnet.wire import Datagram, peek, seal
+from tests.core.pair import KEY, MS, OP_ADDR, TO_ADDR, Pair, entropy, make_pair, run_pair
+from tests.wire.test_packet import GOLDEN_V1
 
 MARGIN_MS = 5.0
 
@@ -26,10 +29,20 @@ def assert_passive(pair: Pair) -> None:
     assert np.all(np.array(pair.reflection_margin) >= 0), "reflection path"
 
 
+def send_ticks(sent_after_tick: list[int]) -> list[int]:
+    """The ticks at which a side sent a datagram (at most one per tick)."""
+    steps = np.diff([0, *sent_after_tick])
+    assert set(steps.tolist()) <= {0, 1}, "never two datagrams in one tick"
+    return [int(n) for n in np.flatnonzero(steps)]
+
+
 def assert_fixed_rate(pair: Pair, k: int) -> None:
-    expected = [(n + 1) // k for n in range(len(pair.op_sent_after_tick))]
-    assert pair.op_sent_after_tick == expected
-    assert pair.to_sent_after_tick == expected
+    """Once a session runs, exactly one datagram every k ticks, on both paths."""
+    for ep, sent in ((pair.op, pair.op_sent_after_tick), (pair.to, pair.to_sent_after_tick)):
+        ticks = send_ticks(sent)
+        assert ticks, ep.config.role
+        assert ep.sessions == 1, "no re-handshake on these links"
+        assert set(np.diff(ticks).tolist()) <= {k}, ep.config.role
 
 
 links = st.builds(
@@ -102,35 +115,51 @@ def _clean_and_tampered(
 
 
 def test_garbage_of_every_kind_is_dropped_counted_and_changes_nothing() -> None:
-    other_key = bytes(32)
+    other_key = ChaCha20Poly1305(bytes(32))
 
     def factory() -> Callable[[int, Pair], None]:
         captured: list[bytes] = []
 
         def tamper(n: int, pair: Pair) -> None:
-            if n == 300:
-                captured.extend(pair.op_link._in_flight[i][2] for i in range(1))
+            if n >= 300 and not captured and pair.op_link._in_flight:
+                captured.append(pair.op_link._in_flight[0][2])
             if n < 400 or n % 10:
                 return
             now = n * MS
             good = captured[0]
-            honest = decode(good, KEY)
-            nan_frame = dataclasses.replace(honest.frame, values=np.array([[np.nan]]))
+            current = pair.to.session.current
+            assert current is not None
+            header = peek(good)
+            fresh = pair.op.session.current.replay.highest + 1 + n  # type: ignore[union-attr]
+            frame = pair.to.last_sent[0][0].frame if pair.to.last_sent else None
+            template = Datagram(header.index, fresh, 2, 10, frame or _frame(), n, 0, 0)
+            nan_frame = dataclasses.replace(template.frame, values=np.array([[np.nan]]))
+            sealed = seal(template, current.send)
+            own = (
+                pair.op.last_sent[0][1]
+                if pair.op.last_sent
+                else seal(
+                    dataclasses.replace(template, seq=fresh + 1),
+                    pair.op.session.current.send,  # type: ignore[union-attr]
+                )
+            )
             bad = [
                 b"",
                 b"\x00" * 5,
                 b"garbage" * 10,
-                good[:-1],
-                good[: len(good) // 2],
-                b"\x91" * 2000,
-                good[:-16] + bytes(16),
-                encode(dataclasses.replace(honest, seq=10**6 + n), other_key),
+                sealed[:-1],  # truncated
+                sealed[:-16] + bytes(16),  # zero tag
+                seal(template, other_key),  # another key
+                own,  # reflected: our own datagram, sealed for the other direction
+                b"\x91" * 2000,  # oversized
                 good,  # replayed
+                sealed[:2] + b"\xde\xad\xbe\xef" + sealed[6:],  # no such session
+                GOLDEN_V1,  # an old-version datagram
             ]
             with contextlib.suppress(ValueError):
-                bad.append(encode(dataclasses.replace(honest, frame=nan_frame), KEY))
+                bad.append(seal(dataclasses.replace(template, frame=nan_frame), current.send))
             for data in bad:
-                pair.op.receive_datagram(data, now)
+                pair.op.receive_datagram(data, now, TO_ADDR)
 
         return tamper
 
@@ -139,30 +168,47 @@ def test_garbage_of_every_kind_is_dropped_counted_and_changes_nothing() -> None:
     assert np.array_equal(np.array(clean.to_wave_in), np.array(tampered.to_wave_in))
     s = tampered.op.statuses
     rounds = len(range(400, 1500, 10))
-    # Authentication comes before parsing: truncated, zero-tagged, wrong-key and arbitrary
-    # 70-byte garbage all fail the tag; empty, too short, oversized and (signed) NaN are malformed.
-    assert s["bad_auth"] == 5 * rounds
-    assert s["malformed"] == 4 * rounds
+    # Cheapest first: size and header (malformed, bad_version), session lookup, replay window,
+    # then the AEAD (bad_auth), and only then the body (a sealed NaN is malformed).
+    assert s["bad_auth"] == 4 * rounds
+    assert s["malformed"] == 5 * rounds
     assert s["replayed"] == rounds
+    assert s["unknown_session"] == rounds
+    assert s["bad_version"] == rounds
     assert clean.op.statuses["ok"] == s["ok"]
+    assert tampered.op.sessions == 1 and tampered.to.sessions == 1
+
+
+def _frame() -> Frame:
+    return Frame(0, np.zeros((1, 1)), np.zeros(1), np.zeros(1, dtype=np.uint8))
 
 
 def test_restarted_peer_is_recognised_and_its_old_session_is_refused() -> None:
     pair = run_pair(make_pair("eds", 10), 1000)
+    while not pair.to.last_sent:
+        run_pair(pair, 1, start_tick=len(pair.op_wave_in))
+    captured = pair.to.last_sent[0][1]
     old = pair.to.datagrams_to_send() or []
-    captured = pair.op_link._in_flight[0][2] if pair.op_link._in_flight else None
-    pair.to = Endpoint(pair.to.config, KEY, 0x0C0C0C0C)
-    run_pair(pair, 1500, start_tick=1000)
-    kinds = []
+    restart = len(pair.op_wave_in)
+    pair.to = Endpoint(pair.to.config, KEY, entropy(99))
+    run_pair(pair, 1500, start_tick=restart)
+    kinds, established = [], []
     while (event := pair.op.next_event()) is not None:
         kinds.append(type(event).__name__)
+        if isinstance(event, events.SessionEstablished):
+            established.append(event.tick)
     assert "PeerRestarted" in kinds
+    assert pair.op.sessions == 2 and pair.to.sessions == 1
     assert captured is not None and not old
-    assert pair.op.receive_datagram(captured, 2500 * MS) == "wrong_session"
-    # Passivity is per session: the old session's output came out of the old session's credit.
+    assert pair.op.receive_datagram(captured, 2600 * MS, TO_ADDR) == "wrong_session"
+    # Passivity is per session: each session's encoder and ledger start at zero, so the new
+    # session's output is paid from the new session's credit. The pair's margin mixes the new
+    # teleoperator's encoder with the operator's old-session decoder until the new handshake
+    # (~watchdog time later), so it is checked within each session.
+    assert len(established) == 2 and established[1] - restart < 400, "back within 0.4 s"
     assert np.all(np.array(pair.command_margin) >= 0)
-    assert np.all(np.array(pair.reflection_margin[:1000]) >= 0)
-    assert np.all(pair.to.encoder.energy_in_j >= pair.op.jitter.decoder.ledger.debit_j)
+    assert np.all(np.array(pair.reflection_margin[:restart]) >= 0)
+    assert np.all(np.array(pair.reflection_margin[established[1] + 1 :]) >= 0)
 
 
 def test_watchdog_goes_safe_in_silence_and_resumes_without_a_burst() -> None:
@@ -202,17 +248,17 @@ def test_clock_drift_is_corrected_by_single_sample_slips() -> None:
         now = min(op_t, to_t)
         to_local = now * MS // fast
         for data in pair.to_link.deliver(now):
-            pair.to.receive_datagram(data, to_local)
+            pair.to.receive_datagram(data, to_local, OP_ADDR)
         for data in pair.op_link.deliver(now):
-            pair.op.receive_datagram(data, now)
+            pair.op.receive_datagram(data, now, TO_ADDR)
         if op_t <= to_t:
             pair.op.tick(op_t, pair.hsi)
-            for data in pair.op.datagrams_to_send():
+            for data, _ in pair.op.datagrams_to_send():
                 pair.to_link.send(op_t, data, len(data) + 28)
             op_n += 1
         else:
             pair.to.tick(to_n * MS, pair.robot)
-            for data in pair.to.datagrams_to_send():
+            for data, _ in pair.to.datagrams_to_send():
                 pair.op_link.send(to_t, data, len(data) + 28)
             to_n += 1
 

@@ -106,7 +106,8 @@ def test_raw_overflows_a_200_kbit_cap_counted_passive_and_safe(
     for role in ("operator", "teleoperator"):
         s = result[role]
         rx, tx = _rx(s), _tx(s)
-        assert tx["sent"] == 4000 and tx["bitrate_bps"] > 800e3, "raw offers 4x the cap"
+        on_the_wire = 4000 - s["session"]["first_session_tick"]  # from the handshake on
+        assert abs(tx["sent"] - on_the_wire) <= 1 and tx["bitrate_bps"] > 700e3, "raw: 4x the cap"
         assert rx["lost"] > 0.5 * tx["sent"], "the cap drops most of it, and it is counted"
         assert rx["bitrate_bps"] < 200e3 * 1.05
         assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0

@@ -8,10 +8,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hapnet.core.endpoint import Endpoint
+from hapnet.endpoint import Endpoint
 from hapnet.record.topics import Recorder
 from hapnet.record.writer import Record
-from tests.core.pair import MS, Pair
+from hapnet.sim.link import Link
+from tests.core.pair import MS, OP_ADDR, TO_ADDR, Pair
 
 CLOCK_OFFSET_NS = 1_700_000_000 * 10**9
 
@@ -22,6 +23,8 @@ class Side:
 
     endpoint: Endpoint
     recorder: Recorder
+    link: Link[bytes]
+    """Where this side's datagrams go."""
     records: list[Record] = field(default_factory=list)
     received: list[tuple[bytes, str]] = field(default_factory=list)
     """Every datagram handed to receive_datagram, with the status it returned."""
@@ -40,9 +43,14 @@ def _drain(side: Side, now: int) -> None:
 
 
 def _receive(side: Side, data: bytes, now: int) -> None:
-    status = side.endpoint.receive_datagram(data, now)
+    source = TO_ADDR if side.endpoint.config.role == "operator" else OP_ADDR
+    status = side.endpoint.receive_datagram(data, now, source)
     side.received.append((data, status))
     side.records.append(side.recorder.received(data, status, now))
+    side.records.extend(side.recorder.handshakes(now))
+    for out, _ in side.endpoint.datagrams_to_send():  # a RESPONSE goes straight back
+        side.sent.append(out)
+        side.link.send(now, out, len(out) + 28)
     _drain(side, now)
 
 
@@ -52,8 +60,8 @@ def run_logged(
     inject: Callable[[int], list[bytes]] = lambda n: [],
 ) -> tuple[Side, Side]:
     """Run ``ticks`` ticks; ``inject(n)`` gives extra datagrams for the teleoperator at tick n."""
-    op = Side(pair.op, Recorder(pair.op, CLOCK_OFFSET_NS))
-    to = Side(pair.to, Recorder(pair.to, CLOCK_OFFSET_NS))
+    op = Side(pair.op, Recorder(pair.op, CLOCK_OFFSET_NS), pair.to_link)
+    to = Side(pair.to, Recorder(pair.to, CLOCK_OFFSET_NS), pair.op_link)
     op.records.append(op.recorder.config({"role": "operator", "k": pair.op.config.k}, 0))
     to.records.append(to.recorder.config({"role": "teleoperator", "k": pair.to.config.k}, 0))
     for n in range(ticks):
@@ -64,12 +72,13 @@ def run_logged(
             _receive(to, data, now)
         for data in pair.op_link.deliver(now):
             _receive(op, data, now)
-        for side, device, link in ((op, pair.hsi, pair.to_link), (to, pair.robot, pair.op_link)):
+        for side, device in ((op, pair.hsi), (to, pair.robot)):
             wave_in = side.endpoint.tick(now, device)
-            for data in side.endpoint.datagrams_to_send():
+            for data, _ in side.endpoint.datagrams_to_send():
                 side.sent.append(data)
-                link.send(now, data, len(data) + 28)
+                side.link.send(now, data, len(data) + 28)
             _drain(side, now)
+            side.records.extend(side.recorder.handshakes(now))
             side.records.extend(side.recorder.ticked(now, 7_000, device, wave_in))
     return op, to
 

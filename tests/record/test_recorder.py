@@ -16,6 +16,7 @@ from hapnet.core.energy import accumulate_energy
 from hapnet.record.schema import SCHEMAS, config_schema
 from hapnet.record.topics import config_message, describe
 from hapnet.sim.link import LinkConfig
+from hapnet.wire import MessageType
 from tests.core.pair import MS, make_pair
 from tests.record.logged import CLOCK_OFFSET_NS, Side, column, decoded, run_logged
 
@@ -71,10 +72,15 @@ def test_every_datagram_appears_exactly_once_per_side() -> None:
     link = LinkConfig(delay_ns=2 * MS, loss=0.1, duplicate=0.05)
     op, to = run_logged(make_pair("ids", 5, link, seed=1), 2000)
     for side in (op, to):
-        tx = side.topic("/hapnet/tx")
-        assert [decoded(m) for m in tx] == side.sent
+        tx, handshakes = side.topic("/hapnet/tx"), side.topic("/hapnet/handshake")
+        data_sent = [d for d in side.sent if d[1] == MessageType.DATA]
+        assert [decoded(m) for m in tx] == data_sent
+        assert [decoded(m) for m in handshakes] == [d for d in side.sent if d not in data_sent]
+        kinds = {m["kind"] for m in handshakes}
+        assert kinds == ({"HELLO"} if side is op else {"RESPONSE"}) and handshakes
         assert [m["seq"] for m in tx] == list(range(len(tx)))
-        assert len(tx) == side.endpoint.tx.datagrams == 2000 // 5
+        start = side.endpoint.first_session_tick
+        assert len(tx) == side.endpoint.tx.datagrams == (2000 - start) // 5
         rx = side.topic("/hapnet/rx")
         assert [(decoded(m), m["status"]) for m in rx] == side.received
         assert Counter(m["status"] for m in rx) == side.endpoint.statuses

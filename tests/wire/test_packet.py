@@ -1,24 +1,76 @@
-"""Wire v1: golden bytes, round trip, and "any bytes decode or raise WireError, nothing else"."""
+"""Wire v2: golden bytes of every message type, round trips, and "any bytes decode or raise
+WireError, nothing else" (with sealed nonsense that reaches every field check)."""
 
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 
+import msgpack
 import numpy as np
 import pytest
+from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hapnet.core.codecs.base import Frame
 from hapnet.errors import WireError
-from hapnet.wire import MAX_DATAGRAM_BYTES, Datagram, ReplayWindow, decode, encode, parse_key
+from hapnet.wire import (
+    MAX_DATAGRAM_BYTES,
+    MAX_SEQ_JUMP,
+    PROLOGUE,
+    Datagram,
+    HandshakePayload,
+    LinkParams,
+    MessageType,
+    ReplayWindow,
+    body,
+    mismatch,
+    open_data,
+    parse_key,
+    peek,
+    seal,
+    sealed_size,
+)
+from hapnet.wire.noise import Initiator, Responder, nonce
+from hapnet.wire.packet import DATA_HEADER_BYTES, handshake_message
 
 KEY = bytes(range(32))
+CIPHER = ChaCha20Poly1305(KEY)
 # PROTOCOL.md's example: eDS k = 10, one DoF, horizon 2 (first sample 20), value 0.5 √W,
-# E_in 1.25 J, mode ELS, seq 7, session 0x1234abcd, sent at 1 ms, no echo yet.
+# E_in 1.25 J, mode ELS, seq 7, session 0x1234abcd, sent at 1 ms, no echo yet, sealed under the
+# direction key 00 01 … 1f.
+GOLDEN_DATA = bytes.fromhex(
+    "02031234abcd00000000000000076b1b8642232c728962364e33fc682f5e3a9da241f1ed09f1955e32e529e9d8"
+    "5e502d9637a8cf5cdec16caea78a3cb2681b8cd3"
+)
+# The same example in wire v1 (msgpack array + keyed BLAKE2b): what a v2 receiver must refuse.
 GOLDEN_V1 = bytes.fromhex(
     "9e0101ce1234abcd0714020a01c408000000000000e03fc408000000000000f43fc40102ce000f4240"
     "00008a3496264026295bff4b080616c4b246"
+)
+# An edslin frame (codec 5): budget k = 11, value 0.5 and slope -0.01 √W per sample, starting at
+# sample 23 (event frames start anywhere), E_in 1.25 J, mode EVENT; otherwise as above.
+GOLDEN_DATA_EDSLIN = bytes.fromhex(
+    "02031234abcd00000000000000076b188143232c6a8962364e33fc682fe12633e5a08b69b6c1a29a33e7e7e9d7"
+    "e82fe9971c04e7fc5bf91841a8f9853129d2956653dceb41dca3b674"
+)
+# The handshake of PROTOCOL.md: PSK 00 01 … 1f, hello id 0x0badcafe, eDS k = 10, 1 DoF, b = 40,
+# 1 kHz; initiator ephemeral seed 20 20 … 20, responder's 40 40 … 40; timestamps 1.7e18 ns and
+# 1 ms later.
+PARAMS = LinkParams(2, 2, 10, 1, 40.0, 1000.0)
+HELLO_TS, RESPONSE_TS = 1_700_000_000_000_000_000, 1_700_000_000_001_000_000
+GOLDEN_HELLO = bytes.fromhex(
+    "02010badcafe06453fcd9cef5a1f53acc4f942104c0c8e9e27d5c7b37f5507cdcd16281059635358e6977f7e4a"
+    "354d722ae7a048d9194f973f5271820e1394d0c345ffa6bbd8cadac04eda39da7950d0a26c8bbad19822"
+)
+GOLDEN_RESPONSE = bytes.fromhex(
+    "02020badcafed7b5e81d336e578b13b8d706e82d061e3038c96bce66cdcf50d566b96ddbba104db8e671c6a6c8"
+    "79bfd8fb19d6c757c271f435259b4e0e40c6e91d06b3f7ae8dd96fd4f88cb24b5b82b520ac2c0a1722f3"
+)
+GOLDEN_KEYS = (
+    "d603a9deba639b834b1508d281e15588eff270d178378368a52ba524f3a94de8",
+    "06306eb18116c29f043396a3ac955e61dec80d3bd185397bb92f845e446465cb",
 )
 
 
@@ -27,35 +79,56 @@ def example() -> Datagram:
     return Datagram(0x1234ABCD, 7, 2, 10, frame, 1_000_000, 0, 0)
 
 
-def test_golden_bytes_v1() -> None:
-    assert encode(example(), KEY) == GOLDEN_V1
-    decoded = decode(GOLDEN_V1, KEY)
+def test_golden_bytes_data() -> None:
+    assert seal(example(), CIPHER) == GOLDEN_DATA
+    assert sealed_size(example()) == len(GOLDEN_DATA) == 65
+    header = peek(GOLDEN_DATA)
+    assert (header.type, header.index, header.seq) == (MessageType.DATA, 0x1234ABCD, 7)
+    decoded = open_data(GOLDEN_DATA, header, CIPHER)
     assert decoded.seq == 7 and decoded.session == 0x1234ABCD and decoded.frame.first_sample == 20
     assert decoded.frame.values.tolist() == [[0.5]]
 
 
-# An edslin frame (codec 5): budget k = 11, value 0.5 and slope -0.01 √W per sample, starting at
-# sample 23 (event frames start anywhere), E_in 1.25 J, mode EVENT; otherwise as above.
-GOLDEN_V1_EDSLIN = bytes.fromhex(
-    "9e0101ce1234abcd0717050b01c410000000000000e03f7b14ae47e17a84bfc408000000000000f43fc401"
-    "05ce000f4240000097544ad8dfa28093f13637e1dec2b1af"
-)
-
-
-def test_golden_bytes_v1_event_codec() -> None:
+def test_golden_bytes_data_event_codec() -> None:
     frame = Frame(23, np.array([[0.5], [-0.01]]), np.array([1.25]), np.array([5], dtype=np.uint8))
     datagram = Datagram(0x1234ABCD, 7, 5, 11, frame, 1_000_000, 0, 0)
-    assert encode(datagram, KEY) == GOLDEN_V1_EDSLIN
-    decoded = decode(GOLDEN_V1_EDSLIN, KEY)
+    assert seal(datagram, CIPHER) == GOLDEN_DATA_EDSLIN
+    decoded = open_data(GOLDEN_DATA_EDSLIN, peek(GOLDEN_DATA_EDSLIN), CIPHER)
     assert decoded.k == 11 and decoded.frame.first_sample == 23
     assert decoded.frame.values.tolist() == [[0.5], [-0.01]]
+
+
+def test_golden_bytes_handshake() -> None:
+    hello_payload = HandshakePayload("operator", PARAMS, HELLO_TS).pack()
+    initiator, first = Initiator.write_first(KEY, PROLOGUE, bytes([0x20]) * 32, hello_payload)
+    assert handshake_message(MessageType.HELLO, 0x0BADCAFE, first) == GOLDEN_HELLO
+    responder, raw = Responder.read_first(KEY, PROLOGUE, GOLDEN_HELLO[6:])
+    assert HandshakePayload.unpack(raw) == HandshakePayload("operator", PARAMS, HELLO_TS)
+    reply = HandshakePayload("teleoperator", PARAMS, RESPONSE_TS).pack()
+    second, keys = responder.write_second(bytes([0x40]) * 32, reply)
+    assert handshake_message(MessageType.RESPONSE, 0x0BADCAFE, second) == GOLDEN_RESPONSE
+    back, initiator_keys = initiator.read_second(GOLDEN_RESPONSE[6:])
+    assert HandshakePayload.unpack(back).role == "teleoperator"
+    assert initiator_keys == keys
+    assert (keys.initiator_to_responder.hex(), keys.responder_to_initiator.hex()) == GOLDEN_KEYS
+    assert len(GOLDEN_HELLO) == len(GOLDEN_RESPONSE) == 87
+
+
+def test_a_v1_datagram_is_refused_with_its_reason() -> None:
+    with pytest.raises(WireError, match="wire v1") as info:
+        peek(GOLDEN_V1)
+    assert info.value.reason == "bad_version"
+    with pytest.raises(WireError, match="wire version 3") as info:
+        peek(bytes([3]) + GOLDEN_DATA[1:])
+    assert info.value.reason == "bad_version"
 
 
 @pytest.mark.parametrize(("wire_id", "values"), [(2, 1), (1, 1)])
 def test_fixed_rate_frames_must_be_aligned(wire_id: int, values: int) -> None:
     frame = Frame(23, np.zeros((values, 1)), np.array([1.0]), np.array([2], dtype=np.uint8))
+    data = seal(Datagram(1, 1, wire_id, 10, frame, 1, 0, 0), CIPHER)
     with pytest.raises(WireError, match="not aligned"):
-        decode(encode(Datagram(1, 1, wire_id, 10, frame, 1, 0, 0), KEY), KEY)
+        open_data(data, peek(data), CIPHER)
 
 
 floats = st.floats(-1e100, 1e100, allow_nan=False)
@@ -92,7 +165,9 @@ def test_round_trip(
     )
     times = data.draw(st.lists(st.integers(0, 2**63 - 1), min_size=3, max_size=3))
     original = Datagram(session, seq, wire_id, k, Frame(first, values, energy, modes), *times)
-    back = decode(encode(original, KEY), KEY)
+    sealed = seal(original, CIPHER)
+    assert len(sealed) == sealed_size(original)
+    back = open_data(sealed, peek(sealed), CIPHER)
     assert (back.session, back.seq, back.codec, back.k) == (session, seq, wire_id, k)
     assert (back.send_ns, back.echo_ns, back.hold_ns) == tuple(times)
     assert np.array_equal(back.frame.values, values)
@@ -100,84 +175,139 @@ def test_round_trip(
     assert np.array_equal(back.frame.modes, modes)
 
 
+def _open_any(data: bytes) -> None:
+    header = peek(data)
+    if header.type is MessageType.DATA:
+        open_data(data, header, CIPHER)
+    elif header.type is MessageType.HELLO:
+        Responder.read_first(KEY, PROLOGUE, data[6:])
+
+
 @settings(max_examples=1000)
 @given(garbage=st.binary(max_size=MAX_DATAGRAM_BYTES + 50))
 def test_any_bytes_decode_or_raise_wire_error(garbage: bytes) -> None:
     with contextlib.suppress(WireError):
-        decode(garbage, KEY)
-
-
-@settings(max_examples=500)
-@given(position=st.integers(0, len(GOLDEN_V1) - 1), flip=st.integers(1, 255))
-def test_any_flipped_byte_fails_authentication(position: int, flip: int) -> None:
-    damaged = bytearray(GOLDEN_V1)
-    damaged[position] ^= flip
-    with pytest.raises(WireError) as info:
-        decode(bytes(damaged), KEY)
-    assert info.value.reason == "bad_auth"
+        _open_any(garbage)
 
 
 @settings(max_examples=300)
-@given(
-    fields=st.lists(
-        st.one_of(
-            st.integers(-(2**63), 2**64 - 1),
-            st.floats(),
-            st.binary(max_size=40),
-            st.text(max_size=5),
-            st.booleans(),
-            st.none(),
-        ),
-        min_size=0,
-        max_size=16,
-    )
+@given(prefix=st.sampled_from([b"\x02\x01", b"\x02\x02", b"\x02\x03"]), rest=st.binary())
+def test_any_bytes_behind_a_valid_header_raise_only_wire_error(prefix: bytes, rest: bytes) -> None:
+    with contextlib.suppress(WireError):
+        _open_any(prefix + rest)
+
+
+@settings(max_examples=500)
+@given(position=st.integers(2, len(GOLDEN_DATA) - 1), flip=st.integers(1, 255))
+def test_any_flipped_byte_fails_authentication(position: int, flip: int) -> None:
+    # Session id and seq are associated data, the rest ciphertext or tag: every flip is caught.
+    damaged = bytearray(GOLDEN_DATA)
+    damaged[position] ^= flip
+    with pytest.raises(WireError) as info:
+        open_data(bytes(damaged), peek(bytes(damaged)), CIPHER)
+    seq_too_large = position == 6 and damaged[6] & 0x80  # refused before the AEAD
+    assert info.value.reason == ("malformed" if seq_too_large else "bad_auth")
+
+
+def _seal_fields(fields: list[object], seq: int = 7) -> bytes:
+    """A DATA datagram whose (authentic) body is ``fields``: the tag is right, the content not."""
+    header = GOLDEN_DATA[:6] + seq.to_bytes(8, "big")
+    plaintext = msgpack.packb(fields, use_bin_type=True)
+    return header + CIPHER.encrypt(nonce(seq), plaintext, header)
+
+
+def _valid_fields() -> list[object]:
+    plaintext = CIPHER.decrypt(nonce(7), GOLDEN_DATA[DATA_HEADER_BYTES:], GOLDEN_DATA[:14])
+    fields: list[object] = msgpack.unpackb(plaintext)
+    return fields
+
+
+NONSENSE = st.one_of(
+    st.integers(-(2**63), 2**64 - 1),
+    st.floats(),
+    st.binary(max_size=40),
+    st.text(max_size=5),
+    st.booleans(),
+    st.none(),
 )
-def test_well_signed_nonsense_is_malformed(fields: list[object]) -> None:
-    # Authenticated but wrong: the tag is right, the content is not. Only WireError may come out.
-    import hashlib
 
-    import msgpack
 
-    body = msgpack.packb(fields, use_bin_type=True)
-    tag = hashlib.blake2b(body, digest_size=16, key=KEY, person=b"hapnet-v1").digest()
+@settings(max_examples=400)
+@given(position=st.integers(0, 9), value=NONSENSE, data=st.data())
+def test_well_sealed_nonsense_is_malformed(
+    position: int, value: object, data: st.DataObject
+) -> None:
+    # One field of a valid body replaced by anything (and sometimes the array's length changed):
+    # every field check is reached, and only WireError('malformed') may come out.
+    fields = _valid_fields()
+    fields[position] = value
+    if data.draw(st.booleans(), label="resize"):
+        fields = fields[: data.draw(st.integers(0, 9))] + data.draw(st.lists(NONSENSE, max_size=3))
+    sealed = _seal_fields(fields)
     try:
-        decode(body + tag, KEY)
+        open_data(sealed, peek(sealed), CIPHER)
     except WireError as exc:
         assert exc.reason == "malformed"
+
+
+def test_the_nonsense_strategy_reaches_every_field_check() -> None:
+    # Each position, given a wrong value, fails with its own field's name: the strategy above
+    # gets past the field count and reaches each check.
+    names = ["first_sample", "codec", "k", "dof", "values", "energy_in_j", "modes", "send_ns",
+             "echo_ns", "hold_ns"]  # fmt: skip
+    for position, name in enumerate(names):
+        fields = _valid_fields()
+        fields[position] = None  # msgpack nil: decodes, then fails its own field check
+        sealed = _seal_fields(fields)
+        with pytest.raises(WireError, match=name):
+            open_data(sealed, peek(sealed), CIPHER)
 
 
 @pytest.mark.parametrize(
     ("mutate", "message"),
     [
-        (lambda f: f.__setitem__(0, 2), "version"),
-        (lambda f: f.__setitem__(4, 21), "not aligned"),
-        (lambda f: f.__setitem__(8, np.array([np.nan]).tobytes()), "non-finite"),
-        (lambda f: f.__setitem__(9, np.array([-1.0]).tobytes()), "negative"),
-        (lambda f: f.__setitem__(10, b"\x09"), "unknown mode"),
-        (lambda f: f.__setitem__(5, 99), "codec 99"),
-        (lambda f: f.__setitem__(3, True), "seq"),
-        (lambda f: f.__setitem__(8, b"\x00" * 16), "values"),
+        (lambda f: f.__setitem__(0, 21), "not aligned"),
+        (lambda f: f.__setitem__(4, np.array([np.nan]).tobytes()), "non-finite"),
+        (lambda f: f.__setitem__(5, np.array([-1.0]).tobytes()), "negative"),
+        (lambda f: f.__setitem__(6, b"\x09"), "unknown mode"),
+        (lambda f: f.__setitem__(1, 99), "codec 99"),
+        (lambda f: f.__setitem__(7, True), "send_ns"),
+        (lambda f: f.__setitem__(4, b"\x00" * 16), "values"),
     ],
 )
-def test_each_bad_field_is_named(mutate: object, message: str) -> None:
-    import hashlib
-
-    import msgpack
-
-    fields = msgpack.unpackb(GOLDEN_V1[:-16])
-    mutate(fields)  # type: ignore[operator]
-    body = msgpack.packb(fields, use_bin_type=True)
-    tag = hashlib.blake2b(body, digest_size=16, key=KEY, person=b"hapnet-v1").digest()
+def test_each_bad_field_is_named(mutate: Callable[[list[object]], None], message: str) -> None:
+    fields = _valid_fields()
+    mutate(fields)
+    sealed = _seal_fields(fields)
     with pytest.raises(WireError, match=message):
-        decode(body + tag, KEY)
+        open_data(sealed, peek(sealed), CIPHER)
 
 
 def test_wrong_key_and_oversize() -> None:
     with pytest.raises(WireError) as info:
-        decode(GOLDEN_V1, bytes(32))
+        open_data(GOLDEN_DATA, peek(GOLDEN_DATA), ChaCha20Poly1305(bytes(32)))
     assert info.value.reason == "bad_auth"
     with pytest.raises(WireError, match="size"):
-        decode(b"x" * (MAX_DATAGRAM_BYTES + 1), KEY)
+        peek(b"\x02\x03" * (MAX_DATAGRAM_BYTES // 2 + 1))
+
+
+@settings(max_examples=200)
+@given(payload=st.binary(max_size=60))
+def test_handshake_payload_decode_is_strict(payload: bytes) -> None:
+    with contextlib.suppress(WireError):
+        HandshakePayload.unpack(payload)
+
+
+def test_mismatch_names_every_differing_field() -> None:
+    theirs = LinkParams(2, 1, 20, 2, 40.0, 1000.0)
+    assert mismatch(PARAMS, PARAMS) is None
+    assert mismatch(PARAMS, theirs) == (
+        "peer has codec = ids; this side codec = eds; peer has k = 20; this side k = 10; "
+        "peer has dof = 2; this side dof = 1"
+    )
+    assert mismatch(PARAMS, LinkParams(2, 2, 10, 1, 80.0, 1000.0)) == (
+        "peer has b = 80; this side b = 40"
+    )
 
 
 def test_parse_key() -> None:
@@ -200,3 +330,29 @@ def test_replay_window_accepts_each_seq_once_and_nothing_too_old(
         assert ok == fresh
         if ok:
             accepted.add(seq)
+
+
+@settings(max_examples=200)
+@given(jumps=st.lists(st.integers(1, 2**62), max_size=30))
+def test_replay_window_is_bounded_for_any_jump(jumps: list[int]) -> None:
+    window = ReplayWindow(1024)
+    seq = 0
+    for jump in jumps:
+        verdict = window.verdict(seq + jump)
+        assert verdict == ("ok" if jump <= MAX_SEQ_JUMP else "seq_jump")
+        if window.accept(seq + jump):
+            seq += jump
+        assert window._seen.bit_length() <= 1024  # memory never grows with the jump
+
+
+def test_a_2_to_the_40_jump_is_refused_without_allocating() -> None:
+    window = ReplayWindow(1024)
+    assert window.accept(0)
+    assert window.verdict(2**40) == "seq_jump" and not window.accept(2**40)
+    assert window.accept(MAX_SEQ_JUMP) and window._seen == 1
+    assert window.verdict(0) == "stale" and window.verdict(MAX_SEQ_JUMP) == "replayed"
+
+
+def test_body_is_the_sealed_plaintext() -> None:
+    plaintext = CIPHER.decrypt(nonce(7), GOLDEN_DATA[DATA_HEADER_BYTES:], GOLDEN_DATA[:14])
+    assert plaintext == body(example())

@@ -2,29 +2,33 @@
 
 The shell drives it::
 
-    endpoint.receive_datagram(data, now_ns)     # each datagram from the socket
-    wave_in = endpoint.tick(now_ns, device)     # once per tick, on the tick's deadline
-    for data in endpoint.datagrams_to_send(): sock.sendto(data, peer)
+    endpoint.receive_datagram(data, now_ns, addr)   # each datagram from the socket
+    wave_in = endpoint.tick(now_ns, device)         # once per tick, on the tick's deadline
+    for data, addr in endpoint.datagrams_to_send(): sock.sendto(data, addr)
     while (event := endpoint.next_event()) is not None: log(event)
-    endpoint.get_timer()                        # the next deadline (tick or watchdog)
+    endpoint.get_timer()                            # the next deadline (tick, watchdog, hello)
 
-Inside a tick: the watchdog is checked; the jitter buffer plays this tick's incoming wave through
-the decoder's ledger; the device (a plant, or later real hardware) steps with it and returns the
-outgoing wave (scattering is inside the device step, so the HSI's implicit solve sees this tick's
-wave: DESIGN.md §5, trap 1); the encoder absorbs it, and any frame becomes exactly one datagram.
-So once running, every path carries exactly one datagram per ``k`` ticks whatever the signal does.
+Inside a tick: the session layer sends a HELLO if one is due (operator); the watchdog is checked;
+the jitter buffer plays this tick's incoming wave through the decoder's ledger; the device (a
+plant, or later real hardware) steps with it and returns the outgoing wave (scattering is inside
+the device step, so the HSI's implicit solve sees this tick's wave: docs/DESIGN.md §5, trap 1);
+the encoder absorbs it, and any frame becomes exactly one DATA datagram sealed under the session's
+key for this direction. So once a session runs, every path carries exactly one datagram per ``k``
+ticks whatever the signal does; before it, frames are counted as unsent.
 
-Receive path: authenticate and decode (``hapnet.wire``); check the session (a new authenticated id
-is a restarted peer: receive state is reset; ids seen before are ``wrong_session``) and the replay
-window; then the jitter buffer. Every rejected datagram is counted by status and reported as an
-event; none reaches the decoder. The round-trip time comes from the echoed send time and the
-peer's hold time, so no clock sync is needed.
+Receive path: :class:`~hapnet.session.Session` does the handshake, the session lookup, the replay
+window and the AEAD; a datagram it refuses is counted by status and reported as an event, and
+none reaches the decoder. A new session (a completed handshake, never a data datagram) resets the
+receive state and the encoder, so each session's channel is passive on its own: energy claims of
+one session are never credited to another. The round-trip time comes from the echoed send time
+and the peer's hold time, so no clock sync is needed.
 """
 
 from __future__ import annotations
 
 import math
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -35,22 +39,28 @@ from hapnet.core.codecs import Frame, HoldPolicy, ReceiveOutcome, get_codec
 from hapnet.core.energy import FloatArray
 from hapnet.core.jitter import JitterBuffer
 from hapnet.core.wave import check_impedance
-from hapnet.errors import ConfigError, WireError
-from hapnet.wire import Datagram, ReplayWindow, decode, encode
+from hapnet.errors import ConfigError
+from hapnet.session import (
+    HANDSHAKE_STATUSES,
+    SESSION_STATUSES,
+    Address,
+    Established,
+    Refused,
+    Session,
+)
+from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkParams
 
-UDP_IP_HEADER_BYTES = 28
 ROLES = ("operator", "teleoperator")
 RECEIVE_STATUSES = (  # every status a received datagram can get (PROTOCOL.md)
     "ok",
     "late",
     "duplicate",
     "too_early",
-    "stale",
-    "replayed",
-    "wrong_session",
-    "bad_auth",
-    "malformed",
+    *HANDSHAKE_STATUSES,
+    *SESSION_STATUSES,
 )
+ACCEPTED_STATUSES = ("ok", "late", "duplicate", "too_early", "handshake")
+"""Statuses of datagrams that were authentic, of the session and did their job (not rejected)."""
 _RTT_SAMPLES = 4096
 
 
@@ -80,10 +90,11 @@ def _check(name: str, value: float, low: float, high: float, unit: str) -> None:
 
 @dataclass(frozen=True, slots=True)
 class EndpointConfig:
-    """What one side needs; both sides must agree on codec, k, dof, b and fs."""
+    """What one side needs; both sides must agree on codec, k, dof, b and fs (the handshake
+    checks, and refuses a peer that differs by name)."""
 
     role: str = "operator"
-    """``operator`` (sends the command wave) or ``teleoperator`` (sends the reflection)."""
+    """``operator`` (sends the command wave, starts the handshake) or ``teleoperator``."""
     codec: str = "eds"
     k: int = 10
     dof: int = 1
@@ -92,7 +103,7 @@ class EndpointConfig:
     margin_ms: float = 5.0
     """Playout delay added on top of the lowest observed transit, to absorb jitter."""
     watchdog_ms: float = 250.0
-    """Silence after which the device goes to its safe state."""
+    """Silence after which the device goes to its safe state (and the operator re-handshakes)."""
     replay_window: int = 1024
     policy: HoldPolicy = HoldPolicy.HOLD
 
@@ -113,6 +124,13 @@ class EndpointConfig:
         """The tick period."""
         return round(1e9 / self.fs_hz)
 
+    def link_params(self) -> LinkParams:
+        """What the handshake carries and compares."""
+        spec = get_codec(self.codec)
+        return LinkParams(
+            VERSION, spec.wire_id, self.k, self.dof, float(self.b_ns_per_m), float(self.fs_hz)
+        )
+
 
 @dataclass(slots=True)
 class PathCounters:
@@ -124,16 +142,31 @@ class PathCounters:
 
 
 class Endpoint:
-    """One side: encoder for the outgoing path, jitter buffer and decoder for the incoming one."""
+    """One side: encoder for the outgoing path, jitter buffer and decoder for the incoming one,
+    and the session layer that keys both."""
 
-    def __init__(self, config: EndpointConfig, key: bytes, session_id: int) -> None:
+    def __init__(
+        self,
+        config: EndpointConfig,
+        key: bytes,
+        entropy: Callable[[int], bytes],
+        peer: Address | None = None,
+        wall_offset_ns: int = 0,
+    ) -> None:
         self.config = config
-        self._key = key
-        self.session_id = session_id & 0xFFFFFFFF
         self.spec = get_codec(config.codec)
+        self.session = Session(
+            config.role,
+            config.link_params(),
+            key,
+            entropy,
+            peer=peer,
+            wall_offset_ns=wall_offset_ns,
+            silence_ns=round(config.watchdog_ms * 1e6),
+            replay_window=config.replay_window,
+        )
         channels = (config.dof,)
         self.ts_s = 1.0 / config.fs_hz
-        self.encoder = self.spec.make_encoder(config.k, channels, self.ts_s)
         self.ticks = 0
         self.t0_ns: int | None = None
         self.safe = True
@@ -145,64 +178,134 @@ class Endpoint:
         self.reordered = 0
         self.watchdog_trips = 0
         self.enforced_samples = 0
+        self.sessions = 0
+        """Sessions established so far (1 in a run without restarts)."""
+        self.first_session_tick = -1
+        """The tick at which the first session was established (-1: none yet)."""
+        self.unsent = 0
+        """Frames produced while there was no session to seal them under (not sent)."""
         self.tx_min_margin_j = np.zeros(channels)
         self.rx_min_margin_j = np.full(channels, math.inf)
-        self._seq = 0
-        self._outbox: list[bytes] = []
+        self._outbox: list[tuple[bytes, Address]] = []
+        self._handshakes_sent: list[tuple[bytes, Address]] = []
         self._events: deque[events.Event] = deque()
-        self._retired: set[int] = set()
         self._peer_echo_ns = 0
         self._peer_echo_at_ns = 0
         self._last_valid_ns: int | None = None
         # What the last receive and the last tick did, for a recorder (hapnet.record) to read.
         self.last_rx: Datagram | None = None
-        """The last datagram received, decoded (None if it did not authenticate or parse)."""
+        """The last DATA datagram received, decoded (None if it was refused or a handshake)."""
         self.last_rx_playout_tick = -1
         """The local tick its first still-playable sample plays at; -1 if none will."""
         self.last_rtt_ns = -1
         """The round trip measured from the last datagram; -1 if it carried no echo."""
         self.last_sent: list[tuple[Datagram, bytes]] = []
-        """The datagrams the last tick produced, with their bytes."""
+        """The DATA datagrams the last tick produced, with their bytes."""
         self.last_wave_out = np.zeros(config.dof)
         """The wave the last tick gave the encoder."""
         self.last_playing = False
         """Whether the last tick's incoming wave came from the decoder (playout has started)."""
-        self._reset_receive(None)
+        self._new_session_state()
+
+    @property
+    def session_id(self) -> int:
+        """The current session's id (0 before the first handshake completes)."""
+        return self.session.session_id or 0
+
+    @property
+    def peer(self) -> Address | None:
+        """Where this side's DATA goes: the current session's peer (or the configured one)."""
+        current = self.session.current
+        return current.peer if current is not None else self.session.peer
+
+    def set_peer(self, peer: Address) -> None:
+        """Set the configured peer (before the first tick; loopback binds both sockets first)."""
+        self.session.peer = peer
+
+    @property
+    def refusal(self) -> str | None:
+        """Why a handshake was refused (a mismatch, named), if one was."""
+        return self.session.refusal
 
     # --- receive -----------------------------------------------------------------------------
 
-    def _reset_receive(self, peer_session: int | None) -> None:
+    def _new_session_state(self) -> None:
+        """Fresh receive state and encoder: each session's channel is passive on its own."""
         c = self.config
-        self.peer_session = peer_session
         decoder = self.spec.make_decoder(c.k, (c.dof,), self.ts_s, c.policy)
         self.jitter = JitterBuffer(decoder, c.tick_ns, round(c.margin_ms * 1e6))
         if self.t0_ns is not None:
             self.jitter.start_clock(self.t0_ns)
-        self.replay = ReplayWindow(c.replay_window)
+        self.encoder = self.spec.make_encoder(c.k, (c.dof,), self.ts_s)
         self._seq_low: int | None = None
+        self._seq_high = -1
         self._session_received = 0
+        self._peer_echo_ns = 0
         self.peer_energy_j = np.zeros((c.dof,))
 
     def _reject(self, status: str, detail: str) -> None:
         self.statuses[status] += 1
         self._events.append(events.DatagramRejected(self.ticks, status, detail))
 
-    def receive_datagram(self, data: bytes, now_ns: int) -> str:
-        """Handle one datagram; returns its receive status (``ok`` or why it was dropped)."""
+    def receive_datagram(self, data: bytes, now_ns: int, addr: Address | None = None) -> str:
+        """Handle one datagram from ``addr``; returns its receive status (PROTOCOL.md)."""
         self.last_rx, self.last_rx_playout_tick, self.last_rtt_ns = None, -1, -1
-        try:
-            datagram = decode(data, self._key)
-        except WireError as exc:
-            self._reject(exc.reason, str(exc))
-            return exc.reason
+        received = self.session.receive(data, addr, now_ns)
+        self._take_session_output()
+        if received.status == "handshake":
+            self.statuses["handshake"] += 1
+            self._last_valid_ns = now_ns if self.session.established else self._last_valid_ns
+            return "handshake"
+        datagram = received.datagram
+        if datagram is None:
+            self._reject(received.status, received.detail)
+            return received.status
+        c = self.config
+        shape = (datagram.codec, datagram.k, datagram.frame.energy_in_j.shape[0])
+        if shape != (self.spec.wire_id, c.k, c.dof):  # the handshake agreed: a peer's bug
+            self._reject("malformed", f"frame of codec {datagram.codec} k {datagram.k}")
+            return "malformed"
         self.last_rx = datagram
-        status = self._admit(datagram)
-        if status != "ok":
-            self._reject(status, f"seq {datagram.seq} session {datagram.session:#010x}")
-            return status
+        return self._accept(datagram, len(data), now_ns)
+
+    def _take_session_output(self) -> None:
+        """Handshake messages to send, and what the session layer reports."""
+        self._outbox.extend(self.session.outbox)
+        self._handshakes_sent.extend(self.session.outbox)
+        self.session.outbox.clear()
+        self._take_news()
+
+    def take_handshakes_sent(self) -> list[tuple[bytes, Address]]:
+        """Handshake messages produced since the last call (for the log's ``/hapnet/handshake``)."""
+        out, self._handshakes_sent = self._handshakes_sent, []
+        return out
+
+    def _take_news(self) -> None:
+        while self.session.news:
+            news = self.session.news.popleft()
+            if isinstance(news, Established):
+                self.sessions += 1
+                if self.first_session_tick < 0:
+                    self.first_session_tick = self.ticks
+                if news.replaced is not None:
+                    self._events.append(
+                        events.PeerRestarted(self.ticks, news.replaced, news.session_id)
+                    )
+                self._new_session_state()
+                peer = "" if news.peer is None else f"{news.peer[0]}:{news.peer[1]}"
+                self._events.append(events.SessionEstablished(self.ticks, news.session_id, peer))
+            elif isinstance(news, Refused):
+                self._events.append(events.HandshakeRefused(self.ticks, news.reason))
+
+    def _accept(self, datagram: Datagram, size: int, now_ns: int) -> str:
+        if datagram.seq < self._seq_high:
+            self.reordered += 1  # arrived after a later one: accepted, and counted
+        self._seq_high = max(self._seq_high, datagram.seq)
+        if self._seq_low is None or datagram.seq < self._seq_low:
+            self._seq_low = datagram.seq
         self.rx.datagrams += 1
         self._session_received += 1
-        self.rx.bytes_wire += len(data) + UDP_IP_HEADER_BYTES
+        self.rx.bytes_wire += size + UDP_IP_HEADER_BYTES
         self._last_valid_ns = now_ns
         self._peer_echo_ns, self._peer_echo_at_ns = datagram.send_ns, now_ns
         if datagram.echo_ns:
@@ -239,37 +342,13 @@ class Endpoint:
             return -1
         return max(frame.first_sample, next_sample) + offset
 
-    def _admit(self, datagram: Datagram) -> str:
-        c = self.config
-        if (datagram.codec, datagram.k, datagram.frame.energy_in_j.shape[0]) != (
-            self.spec.wire_id,
-            c.k,
-            c.dof,
-        ):
-            return "malformed"
-        if datagram.session != self.peer_session:
-            if datagram.session in self._retired:
-                return "wrong_session"
-            if self.peer_session is not None:
-                self._retired.add(self.peer_session)
-                self._events.append(
-                    events.PeerRestarted(self.ticks, self.peer_session, datagram.session)
-                )
-            self._reset_receive(datagram.session)
-        if not self.replay.check(datagram.seq):
-            return "replayed" if datagram.seq > self.replay.highest - self.replay.size else "stale"
-        if datagram.seq < self.replay.highest:
-            self.reordered += 1  # arrived after a later one: accepted, and counted
-        self.replay.accept(datagram.seq)
-        if self._seq_low is None or datagram.seq < self._seq_low:
-            self._seq_low = datagram.seq
-        return "ok"
-
     # --- tick --------------------------------------------------------------------------------
 
     def tick(self, now_ns: int, device: WavePort) -> FloatArray:
         """Run one tick at ``now_ns``; returns the incoming wave played this tick."""
         self._start_clock(now_ns)
+        self.session.poll(now_ns)
+        self._take_session_output()
         self._watchdog(now_ns)
         self.last_sent = []
         result = self.jitter.play(self.ticks)
@@ -299,6 +378,11 @@ class Endpoint:
         self.ticks += 1
         return wave_in
 
+    def start_clock(self, t0_ns: int) -> None:
+        """Anchor local tick 0 at ``t0_ns`` (the shell passes its first tick's deadline, so a
+        late first tick does not shift every later one); no-op once anchored."""
+        self._start_clock(t0_ns)
+
     def _start_clock(self, now_ns: int) -> None:
         """Local tick 0 is nominally at the first event (a tick or a datagram)."""
         if self.t0_ns is None:
@@ -319,27 +403,22 @@ class Endpoint:
 
     def _send(self, frame: Frame, now_ns: int) -> None:
         hold = now_ns - self._peer_echo_at_ns if self._peer_echo_ns else 0
-        datagram = Datagram(
-            self.session_id,
-            self._seq,
-            self.spec.wire_id,
-            self.config.k,
-            frame,
-            now_ns,
-            self._peer_echo_ns,
-            hold,
+        sealed = self.session.seal(
+            self.spec.wire_id, self.config.k, frame, now_ns, self._peer_echo_ns, hold
         )
-        data = encode(datagram, self._key)
-        self._seq += 1
+        if sealed is None:
+            self.unsent += 1
+            return
+        datagram, data, peer = sealed
         self.tx.datagrams += 1
         self.tx.bytes_wire += len(data) + UDP_IP_HEADER_BYTES
-        self._outbox.append(data)
+        self._outbox.append((data, peer))
         self.last_sent.append((datagram, data))
 
     # --- outputs -----------------------------------------------------------------------------
 
-    def datagrams_to_send(self) -> list[bytes]:
-        """Datagrams produced since the last call, in order."""
+    def datagrams_to_send(self) -> list[tuple[bytes, Address]]:
+        """Datagrams produced since the last call, in order, each with its destination."""
         out, self._outbox = self._outbox, []
         return out
 
@@ -348,20 +427,23 @@ class Endpoint:
         return self._events.popleft() if self._events else None
 
     def get_timer(self) -> int | None:
-        """The next deadline: the next tick, or the watchdog if that comes first."""
+        """The next deadline: the next tick, the watchdog or a HELLO, whichever comes first."""
         if self.t0_ns is None:
             return None
-        next_tick = self.t0_ns + self.ticks * self.config.tick_ns
+        deadlines = [self.t0_ns + self.ticks * self.config.tick_ns]
         if self._last_valid_ns is not None and not self.safe:
-            return min(next_tick, self._last_valid_ns + round(self.config.watchdog_ms * 1e6) + 1)
-        return next_tick
+            deadlines.append(self._last_valid_ns + round(self.config.watchdog_ms * 1e6) + 1)
+        hello = self.session.next_timer_ns()
+        if hello is not None:
+            deadlines.append(hello)
+        return min(deadlines)
 
     @property
     def lost(self) -> int:
         """Datagrams the peer sent this session (by sequence range) that never arrived."""
         if self._seq_low is None:
             return 0
-        expected = self.replay.highest - self._seq_low + 1
+        expected = self._seq_high - self._seq_low + 1
         return max(0, expected - self._session_received)
 
     def summary(self) -> dict[str, object]:
@@ -380,11 +462,7 @@ class Endpoint:
             else ("reflection", "command")
         )
         rtt = np.array(self.rtt_ns, dtype=np.float64) / 1e6
-        rejected = sum(
-            self.statuses[s]
-            for s in RECEIVE_STATUSES
-            if s not in ("ok", "late", "duplicate", "too_early")
-        )
+        rejected = sum(self.statuses[s] for s in RECEIVE_STATUSES if s not in ACCEPTED_STATUSES)
 
         def rate(counters: PathCounters) -> float:
             return counters.bytes_wire * 8 / seconds if seconds else 0.0
@@ -424,6 +502,17 @@ class Endpoint:
             },
             "rtt_ms": percentiles(rtt),
             "watchdog_trips": self.watchdog_trips,
+            "session": {
+                "state": str(self.session.state),
+                "session_id": self.session_id,
+                "sessions": self.sessions,
+                "first_session_tick": self.first_session_tick,
+                "hellos_sent": self.session.hellos_sent,
+                "hellos_answered": self.session.hellos_answered,
+                "unsent_no_session": self.unsent,
+                "from_other_address": self.session.from_other_address,
+                "refused": self.refusal or "",
+            },
         }
 
 

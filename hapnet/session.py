@@ -1,0 +1,450 @@
+"""The session layer (pure): handshake, direction keys, replay window and peer, in one state table.
+
+The operator is always the initiator and the teleoperator the responder (PROTOCOL.md §Session)::
+
+    operator (initiator)                               teleoperator (responder)
+    HELLO    Noise -> psk, e   {role, params, ts}  ─►   answers, keeps a *pending* session
+             ◄─  RESPONSE  Noise <- e, ee {role, params}
+    ESTABLISHED (keys split)   DATA ──────────────────►  the first DATA that opens under the
+                                                          pending keys proves the operator saw
+                                                          the fresh ephemeral: ESTABLISHED
+
+A session is only ever replaced by a completed handshake, never by a data datagram, so a reflected
+datagram, a datagram of another direction or of an earlier run, and a replayed hello change
+nothing: they fail the AEAD, the session lookup, the replay window or the hello checks, and are
+counted under the status that names why. Everything is driven by ``now_ns`` and bytes passed in;
+the shell supplies entropy (ephemeral keys, hello ids) and the wall-clock offset for the hello
+timestamps.
+
+State table (h11 style; ``TRANSITIONS`` below is the authority and the tests check every move
+against it):
+
+========== ============== ============================== ==============
+role       state          input                          next state
+========== ============== ============================== ==============
+initiator  IDLE           poll (send the first HELLO)    HANDSHAKING
+initiator  HANDSHAKING    RESPONSE, params agree         ESTABLISHED
+initiator  HANDSHAKING    RESPONSE, params differ        REFUSED
+initiator  ESTABLISHED    RESPONSE, params agree         ESTABLISHED (new session)
+initiator  ESTABLISHED    RESPONSE, params differ        REFUSED
+responder  IDLE           DATA under a pending session   ESTABLISHED
+responder  ESTABLISHED    DATA under a pending session   ESTABLISHED (new session)
+========== ============== ============================== ==============
+
+Everything else leaves the state as it is: a HELLO only adds a pending session on the responder;
+silence only makes the initiator send HELLOs again (every ``retry_ns``) while its current session
+keeps running; REFUSED is final (the operator exits; the mismatch is named on both sides).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
+
+from hapnet.core.codecs.base import Frame
+from hapnet.errors import WireError
+from hapnet.wire import (
+    PROLOGUE,
+    Datagram,
+    HandshakePayload,
+    Header,
+    LinkParams,
+    MessageType,
+    ReplayWindow,
+    mismatch,
+    open_data,
+    peek,
+    seal,
+)
+from hapnet.wire.noise import DH_BYTES, Initiator, Responder, SessionKeys
+from hapnet.wire.packet import HANDSHAKE_HEADER_BYTES, handshake_message, noise_part
+
+Address = tuple[str, int]
+Entropy = Callable[[int], bytes]
+MS = 1_000_000
+HELLO_RETRY_NS = 250 * MS
+"""How often the initiator sends a new HELLO while it has no answer (each with fresh keys)."""
+PENDING_HELLOS = 8
+"""Initiator: answers to the last 8 HELLOs are accepted, so a round trip up to 8 retries long
+(2 s) still completes."""
+PENDING_SESSIONS = 8
+"""Responder: answered but unconfirmed sessions kept (the oldest is dropped)."""
+SEEN_HELLOS = 4096
+"""Responder: ephemeral keys of answered HELLOs remembered, so no HELLO is answered twice."""
+RETIRED_SESSIONS = 64
+HELLO_BURST = 10
+HELLO_RATE_PER_S = 20.0
+"""Token bucket for answering HELLOs that are not newer than the newest answered: a flood of
+replayed HELLOs costs one AEAD check each, and at most 20 responses a second."""
+
+
+class State(StrEnum):
+    """Where a session layer is."""
+
+    IDLE = "idle"
+    HANDSHAKING = "handshaking"
+    ESTABLISHED = "established"
+    REFUSED = "refused"
+
+
+class Role(StrEnum):
+    """Who starts the handshake: the operator, always."""
+
+    INITIATOR = "initiator"
+    RESPONDER = "responder"
+
+
+TRANSITIONS: dict[tuple[Role, State, str], State] = {
+    (Role.INITIATOR, State.IDLE, "poll"): State.HANDSHAKING,
+    (Role.INITIATOR, State.HANDSHAKING, "response"): State.ESTABLISHED,
+    (Role.INITIATOR, State.HANDSHAKING, "mismatch"): State.REFUSED,
+    (Role.INITIATOR, State.ESTABLISHED, "response"): State.ESTABLISHED,
+    (Role.INITIATOR, State.ESTABLISHED, "mismatch"): State.REFUSED,
+    (Role.RESPONDER, State.IDLE, "confirm"): State.ESTABLISHED,
+    (Role.RESPONDER, State.ESTABLISHED, "confirm"): State.ESTABLISHED,
+}
+"""Every state change there is; anything else keeps the state."""
+
+HANDSHAKE_STATUSES = (
+    "handshake",  # a handshake message that did its job (accepted)
+    "mismatch",  # authenticated, but the peer's link parameters differ (named in the event)
+    "wrong_role",  # authenticated, but from a peer of the same role
+    "reflected",  # our own HELLO or DATA came back
+    "stale_hello",  # a HELLO not newer than the newest answered, while the session is alive
+    "rate_limited",  # a HELLO the response budget could not answer
+    "unexpected_handshake",  # a message type this role never receives, or an unknown hello id
+)
+SESSION_STATUSES = (
+    "unknown_session",  # DATA of no session this side has (a peer that restarted us, or garbage)
+    "wrong_session",  # DATA of a session this side retired
+    "replayed",
+    "stale",
+    "seq_jump",
+    "bad_auth",
+    "bad_version",
+    "malformed",
+)
+
+
+@dataclass(slots=True)
+class Keyed:
+    """One keyed session: its direction ids and ciphers, replay window and peer."""
+
+    session_id: int
+    """The session's name, the same on both sides: its initiator → responder direction id."""
+    receive_id: int
+    """The id of the direction this side receives (what arriving DATA carries)."""
+    send_id: int
+    """The id of the direction this side sends (what its DATA carries)."""
+    send: ChaCha20Poly1305
+    receive: ChaCha20Poly1305
+    peer: Address | None
+    replay: ReplayWindow
+    established_ns: int
+    last_rx_ns: int
+    tx_seq: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Established:
+    """A new session is in use (``replaced``: the session id it retired, if any)."""
+
+    session_id: int
+    peer: Address | None
+    replaced: int | None
+
+
+@dataclass(frozen=True, slots=True)
+class Refused:
+    """An authenticated peer's handshake was refused; ``reason`` names what differs."""
+
+    reason: str
+    status: str
+
+
+News = Established | Refused
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    """What one datagram did: its status, and the decoded DATA if it was accepted."""
+
+    status: str
+    datagram: Datagram | None = None
+    detail: str = ""
+
+
+def direction_ids(keys: SessionKeys) -> tuple[int, int]:
+    """The session's two direction ids, initiator → responder and back: the first 4 and next 4
+    bytes of the handshake hash. A datagram names the direction it travels, so one sent back to
+    its sender (a reflection) is recognised before any cryptography."""
+    h = keys.handshake_hash
+    return int.from_bytes(h[:4], "big"), int.from_bytes(h[4:8], "big")
+
+
+@dataclass
+class Session:
+    """The session layer of one side (``operator``: initiator; ``teleoperator``: responder)."""
+
+    role_name: str
+    params: LinkParams
+    psk: bytes
+    entropy: Entropy
+    peer: Address | None = None
+    """Initiator: where HELLOs go (none are sent until it is set). Responder: if set, the only
+    address whose HELLOs are answered; if None, the peer is learnt from the completed handshake."""
+    wall_offset_ns: int = 0
+    """Added to ``now_ns`` for HELLO timestamps (the shell's monotonic → Unix offset)."""
+    silence_ns: int = 250 * MS
+    """Initiator: HELLOs again after this long without an authenticated datagram."""
+    replay_window: int = 1024
+    state: State = State.IDLE
+    current: Keyed | None = None
+    refusal: str | None = None
+    """Why the last handshake was refused (a mismatch named field by field), if one was."""
+    news: deque[News] = field(default_factory=deque)
+    outbox: list[tuple[bytes, Address]] = field(default_factory=list)
+    hellos_sent: int = 0
+    hellos_answered: int = 0
+    from_other_address: int = 0
+    """Accepted DATA whose source differs from the session's peer (no roaming: counted only)."""
+    _hellos: dict[int, Initiator] = field(default_factory=dict)
+    _next_hello_ns: int | None = None
+    _pending: dict[int, Keyed] = field(default_factory=dict)
+    _seen: deque[bytes] = field(default_factory=deque)
+    _seen_set: set[bytes] = field(default_factory=set)
+    _newest_hello_ts: int = -1
+    _tokens: float = HELLO_BURST
+    _tokens_at_ns: int | None = None
+    _retired: deque[int] = field(default_factory=deque)
+
+    def __post_init__(self) -> None:
+        if self.role_name not in ("operator", "teleoperator"):
+            raise ValueError(f"role {self.role_name!r}")
+        self.role = Role.INITIATOR if self.role_name == "operator" else Role.RESPONDER
+
+    # --- state ------------------------------------------------------------------------------
+
+    def _move(self, event: str) -> None:
+        self.state = TRANSITIONS[(self.role, self.state, event)]
+
+    @property
+    def established(self) -> bool:
+        return self.current is not None and self.state is State.ESTABLISHED
+
+    @property
+    def session_id(self) -> int | None:
+        return None if self.current is None else self.current.session_id
+
+    def alive(self, now_ns: int) -> bool:
+        """Whether the current session had an authenticated datagram within ``silence_ns``."""
+        return self.current is not None and now_ns - self.current.last_rx_ns <= self.silence_ns
+
+    # --- timers -----------------------------------------------------------------------------
+
+    def poll(self, now_ns: int) -> None:
+        """Initiator: send a HELLO when one is due (none yet, no answer, or a silent session)."""
+        if self.role is not Role.INITIATOR or self.state is State.REFUSED or self.peer is None:
+            return
+        if self.state is State.ESTABLISHED and self.alive(now_ns):
+            return
+        if self._next_hello_ns is not None and now_ns < self._next_hello_ns:
+            return
+        if self.state is State.IDLE:
+            self._move("poll")
+        self._send_hello(now_ns)
+
+    def next_timer_ns(self) -> int | None:
+        """When :meth:`poll` next has something to do (None: nothing scheduled)."""
+        if self.role is not Role.INITIATOR or self.state is State.REFUSED:
+            return None
+        if self.state is State.ESTABLISHED and self.current is not None:
+            silent_at = self.current.last_rx_ns + self.silence_ns + 1
+            return max(silent_at, self._next_hello_ns or 0)
+        return self._next_hello_ns
+
+    def _send_hello(self, now_ns: int) -> None:
+        hello_id = int.from_bytes(self.entropy(4), "big")
+        payload = HandshakePayload(self.role_name, self.params, now_ns + self.wall_offset_ns)
+        initiator, message = Initiator.write_first(
+            self.psk, PROLOGUE, self.entropy(32), payload.pack()
+        )
+        self._hellos[hello_id] = initiator
+        while len(self._hellos) > PENDING_HELLOS:
+            del self._hellos[next(iter(self._hellos))]
+        assert self.peer is not None
+        self.outbox.append((handshake_message(MessageType.HELLO, hello_id, message), self.peer))
+        self.hellos_sent += 1
+        self._next_hello_ns = now_ns + HELLO_RETRY_NS
+
+    # --- receive ----------------------------------------------------------------------------
+
+    def receive(self, data: bytes, addr: Address | None, now_ns: int) -> Received:
+        """Handle one datagram; never raises on its content."""
+        try:
+            header = peek(data)
+            if header.type is MessageType.DATA:
+                return self._data(data, header, addr, now_ns)
+            if header.type is MessageType.HELLO:
+                return self._hello(data, header, addr, now_ns)
+            return self._response(data, header, addr, now_ns)
+        except WireError as exc:
+            return Received(exc.reason, None, str(exc))
+
+    def _data(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
+        keyed, confirming = self.current, False
+        if keyed is None or header.index != keyed.receive_id:
+            keyed = self._pending.get(header.index)
+            confirming = keyed is not None
+        if keyed is None:
+            if self.current is not None and header.index == self.current.send_id:
+                return Received("reflected", None, "our own DATA came back")
+            known = header.index in self._retired
+            status = "wrong_session" if known else "unknown_session"
+            return Received(status, None, f"session {header.index:#010x}")
+        verdict = keyed.replay.verdict(header.seq)
+        if verdict != "ok":  # cheapest first: a replay costs no AEAD
+            return Received(verdict, None, f"seq {header.seq} session {header.index:#010x}")
+        datagram = open_data(data, header, keyed.receive)
+        keyed.replay.accept(header.seq)
+        keyed.last_rx_ns = now_ns
+        if confirming:
+            del self._pending[header.index]
+            keyed.peer = addr
+            self._adopt(keyed)
+            self._move("confirm")
+        elif addr is not None and keyed.peer is not None and addr != keyed.peer:
+            self.from_other_address += 1
+        return Received("ok", datagram)
+
+    def _hello(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
+        message = noise_part(data)
+        if self.role is Role.INITIATOR:
+            ours = any(h.ephemeral_public == message[:DH_BYTES] for h in self._hellos.values())
+            if ours:
+                return Received("reflected", None, "our own HELLO came back")
+            # Another operator? Read it (the PSK authenticates it) to say so by name.
+            _, payload = Responder.read_first(self.psk, PROLOGUE, message)
+            role = HandshakePayload.unpack(payload).role
+            return Received("wrong_role", None, f"a HELLO from a peer that is an {role} too")
+        if self.peer is not None and addr != self.peer:
+            return Received("unexpected_handshake", None, f"HELLO from {addr}, not --peer")
+        responder, raw = Responder.read_first(self.psk, PROLOGUE, message)
+        hello = HandshakePayload.unpack(raw)
+        ephemeral = message[:DH_BYTES]
+        if ephemeral in self._seen_set:
+            return Received("replayed", None, "a HELLO already answered")
+        if hello.role != "operator":
+            return Received("wrong_role", None, f"a HELLO from a peer that is a {hello.role}")
+        fresh = hello.timestamp_ns > self._newest_hello_ts
+        if not fresh and self.alive(now_ns):
+            return Received("stale_hello", None, "not newer than the newest HELLO answered")
+        if not fresh and not self._take_token(now_ns):
+            return Received("rate_limited", None, "HELLO response budget exhausted")
+        self._remember(ephemeral)
+        self._newest_hello_ts = max(self._newest_hello_ts, hello.timestamp_ns)
+        reply = HandshakePayload(self.role_name, self.params, now_ns + self.wall_offset_ns)
+        message2, keys = responder.write_second(self.entropy(32), reply.pack())
+        if addr is not None:
+            self.outbox.append(
+                (handshake_message(MessageType.RESPONSE, header.index, message2), addr)
+            )
+        self.hellos_answered += 1
+        differs = mismatch(self.params, hello.params)
+        if differs is not None:
+            self.refusal = differs
+            self.news.append(Refused(differs, "mismatch"))
+            return Received("mismatch", None, differs)
+        keyed = self._keyed(keys, addr, now_ns)
+        self._pending[keyed.receive_id] = keyed
+        while len(self._pending) > PENDING_SESSIONS:
+            del self._pending[next(iter(self._pending))]
+        return Received("handshake", None, f"answered; pending session {keyed.session_id:#010x}")
+
+    def _response(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
+        if self.role is Role.RESPONDER or self.state is State.REFUSED:
+            return Received("unexpected_handshake", None, "a RESPONSE this side did not ask for")
+        initiator = self._hellos.get(header.index)
+        if initiator is None:
+            return Received("unexpected_handshake", None, f"no HELLO {header.index:#010x}")
+        raw, keys = initiator.read_second(data[HANDSHAKE_HEADER_BYTES:])
+        reply = HandshakePayload.unpack(raw)
+        if reply.role != "teleoperator":
+            return Received("wrong_role", None, f"a RESPONSE from a peer that is an {reply.role}")
+        self._hellos.clear()
+        differs = mismatch(self.params, reply.params)
+        if differs is not None:
+            self.refusal = differs
+            self._move("mismatch")
+            self.news.append(Refused(differs, "mismatch"))
+            return Received("mismatch", None, differs)
+        self._adopt(self._keyed(keys, self.peer, now_ns))
+        self._move("response")
+        self._next_hello_ns = None
+        return Received("handshake", None, "session established")
+
+    # --- sessions ---------------------------------------------------------------------------
+
+    def _keyed(self, keys: SessionKeys, peer: Address | None, now_ns: int) -> Keyed:
+        forward, backward = direction_ids(keys)
+        outbound, inbound = forward, backward
+        if self.role is Role.INITIATOR:
+            send, receive = keys.initiator_to_responder, keys.responder_to_initiator
+        else:
+            send, receive = keys.responder_to_initiator, keys.initiator_to_responder
+            outbound, inbound = inbound, outbound
+        return Keyed(
+            forward,
+            inbound,
+            outbound,
+            ChaCha20Poly1305(send),
+            ChaCha20Poly1305(receive),
+            peer,
+            ReplayWindow(self.replay_window),
+            now_ns,
+            now_ns,
+        )
+
+    def _adopt(self, keyed: Keyed) -> None:
+        old = self.current
+        if old is not None:
+            self._retired.append(old.receive_id)
+            while len(self._retired) > RETIRED_SESSIONS:
+                self._retired.popleft()
+        self.current = keyed
+        replaced = None if old is None else old.session_id
+        self.news.append(Established(keyed.session_id, keyed.peer, replaced))
+
+    def _remember(self, ephemeral: bytes) -> None:
+        self._seen.append(ephemeral)
+        self._seen_set.add(ephemeral)
+        while len(self._seen) > SEEN_HELLOS:
+            self._seen_set.discard(self._seen.popleft())
+
+    def _take_token(self, now_ns: int) -> bool:
+        if self._tokens_at_ns is not None:
+            refill = (now_ns - self._tokens_at_ns) / 1e9 * HELLO_RATE_PER_S
+            self._tokens = min(float(HELLO_BURST), self._tokens + refill)
+        self._tokens_at_ns = now_ns
+        if self._tokens < 1:
+            return False
+        self._tokens -= 1
+        return True
+
+    # --- send -------------------------------------------------------------------------------
+
+    def seal(
+        self, codec: int, k: int, frame: Frame, send_ns: int, echo_ns: int, hold_ns: int
+    ) -> tuple[Datagram, bytes, Address] | None:
+        """Seal a frame under the current session; None when there is none (or no peer yet)."""
+        keyed = self.current
+        if keyed is None or keyed.peer is None:
+            return None
+        datagram = Datagram(keyed.send_id, keyed.tx_seq, codec, k, frame, send_ns, echo_ns, hold_ns)
+        data = seal(datagram, keyed.send)
+        keyed.tx_seq += 1
+        return datagram, data, keyed.peer

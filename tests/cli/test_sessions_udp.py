@@ -1,0 +1,405 @@
+"""The session layer on real loopback UDP, real processes: each finding of the session review is a
+test (host names, reflections, old runs' datagrams, a learnt-peer hijack, a 2^40 jump,
+mismatches, restarts, bind errors, replay --send in a fresh session)."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import socket
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+from click.testing import CliRunner
+from hapnet.cli.main import main
+
+from hapnet.wire import MessageType
+from tests.cli.test_daemons import EXE, free_port
+
+Addr = tuple[str, int]
+
+
+def daemon(role: str, key_file: Path, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [EXE, role, "--key-file", str(key_file), "--json", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def listening(proc: subprocess.Popen[str]) -> str:
+    """Wait for the daemon's "listening on" line (its socket is bound); returns stderr so far."""
+    assert proc.stderr is not None
+    seen = ""
+    while "listening on" not in seen:
+        line = proc.stderr.readline()
+        assert line, f"the daemon exited: {seen}"
+        seen += line
+    return seen
+
+
+def finish(proc: subprocess.Popen[str], rc: int = 0) -> tuple[dict[str, Any], str]:
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == rc, err
+    assert "Traceback" not in err and "Service(" not in err, err
+    return json.loads(out), err
+
+
+def rx(summary: dict[str, Any]) -> dict[str, Any]:
+    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+
+
+def tx(summary: dict[str, Any]) -> dict[str, Any]:
+    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+
+
+def assert_healthy(summary: dict[str, Any], sessions: int = 1) -> None:
+    assert summary["session"]["sessions"] == sessions, summary["session"]
+    assert rx(summary)["received"] > 0
+    assert min(tx(summary)["min_margin_j"]) >= 0 and min(rx(summary)["min_margin_j"]) >= 0
+
+
+@dataclass
+class Relay:
+    """A man in the middle on loopback: forwards both ways, and lets the test tamper.
+
+    ``tamper(data, direction, relay)`` runs on every datagram before it is forwarded; it may send
+    extra datagrams with :meth:`inject`. ``seen`` keeps every datagram that passed.
+    """
+
+    op_side: socket.socket = field(init=False)
+    to_side: socket.socket = field(init=False)
+    to_addr: Addr | None = None
+    op_addr: Addr | None = None
+    tamper: Callable[[bytes, str, Relay], None] | None = None
+    seen: list[tuple[bytes, str]] = field(default_factory=list)
+    stop: threading.Event = field(default_factory=threading.Event)
+
+    def __post_init__(self) -> None:
+        self.op_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.op_side.bind(("127.0.0.1", 0))
+        self.to_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.to_side.bind(("127.0.0.1", 0))
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    @property
+    def listen(self) -> Addr:
+        """Where the operator sends (its --peer)."""
+        host, port = self.op_side.getsockname()
+        return str(host), int(port)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.op_side.close()
+        self.to_side.close()
+
+    def inject(self, data: bytes, direction: str) -> None:
+        """Send ``data`` on towards the operator (``to_op``) or the teleoperator (``to_to``)."""
+        with_socket = self.to_side if direction == "to_to" else self.op_side
+        target = self.to_addr if direction == "to_to" else self.op_addr
+        if target is not None:
+            with_socket.sendto(data, target)
+
+    def _run(self) -> None:
+        deadline = time.monotonic() + 60  # bounded, whatever the test does
+        while not self.stop.is_set() and time.monotonic() < deadline:
+            ready, _, _ = select.select([self.op_side, self.to_side], [], [], 0.05)
+            for sock in ready:
+                try:
+                    data, addr = sock.recvfrom(2048)
+                except OSError:
+                    continue
+                direction = "to_to" if sock is self.op_side else "to_op"
+                if direction == "to_to":
+                    self.op_addr = (str(addr[0]), int(addr[1]))
+                self.seen.append((data, direction))
+                if self.tamper is not None:
+                    self.tamper(data, direction, self)
+                self.inject(data, direction)
+
+
+def relayed_pair(
+    key_file: Path, relay: Relay, seconds: float = 3.0, *extra: str
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    to_port = free_port()
+    relay.to_addr = ("127.0.0.1", to_port)
+    relay.start()
+    common = ["--seconds", str(seconds), *extra]
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{to_port}", *common)
+    listening(to)
+    op = daemon("operator", key_file, "--peer", "{}:{}".format(*relay.listen), *common)
+    try:
+        op_summary, _ = finish(op)
+        to_summary, _ = finish(to)
+    finally:
+        relay.close()
+    return op_summary, to_summary
+
+
+def test_host_name_peers_work_and_nothing_escapes_a_send(key_file: Path) -> None:
+    a, b = free_port(), free_port()
+    to = daemon("teleoperator", key_file, "--listen", f"localhost:{a}", "--peer",
+                f"localhost:{b}", "--seconds", "2")  # fmt: skip
+    op = daemon("operator", key_file, "--listen", f"localhost:{b}", "--peer", f"localhost:{a}",
+                "--seconds", "2")  # fmt: skip
+    op_summary, err = finish(op)
+    to_summary, _ = finish(to)
+    assert len(err) < 2000, "no flood of tracebacks"
+    for summary in (op_summary, to_summary):
+        assert_healthy(summary)
+        assert rx(summary)["rejected"] == 0
+        assert summary["socket_errors"] <= 2  # at most the teleoperator's first refused sends
+
+
+def test_a_peer_name_that_does_not_resolve_exits_naming_the_flag(
+    key_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # No DNS query leaves this machine: the resolver is replaced, as a failing one would answer.
+    def no_such_name(host: str, *args: object, **kwargs: object) -> list[Any]:
+        if host == "teleoperator.example":
+            raise socket.gaierror(socket.EAI_NONAME, "Name or service not known")
+        return real(host, *args, **kwargs)  # type: ignore[arg-type]
+
+    real = socket.getaddrinfo
+    monkeypatch.setattr(socket, "getaddrinfo", no_such_name)
+    args = ["operator", "--key-file", str(key_file), "--peer", "teleoperator.example:47100",
+            "--seconds", "1"]  # fmt: skip
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2
+    assert "--peer teleoperator.example:47100: cannot resolve" in result.output
+    assert "Name or service not known" in result.output and "Traceback" not in result.output
+
+
+def test_the_operator_needs_a_peer() -> None:
+    result = CliRunner().invoke(main, ["operator", "--key-file", "x", "--seconds", "1"])
+    assert result.exit_code != 0
+
+
+def test_a_bind_error_names_errno_and_its_text(key_file: Path) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        proc = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "1")
+        _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1
+    assert f"cannot bind 127.0.0.1:{port}: [Errno 98] Address already in use" in err
+    assert "None" not in err
+
+
+def test_reflected_datagrams_change_nothing(key_file: Path) -> None:
+    reflected = {"to_op": 0, "to_to": 0}
+
+    def reflect(data: bytes, direction: str, relay: Relay) -> None:
+        # Every datagram also goes back to the side that sent it (a reflecting network).
+        if data[1] == MessageType.DATA:
+            relay.inject(data, "to_op" if direction == "to_to" else "to_to")
+            reflected[direction] += 1
+
+    op, to = relayed_pair(key_file, Relay(tamper=reflect))
+    for summary, direction in ((op, "to_to"), (to, "to_op")):
+        assert_healthy(summary)
+        statuses = rx(summary)["statuses"]
+        assert statuses["reflected"] == reflected[direction], "each reflection named"
+        assert "PeerRestarted" not in summary["events"]
+    assert reflected["to_to"] > 100 and reflected["to_op"] > 100
+
+
+def test_a_reflected_hello_changes_nothing(key_file: Path) -> None:
+    def reflect_hellos(data: bytes, direction: str, relay: Relay) -> None:
+        if data[1] == MessageType.HELLO:
+            relay.inject(data, "to_op")
+
+    op, to = relayed_pair(key_file, Relay(tamper=reflect_hellos), 2.0)
+    assert_healthy(op)
+    assert_healthy(to)
+    assert rx(op)["statuses"]["reflected"] >= 1
+
+
+def _old_run(tmp_path: Path) -> tuple[list[bytes], list[bytes]]:
+    """An earlier run's DATA and HELLO datagrams, as an attacker who captured them has them."""
+    from mcap.reader import make_reader
+
+    log_dir = tmp_path / "old"
+    subprocess.run([EXE, "loopback", "--seconds", "1", "--log-dir", str(log_dir)],
+                   check=True, capture_output=True, timeout=60)  # fmt: skip
+    import base64
+
+    def read(topic: str) -> list[bytes]:
+        with (log_dir / "operator.mcap").open("rb") as f:
+            return [
+                base64.b64decode(json.loads(m.data)["datagram"])
+                for _, _, m in make_reader(f).iter_messages(topics=[topic])
+            ]
+
+    return read("/hapnet/tx"), read("/hapnet/handshake")
+
+
+def test_an_earlier_runs_datagrams_from_a_foreign_port_change_nothing(
+    tmp_path: Path, loopback_key_file: Path
+) -> None:
+    old_data, old_hellos = _old_run(tmp_path)
+    sent = {"data": 0}
+
+    def replay_old(data: bytes, direction: str, relay: Relay) -> None:
+        if direction == "to_to" and relay.to_addr is not None and sent["data"] < len(old_data):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as foreign:
+                foreign.sendto(old_data[sent["data"]], relay.to_addr)
+                for hello in old_hellos:
+                    foreign.sendto(hello, relay.to_addr)
+            sent["data"] += 1
+
+    op, to = relayed_pair(loopback_key_file, Relay(tamper=replay_old))
+    assert_healthy(op)
+    assert_healthy(to)
+    statuses = rx(to)["statuses"]
+    assert sent["data"] > 50
+    assert statuses["unknown_session"] == sent["data"]
+    # The old HELLO is answered at most once (before the real session is alive: the answer is
+    # useless to the attacker); every later copy is refused as replayed or stale.
+    refused = statuses.get("stale_hello", 0) + statuses.get("replayed", 0)
+    assert refused >= sent["data"] - 1 and statuses["handshake"] <= 2
+    assert "PeerRestarted" not in to["events"]
+
+
+def test_a_learnt_peer_cannot_be_hijacked(tmp_path: Path, loopback_key_file: Path) -> None:
+    old_data, old_hellos = _old_run(tmp_path)
+    to_port = free_port()
+    to = daemon("teleoperator", loopback_key_file, "--listen", f"127.0.0.1:{to_port}",
+                "--seconds", "3")  # fmt: skip
+    listening(to)
+    got: list[bytes] = []
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as attacker:
+        attacker.bind(("127.0.0.1", 0))
+        for data in [*old_hellos, *old_data[:20]]:
+            attacker.sendto(data, ("127.0.0.1", to_port))
+        op = daemon("operator", loopback_key_file, "--peer", f"127.0.0.1:{to_port}",
+                    "--seconds", "2")  # fmt: skip
+        op_summary, _ = finish(op)
+        attacker.settimeout(0.2)
+        try:
+            while True:
+                got.append(attacker.recv(2048))
+        except TimeoutError:
+            pass
+    to_summary, _ = finish(to)
+    assert_healthy(op_summary)
+    assert_healthy(to_summary)
+    assert rx(op_summary)["received"] > 150, "the reflection path went to the operator"
+    # The attacker got at most answers to its replayed HELLOs, which it cannot use; never DATA.
+    assert all(d[1] == MessageType.RESPONSE for d in got)
+    assert rx(to_summary)["statuses"]["unknown_session"] == 20
+
+
+def test_a_2_to_the_40_sequence_jump_is_refused_in_constant_time(key_file: Path) -> None:
+    jumps = {"sent": 0}
+
+    def jump(data: bytes, direction: str, relay: Relay) -> None:
+        if direction == "to_to" and data[1] == MessageType.DATA and jumps["sent"] < 50:
+            # The live session's id, a sequence number 2^40 ahead, any ciphertext.
+            forged = data[:6] + (2**40).to_bytes(8, "big") + os.urandom(len(data) - 14)
+            relay.inject(forged, "to_to")
+            jumps["sent"] += 1
+
+    op, to = relayed_pair(key_file, Relay(tamper=jump))
+    assert_healthy(op)
+    assert_healthy(to)
+    assert rx(to)["statuses"]["seq_jump"] == jumps["sent"] == 50
+    assert to["tick_lateness_us"]["max"] < 2e6, "no multi-second stall"
+
+
+@pytest.mark.parametrize(
+    ("op_args", "op_says", "to_says"),
+    [
+        (["--k", "20"], "peer has k = 10; this side k = 20", "peer has k = 20; this side k = 10"),
+        (["--codec", "ids"], "peer has codec = eds; this side codec = ids",
+         "peer has codec = ids; this side codec = eds"),
+        (["--dof", "2"], "peer has dof = 1; this side dof = 2",
+         "peer has dof = 2; this side dof = 1"),
+    ],
+)  # fmt: skip
+def test_a_mismatch_is_refused_by_name_on_both_sides(
+    key_file: Path, op_args: list[str], op_says: str, to_says: str
+) -> None:
+    port = free_port()
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "2")
+    listening(to)
+    started = time.monotonic()
+    op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--seconds", "20", *op_args)
+    op_summary, op_err = finish(op, rc=1)
+    assert time.monotonic() - started < 10, "the operator stops at once"
+    to_summary, to_err = finish(to, rc=1)
+    assert op_says in op_err and to_says in to_err
+    assert op_summary["session"]["refused"] == op_says
+    assert to_summary["session"]["refused"] == to_says
+    assert op_summary["session"]["sessions"] == to_summary["session"]["sessions"] == 0
+
+
+def test_a_restarted_teleoperator_is_back_within_a_second(key_file: Path) -> None:
+    port = free_port()
+    op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--seconds", "6")
+    first = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "2")
+    finish(first)
+    second = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "2")
+    second_summary, _ = finish(second)
+    op_summary, _ = finish(op)
+    assert op_summary["session"]["sessions"] == 2
+    assert_healthy(second_summary)
+    # 2 s of the second teleoperator at k = 10 is 200 datagrams; the operator got at least the
+    # last second's worth of them, so the new session was up within a second of its start.
+    assert tx(second_summary)["sent"] >= 100
+    assert "PeerRestarted" in op_summary["events"]
+
+
+def test_replay_send_runs_a_fresh_handshake_and_old_bytes_are_refused(
+    tmp_path: Path, loopback_key_file: Path
+) -> None:
+    old_data, _ = _old_run(tmp_path)
+    port = free_port()
+    to = daemon("teleoperator", loopback_key_file, "--listen", f"127.0.0.1:{port}",
+                "--seconds", "3")  # fmt: skip
+    listening(to)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:  # v1's way: old bytes again
+        for data in old_data[:30]:
+            raw.sendto(data, ("127.0.0.1", port))
+    done = subprocess.run(
+        [EXE, "replay", str(tmp_path / "old" / "operator.mcap"), "--send", f"127.0.0.1:{port}",
+         "--key-file", str(loopback_key_file), "--speed", "2"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    summary, _ = finish(to)
+    assert f"sent {len(old_data)} frames" in done.stderr
+    assert rx(summary)["statuses"]["unknown_session"] == 30, "old bytes: refused"
+    assert rx(summary)["received"] == len(old_data), "re-sealed frames: every one accepted"
+    assert rx(summary)["rejected"] == 30 and summary["session"]["sessions"] == 1
+
+
+def test_replay_send_needs_the_key(tmp_path: Path) -> None:
+    log = tmp_path / "x.mcap"
+    log.write_bytes(b"")
+    result = CliRunner().invoke(main, ["replay", str(log), "--send", "127.0.0.1:9"])
+    assert result.exit_code == 2 and "--key-file" in result.output
+
+
+@pytest.fixture
+def loopback_key_file(tmp_path: Path) -> Path:
+    """The loopback demo's public key as a key file (to talk to a loopback run's logs)."""
+    from hapnet.keys import LOOPBACK_KEY
+
+    path = tmp_path / "loopback.key"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as handle:
+        handle.write(LOOPBACK_KEY.hex() + "\n")
+    return path

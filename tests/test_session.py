@@ -1,0 +1,379 @@
+"""The session layer: a hypothesis state machine over any interleaving of hellos, data, replays,
+reflections, restarts, old runs' datagrams and garbage, and the rules one by one."""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
+
+from hapnet.core.codecs.base import Frame
+from hapnet.session import (
+    HELLO_BURST,
+    HELLO_RETRY_NS,
+    MS,
+    TRANSITIONS,
+    Established,
+    Refused,
+    Session,
+    State,
+)
+from hapnet.wire import LinkParams
+
+PSK = bytes(range(32))
+PARAMS = LinkParams(2, 2, 10, 1, 40.0, 1000.0)
+OP = ("10.0.0.1", 1)
+TO = ("10.0.0.2", 2)
+EVIL = ("10.6.6.6", 666)
+FRAME = Frame(0, np.zeros((1, 1)), np.zeros(1), np.zeros(1, dtype=np.uint8))
+
+
+def entropy(seed: int) -> Callable[[int], bytes]:
+    rng = random.Random(seed)
+    return lambda n: rng.randbytes(n)
+
+
+WALL_NS = 10**18
+"""The wall clock's Unix time at the monotonic clock's zero, for HELLO timestamps."""
+
+
+def operator(seed: int, params: LinkParams = PARAMS, wall: int = WALL_NS) -> Session:
+    return Session("operator", params, PSK, entropy(seed), peer=TO, wall_offset_ns=wall)
+
+
+def teleoperator(seed: int, peer: tuple[str, int] | None = None) -> Session:
+    return Session("teleoperator", PARAMS, PSK, entropy(seed), peer=peer)
+
+
+def exchange(a: Session, b: Session, now: int) -> None:
+    """Deliver each side's outbox to the other until both are empty (an ideal network)."""
+    while a.outbox or b.outbox:
+        for src, dst, addr in ((a, b, OP), (b, a, TO)):
+            out, src.outbox = src.outbox, []
+            for data, _ in out:
+                dst.receive(data, addr, now)
+
+
+def send(session: Session, now: int) -> bytes:
+    sealed = session.seal(2, 10, FRAME, now, 0, 0)
+    assert sealed is not None
+    return sealed[1]
+
+
+def connect(seed: int = 0) -> tuple[Session, Session]:
+    op, to = operator(seed), teleoperator(seed + 1)
+    op.poll(0)
+    exchange(op, to, 0)
+    assert op.established and not to.established
+    assert to.receive(send(op, MS), OP, MS).status == "ok"  # confirms the pending session
+    assert to.established and op.session_id == to.session_id
+    return op, to
+
+
+def snapshot(s: Session) -> tuple[object, ...]:
+    return (s.state, s.session_id, tuple(sorted(s._pending)), s.current and s.current.peer)
+
+
+class SessionMachine(RuleBasedStateMachine):
+    """Operator and teleoperator over a lossy, reordering, duplicating network, with an attacker
+    who has captured everything on the wire, including a whole earlier run's traffic."""
+
+    @initialize(seed=st.integers(0, 2**16))
+    def start(self, seed: int) -> None:
+        self.seed = seed
+        self.now = 10 * MS
+        self.op, self.to = operator(seed), teleoperator(seed + 1)
+        self.network: list[tuple[bytes, str]] = []  # (datagram, "to_op" | "to_to")
+        self.captured: list[tuple[bytes, str]] = []
+        self.accepted: set[bytes] = set()
+        # An earlier run with the same key, entirely captured by the attacker.
+        old_op, old_to = operator(seed + 7), teleoperator(seed + 8)
+        old_op.poll(0)
+        self.old: list[bytes] = [d for d, _ in old_op.outbox]
+        exchange(old_op, old_to, 0)
+        first = send(old_op, MS)
+        assert old_to.receive(first, OP, MS).status == "ok"
+        self.old += [first, send(old_to, MS), send(old_op, 2 * MS)]
+        self.sealed_by: dict[bytes, tuple[str, int]] = {}  # datagram -> (sender role, session)
+
+    def _ship(self, session: Session, direction: str) -> None:
+        out, session.outbox = session.outbox, []
+        for data, _ in out:
+            self.network.append((data, direction))
+            self.captured.append((data, direction))
+
+    @rule(ms=st.integers(1, 400))
+    def time_passes(self, ms: int) -> None:
+        self.now += ms * MS
+        self.op.poll(self.now)
+        self._ship(self.op, "to_to")
+
+    @rule(side=st.sampled_from(["op", "to"]))
+    def send_data(self, side: str) -> None:
+        session = self.op if side == "op" else self.to
+        sealed = session.seal(2, 10, FRAME, self.now, 0, 0)
+        if sealed is not None:
+            datagram, data, _ = sealed
+            self.sealed_by[data] = (session.role_name, datagram.session)
+            entry = (data, "to_to" if side == "op" else "to_op")
+            self.network.append(entry)
+            self.captured.append(entry)
+
+    @rule(index=st.integers(0, 10**6), action=st.sampled_from(["deliver", "drop", "duplicate"]))
+    def network_acts(self, index: int, action: str) -> None:
+        if not self.network:
+            return
+        data, direction = self.network[index % len(self.network)]
+        if action == "drop":
+            self.network.pop(index % len(self.network))
+            return
+        if action == "deliver":
+            self.network.pop(index % len(self.network))
+        self._deliver(data, direction)
+
+    @rule()
+    def network_delivers_everything_in_order(self) -> None:
+        while self.network:
+            self._deliver(*self.network.pop(0))
+
+    @rule(ms=st.integers(1, 300))
+    def an_honest_round(self, ms: int) -> None:
+        """Time passes, then each side sends data and the network delivers all (sessions form)."""
+        self.time_passes(ms)
+        self.network_delivers_everything_in_order()
+        for side in ("op", "to"):
+            self.send_data(side)
+            self.network_delivers_everything_in_order()
+
+    def _deliver(self, data: bytes, direction: str) -> None:
+        receiver = self.to if direction == "to_to" else self.op
+        source = OP if direction == "to_to" else TO
+        result = receiver.receive(data, source, self.now)
+        if result.status == "ok":
+            # Only DATA of the receiver's current session, sealed by the live peer, never twice.
+            assert receiver.current is not None and result.datagram is not None
+            assert result.datagram.session == receiver.current.receive_id
+            # Sealed by the other role in this very session (an in-flight datagram of a peer
+            # that has since restarted is still that session's, and plays).
+            peer_role = "operator" if receiver is self.to else "teleoperator"
+            assert self.sealed_by[data] == (peer_role, receiver.current.receive_id)
+            assert data not in self.accepted
+            self.accepted.add(data)
+        self._ship(self.op, "to_to")
+        self._ship(self.to, "to_op")
+
+    @rule(index=st.integers(0, 10**6), side=st.sampled_from(["op", "to"]))
+    def attacker_injects_an_old_run_datagram(self, index: int, side: str) -> None:
+        self._inert(self.old[index % len(self.old)], side, EVIL)
+
+    @rule(index=st.integers(0, 10**6))
+    def attacker_reflects(self, index: int) -> None:
+        if self.captured:
+            data, direction = self.captured[index % len(self.captured)]
+            # Back to the side that sent it, from the address it was sent to.
+            self._inert(data, "op" if direction == "to_to" else "to", TO)
+
+    @rule(garbage=st.binary(max_size=120), side=st.sampled_from(["op", "to"]))
+    def attacker_sends_garbage(self, garbage: bytes, side: str) -> None:
+        self._inert(garbage, side, EVIL)
+
+    def _inert(self, data: bytes, target: str, source: tuple[str, int]) -> None:
+        """An injected datagram: never accepted as data, never a new session or peer."""
+        receiver = self.op if target == "op" else self.to
+        before = snapshot(receiver)
+        result = receiver.receive(data, source, self.now)
+        assert result.status != "ok"
+        after = snapshot(receiver)
+        # State, session and peer as before (an answered replayed HELLO may add a pending
+        # session, which only the real initiator's keys could ever confirm).
+        assert (after[0], after[1], after[3]) == (before[0], before[1], before[3])
+        receiver.outbox.clear()  # an answer to an attacker's replayed HELLO goes nowhere useful
+        receiver.news.clear()
+
+    @rule(side=st.sampled_from(["op", "to"]))
+    def restart(self, side: str) -> None:
+        self.seed += 100
+        if side == "op":
+            self.op = operator(self.seed, wall=WALL_NS + self.now)
+        else:
+            self.to = teleoperator(self.seed)
+
+    @invariant()
+    def states_follow_the_table(self) -> None:
+        for session in (self.op, self.to):
+            assert session.state is not State.REFUSED  # both agree: never refused
+            assert session.established == (session.current is not None)
+            assert (session.state is State.ESTABLISHED) == (session.current is not None)
+            news = list(session.news)
+            assert all(isinstance(n, Established) for n in news)
+
+
+SessionMachine.TestCase.settings = settings(max_examples=150, stateful_step_count=40)
+test_session_state_machine = SessionMachine.TestCase
+
+
+def test_every_transition_is_in_the_table() -> None:
+    moves = {(r, s) for (r, s, _) in TRANSITIONS}
+    assert all(next_state in State for next_state in TRANSITIONS.values())
+    assert State.REFUSED not in {s for (_, s) in moves}, "refused is final"
+
+
+def test_handshake_then_data_both_ways() -> None:
+    op, to = connect()
+    assert op.receive(send(to, 2 * MS), TO, 2 * MS).status == "ok"
+    assert op.state is to.state is State.ESTABLISHED
+
+
+def test_a_reflected_datagram_is_named_and_changes_nothing() -> None:
+    op, _ = connect()
+    own = send(op, 2 * MS)
+    before = snapshot(op)
+    assert op.receive(own, TO, 2 * MS).status == "reflected"  # by its direction id: no crypto
+    assert snapshot(op) == before
+    # Even with the right direction id, the other direction's key does not open it.
+    assert op.current is not None
+    forged = own[:2] + op.current.receive_id.to_bytes(4, "big") + own[6:]
+    assert op.receive(forged, TO, 2 * MS).status == "bad_auth"
+    assert snapshot(op) == before
+
+
+def test_a_reflected_hello_is_named_and_changes_nothing() -> None:
+    op = operator(1)
+    op.poll(0)
+    hello = op.outbox.pop()[0]
+    assert op.receive(hello, TO, 1).status == "reflected"
+    assert op.state is State.HANDSHAKING and not op.outbox
+
+
+def test_a_replayed_hello_is_refused_while_the_session_lives() -> None:
+    op, to = connect()
+    twin = operator(0)  # same seed: its HELLO is byte-identical to the one connect() used
+    twin.poll(0)
+    assert to.receive(twin.outbox.pop()[0], OP, 2 * MS).status == "replayed"
+    # A hello of an earlier run (older timestamp), new to this responder: stale while alive.
+    old = operator(77, wall=WALL_NS - 10**9)
+    old.poll(0)
+    assert to.receive(old.outbox.pop()[0], OP, 2 * MS).status == "stale_hello"
+    assert not to.outbox and to.session_id == op.session_id
+
+
+def test_old_hellos_cost_no_more_than_the_response_budget_when_the_link_is_dead() -> None:
+    op, to = connect()
+    dead = 10_000 * MS  # far past the silence limit: old hellos are answered, up to a budget
+    statuses = []
+    for seed in range(HELLO_BURST + 5):
+        old = operator(200 + seed, wall=WALL_NS - 10**9)
+        old.poll(0)
+        statuses.append(to.receive(old.outbox.pop()[0], EVIL, dead).status)
+    assert statuses.count("handshake") == HELLO_BURST
+    assert statuses.count("rate_limited") == 5
+    assert to.session_id == op.session_id, "answering a hello never changes the session"
+
+
+def test_a_fresh_hello_is_never_rate_limited() -> None:
+    _, to = connect()
+    for seed in range(HELLO_BURST + 1):
+        old = operator(300 + seed, wall=WALL_NS - 10**9)
+        old.poll(0)
+        to.receive(old.outbox.pop()[0], EVIL, 10_000 * MS)
+    restarted = operator(400, wall=WALL_NS + 10_000 * MS)  # newer than anything answered
+    restarted.poll(10_000 * MS)
+    assert to.receive(restarted.outbox.pop()[0], OP, 10_000 * MS).status == "handshake"
+
+
+def test_the_responder_switches_only_when_the_new_initiator_sends_data() -> None:
+    op, to = connect()
+    first = to.session_id
+    restarted = operator(9, wall=WALL_NS + 100 * MS)
+    restarted.poll(100 * MS)
+    exchange(restarted, to, 100 * MS)
+    assert restarted.established and to.session_id == first, "pending until confirmed"
+    assert to.receive(send(op, 101 * MS), OP, 101 * MS).status == "ok", "old session still works"
+    assert to.receive(send(restarted, 102 * MS), OP, 102 * MS).status == "ok"
+    assert to.session_id == restarted.session_id != first
+    assert to.receive(send(op, 103 * MS), OP, 103 * MS).status == "wrong_session"
+    news = list(to.news)
+    assert isinstance(news[-1], Established) and news[-1].replaced == first
+
+
+def test_a_restarted_responder_is_back_after_the_initiators_silence() -> None:
+    op, _ = connect()
+    to = teleoperator(20)  # restarted: knows nothing
+    assert to.receive(send(op, 2 * MS), OP, 2 * MS).status == "unknown_session"
+    op.poll(100 * MS)
+    assert not op.outbox, "still within the silence limit"
+    op.poll(252 * MS)
+    assert op.outbox, "silent too long: a new HELLO"
+    exchange(op, to, 252 * MS)
+    assert to.receive(send(op, 253 * MS), OP, 253 * MS).status == "ok" and to.established
+
+
+def test_hellos_repeat_until_answered_and_late_answers_still_count() -> None:
+    op, to = operator(1), teleoperator(2)
+    hellos = []
+    for n in range(4):
+        op.poll(n * HELLO_RETRY_NS)
+        hellos += [d for d, _ in op.outbox]
+        op.outbox.clear()
+    assert len(hellos) == 4 and op.hellos_sent == 4
+    to.receive(hellos[0], OP, 0)  # the first hello's answer arrives a second late
+    assert op.receive(to.outbox.pop()[0], TO, 4 * HELLO_RETRY_NS).status == "handshake"
+    assert op.established
+
+
+@pytest.mark.parametrize(
+    ("theirs", "message"),
+    [
+        (LinkParams(2, 2, 20, 1, 40.0, 1000.0), "peer has k = 20; this side k = 10"),
+        (LinkParams(2, 1, 10, 1, 40.0, 1000.0), "peer has codec = ids; this side codec = eds"),
+        (LinkParams(2, 2, 10, 2, 40.0, 1000.0), "peer has dof = 2; this side dof = 1"),
+        (LinkParams(2, 2, 10, 1, 20.0, 1000.0), "peer has b = 20; this side b = 40"),
+        (LinkParams(2, 2, 10, 1, 40.0, 500.0), "peer has fs_hz = 500; this side fs_hz = 1000"),
+        (LinkParams(3, 2, 10, 1, 40.0, 1000.0), "peer has wire version = 3; this side wire"),
+    ],
+)
+def test_a_mismatch_is_refused_by_name_on_both_sides(theirs: LinkParams, message: str) -> None:
+    op, to = operator(1, params=theirs), teleoperator(2)
+    op.poll(0)
+    exchange(op, to, 0)
+    assert to.refusal is not None and message in to.refusal
+    assert op.state is State.REFUSED and op.refusal is not None
+    assert message.replace("peer has", "").split(";")[0].strip() in op.refusal
+    assert not to._pending and not op.established
+    assert any(isinstance(n, Refused) for n in to.news)
+    op.poll(10**10)
+    assert not op.outbox, "refused is final: no more hellos"
+
+
+def test_two_operators_say_so() -> None:
+    a, b = operator(1), operator(2)
+    a.poll(0)
+    assert b.receive(a.outbox.pop()[0], OP, 0).status == "wrong_role"
+
+
+def test_a_responder_with_a_peer_answers_only_that_address() -> None:
+    op, to = operator(1), teleoperator(2, peer=OP)
+    op.poll(0)
+    hello = op.outbox.pop()[0]
+    assert to.receive(hello, EVIL, 0).status == "unexpected_handshake" and not to.outbox
+    assert to.receive(hello, OP, 0).status == "handshake" and to.outbox
+
+
+def test_the_learnt_peer_is_the_confirming_source_and_never_a_replayer() -> None:
+    op, to = operator(1), teleoperator(2)
+    op.poll(0)
+    hello = op.outbox[0][0]
+    exchange(op, to, 0)
+    assert to.receive(hello, EVIL, MS).status == "replayed"
+    data = send(op, MS)
+    assert to.receive(data, OP, MS).status == "ok" and to.current and to.current.peer == OP
+    assert to.receive(data, EVIL, MS).status == "replayed"
+    assert to.current.peer == OP
+    # No roaming: authentic data of this session from elsewhere is counted, not followed.
+    assert to.receive(send(op, 2 * MS), EVIL, 2 * MS).status == "ok"
+    assert to.current.peer == OP and to.from_other_address == 1
