@@ -61,7 +61,7 @@ from hapnet.wire import (
     seal,
 )
 from hapnet.wire.noise import DH_BYTES, Initiator, Responder, SessionKeys
-from hapnet.wire.packet import HANDSHAKE_HEADER_BYTES, handshake_message, noise_part
+from hapnet.wire.packet import handshake_message, mac1_key, noise_part
 
 Address = tuple[str, int]
 Entropy = Callable[[int], bytes]
@@ -226,6 +226,7 @@ class Session:
         if self.role_name not in ("operator", "teleoperator"):
             raise ValueError(f"role {self.role_name!r}")
         self.role = Role.INITIATOR if self.role_name == "operator" else Role.RESPONDER
+        self._mac1_key = mac1_key(self.psk)
 
     # --- state ------------------------------------------------------------------------------
 
@@ -277,7 +278,8 @@ class Session:
         while len(self._hellos) > PENDING_HELLOS:
             del self._hellos[next(iter(self._hellos))]
         assert self.peer is not None
-        self.outbox.append((handshake_message(MessageType.HELLO, hello_id, message), self.peer))
+        hello = handshake_message(MessageType.HELLO, hello_id, message, self._mac1_key)
+        self.outbox.append((hello, self.peer))
         self.hellos_sent += 1
         self._next_hello_ns = now_ns + HELLO_RETRY_NS
 
@@ -322,22 +324,26 @@ class Session:
         return Received("ok", datagram)
 
     def _hello(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
-        message = noise_part(data)
+        message = noise_part(data, self._mac1_key)  # one keyed hash: forgeries stop here
+        ephemeral = message[:DH_BYTES]
+        if ephemeral in self._seen_set:  # a copy of a HELLO already handled: no Noise work
+            return Received("replayed", None, "a HELLO already handled")
         if self.role is Role.INITIATOR:
             ours = any(h.ephemeral_public == message[:DH_BYTES] for h in self._hellos.values())
             if ours:
                 return Received("reflected", None, "our own HELLO came back")
             # Another operator? Read it (the PSK authenticates it) to say so by name.
             _, payload = Responder.read_first(self.psk, PROLOGUE, message)
+            self._remember(ephemeral)
             role = HandshakePayload.unpack(payload).role
             return Received("wrong_role", None, f"a HELLO from a peer that is an {role} too")
         if self.peer is not None and addr != self.peer:
             return Received("unexpected_handshake", None, f"HELLO from {addr}, not --peer")
         responder, raw = Responder.read_first(self.psk, PROLOGUE, message)
         hello = HandshakePayload.unpack(raw)
-        ephemeral = message[:DH_BYTES]
-        if ephemeral in self._seen_set:
-            return Received("replayed", None, "a HELLO already answered")
+        # Authentic from here on: remember it, so every copy is refused above, cheaply (the real
+        # initiator never sends one ephemeral twice).
+        self._remember(ephemeral)
         if hello.role != "operator":
             return Received("wrong_role", None, f"a HELLO from a peer that is a {hello.role}")
         fresh = hello.timestamp_ns > self._newest_hello_ts
@@ -345,14 +351,14 @@ class Session:
             return Received("stale_hello", None, "not newer than the newest HELLO answered")
         if not fresh and not self._take_token(now_ns):
             return Received("rate_limited", None, "HELLO response budget exhausted")
-        self._remember(ephemeral)
         self._newest_hello_ts = max(self._newest_hello_ts, hello.timestamp_ns)
         reply = HandshakePayload(self.role_name, self.params, now_ns + self.wall_offset_ns)
         message2, keys = responder.write_second(self.entropy(32), reply.pack())
         if addr is not None:
-            self.outbox.append(
-                (handshake_message(MessageType.RESPONSE, header.index, message2), addr)
+            response = handshake_message(
+                MessageType.RESPONSE, header.index, message2, self._mac1_key
             )
+            self.outbox.append((response, addr))
         self.hellos_answered += 1
         differs = mismatch(self.params, hello.params)
         if differs is not None:
@@ -371,7 +377,7 @@ class Session:
         initiator = self._hellos.get(header.index)
         if initiator is None:
             return Received("unexpected_handshake", None, f"no HELLO {header.index:#010x}")
-        raw, keys = initiator.read_second(data[HANDSHAKE_HEADER_BYTES:])
+        raw, keys = initiator.read_second(noise_part(data, self._mac1_key))
         reply = HandshakePayload.unpack(raw)
         if reply.role != "teleoperator":
             return Received("wrong_role", None, f"a RESPONSE from a peer that is an {reply.role}")

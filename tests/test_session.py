@@ -6,24 +6,31 @@ from __future__ import annotations
 import random
 from collections.abc import Callable
 
+import msgpack
 import numpy as np
 import pytest
-from hypothesis import settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 
 from hapnet.core.codecs.base import Frame
 from hapnet.session import (
+    HANDSHAKE_STATUSES,
     HELLO_BURST,
     HELLO_RETRY_NS,
     MS,
+    SESSION_STATUSES,
     TRANSITIONS,
     Established,
     Refused,
     Session,
     State,
 )
-from hapnet.wire import LinkParams
+from hapnet.wire import PROLOGUE, HandshakePayload, LinkParams, MessageType
+from hapnet.wire.noise import Initiator, Responder
+from hapnet.wire.packet import handshake_message, mac1_key, noise_part
+
+MAC1 = mac1_key(bytes(range(32)))
 
 PSK = bytes(range(32))
 PARAMS = LinkParams(2, 2, 10, 1, 40.0, 1000.0)
@@ -377,3 +384,83 @@ def test_the_learnt_peer_is_the_confirming_source_and_never_a_replayer() -> None
     # No roaming: authentic data of this session from elsewhere is counted, not followed.
     assert to.receive(send(op, 2 * MS), EVIL, 2 * MS).status == "ok"
     assert to.current.peer == OP and to.from_other_address == 1
+
+
+# --- fuzzing: garbage, and handshake messages with valid tags around any payload -----------------
+
+PAYLOAD_FIELDS = ("role", "version", "codec", "k", "dof", "b", "fs_hz", "timestamp_ns")
+NONSENSE = st.one_of(
+    st.integers(-(2**63), 2**64 - 1),  # what msgpack can carry
+    st.floats(),
+    st.binary(max_size=20),
+    st.booleans(),
+    st.none(),
+)
+
+
+def _valid_payload(role: str) -> list[object]:
+    return list(msgpack.unpackb(HandshakePayload(role, PARAMS, WALL_NS).pack()))
+
+
+def _mutated(role: str, data: st.DataObject) -> bytes:
+    fields = _valid_payload(role)
+    position = data.draw(st.integers(0, len(fields) - 1), label="field")
+    fields[position] = data.draw(NONSENSE, label="value")
+    if data.draw(st.booleans(), label="resize"):
+        fields = fields[: data.draw(st.integers(0, 8))] + data.draw(st.lists(NONSENSE, max_size=2))
+    packed: bytes = msgpack.packb(fields, use_bin_type=True)
+    return packed
+
+
+@settings(max_examples=300)
+@given(data=st.data())
+def test_an_authentic_hello_with_any_payload_gets_a_status_never_an_error(
+    data: st.DataObject,
+) -> None:
+    to = teleoperator(1)
+    _, noise = Initiator.write_first(PSK, PROLOGUE, bytes(range(32)), _mutated("operator", data))
+    hello = handshake_message(MessageType.HELLO, 7, noise, MAC1)
+    result = to.receive(hello, OP, MS)
+    assert result.status in HANDSHAKE_STATUSES + SESSION_STATUSES
+    assert to.state is State.IDLE and not to.established
+
+
+@settings(max_examples=300)
+@given(data=st.data())
+def test_an_authentic_response_with_any_payload_gets_a_status_never_an_error(
+    data: st.DataObject,
+) -> None:
+    op = operator(1)
+    op.poll(0)
+    hello = op.outbox.pop()[0]
+    responder, _ = Responder.read_first(PSK, PROLOGUE, noise_part(hello, MAC1))
+    noise, _ = responder.write_second(bytes(range(32)), _mutated("teleoperator", data))
+    hello_id = int.from_bytes(hello[2:6], "big")
+    response = handshake_message(MessageType.RESPONSE, hello_id, noise, MAC1)
+    result = op.receive(response, TO, MS)
+    assert result.status in HANDSHAKE_STATUSES + SESSION_STATUSES
+    if result.status != "handshake":  # a payload that still says the same: established
+        assert not op.established
+
+
+@pytest.mark.parametrize("position", range(len(PAYLOAD_FIELDS)))
+def test_each_payload_field_check_is_reached_and_named(position: int) -> None:
+    fields = _valid_payload("operator")
+    fields[position] = None
+    _, noise = Initiator.write_first(
+        PSK, PROLOGUE, bytes(range(32)), msgpack.packb(fields, use_bin_type=True)
+    )
+    hello = handshake_message(MessageType.HELLO, 7, noise, MAC1)
+    result = teleoperator(1).receive(hello, OP, MS)
+    assert result.status == "malformed" and PAYLOAD_FIELDS[position] in result.detail
+
+
+@settings(max_examples=500)
+@given(garbage=st.binary(max_size=200), role=st.sampled_from(["operator", "teleoperator"]))
+def test_any_bytes_give_a_session_a_status_and_change_nothing(garbage: bytes, role: str) -> None:
+    op, to = connect()
+    session = op if role == "operator" else to
+    before = snapshot(session)
+    result = session.receive(garbage, EVIL, 2 * MS)
+    assert result.status in HANDSHAKE_STATUSES + SESSION_STATUSES
+    assert snapshot(session)[:2] == before[:2]

@@ -2,8 +2,10 @@
 
 Every datagram starts with ``version`` (2) and ``type``; then:
 
-* ``HELLO`` (1) and ``RESPONSE`` (2): a 4-byte hello id, then the Noise ``NNpsk0`` message
-  (:mod:`hapnet.wire.noise`), whose payload is a msgpack :class:`HandshakePayload`.
+* ``HELLO`` (1) and ``RESPONSE`` (2): a 4-byte hello id, the Noise ``NNpsk0`` message
+  (:mod:`hapnet.wire.noise`), whose payload is a msgpack :class:`HandshakePayload`, and ``mac1``:
+  a 16-byte keyed BLAKE2b over everything before it, keyed from the PSK (WireGuard's ``mac1``),
+  so a forged handshake message is refused for the cost of one hash, before any Noise work.
 * ``DATA`` (3): a 4-byte session id and an 8-byte sequence number in the clear, then the msgpack
   frame body sealed with ChaCha20-Poly1305 under the direction's session key, with the sequence
   number as the nonce and the 14 header bytes as associated data.
@@ -17,6 +19,8 @@ floats, non-negative energies and aligned frames. Anything else raises
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import struct
 from dataclasses import dataclass
@@ -52,6 +56,8 @@ _DATA_HEADER = struct.Struct(">BBIQ")
 _HANDSHAKE_HEADER = struct.Struct(">BBI")
 DATA_HEADER_BYTES = _DATA_HEADER.size
 HANDSHAKE_HEADER_BYTES = _HANDSHAKE_HEADER.size
+MAC1_BYTES = 16
+_MAC1_PERSON = b"hapnet-v2-mac1"
 
 
 class MessageType(IntEnum):
@@ -214,21 +220,36 @@ def peek(data: bytes) -> Header:
             raise WireError(f"seq {seq} exceeds 2^63 - 1")
         return Header(MessageType.DATA, session, seq)
     if kind in (MessageType.HELLO, MessageType.RESPONSE):
-        if size < HANDSHAKE_HEADER_BYTES + DH_BYTES + TAG_BYTES:
+        if size < HANDSHAKE_HEADER_BYTES + DH_BYTES + TAG_BYTES + MAC1_BYTES:
             raise WireError(f"size {size}: too short for a handshake message")
         _, _, hello_id = _HANDSHAKE_HEADER.unpack_from(data)
         return Header(MessageType(kind), hello_id, 0)
     raise WireError(f"type {kind} unknown")
 
 
-def handshake_message(kind: MessageType, hello_id: int, noise_message: bytes) -> bytes:
-    """A HELLO or RESPONSE datagram around a Noise message."""
-    return _HANDSHAKE_HEADER.pack(VERSION, int(kind), hello_id & _U32) + noise_message
+def mac1_key(psk: bytes) -> bytes:
+    """The ``mac1`` key: BLAKE2b-256 of the PSK under its own personalisation (WireGuard keys it
+    from the responder's static key; hapnet's only long-term secret is the PSK)."""
+    return hashlib.blake2b(psk, digest_size=32, person=_MAC1_PERSON).digest()
 
 
-def noise_part(data: bytes) -> bytes:
-    """The Noise message inside a HELLO or RESPONSE (after :func:`peek` accepted it)."""
-    return bytes(data[HANDSHAKE_HEADER_BYTES:])
+def _mac1(key: bytes, data: bytes) -> bytes:
+    return hashlib.blake2b(data, digest_size=MAC1_BYTES, key=key).digest()
+
+
+def handshake_message(kind: MessageType, hello_id: int, noise_message: bytes, key: bytes) -> bytes:
+    """A HELLO or RESPONSE datagram around a Noise message, with ``mac1`` under ``key``
+    (:func:`mac1_key`)."""
+    data = _HANDSHAKE_HEADER.pack(VERSION, int(kind), hello_id & _U32) + noise_message
+    return data + _mac1(key, data)
+
+
+def noise_part(data: bytes, key: bytes) -> bytes:
+    """The Noise message inside a HELLO or RESPONSE, once its ``mac1`` checks (else bad_auth)."""
+    body, mac = bytes(data[:-MAC1_BYTES]), bytes(data[-MAC1_BYTES:])
+    if not hmac.compare_digest(mac, _mac1(key, body)):
+        raise WireError("handshake mac1 does not match", "bad_auth")
+    return body[HANDSHAKE_HEADER_BYTES:]
 
 
 def body(datagram: Datagram) -> bytes:

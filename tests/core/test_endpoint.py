@@ -200,7 +200,9 @@ def test_restarted_peer_is_recognised_and_its_old_session_is_refused() -> None:
     assert "PeerRestarted" in kinds
     assert pair.op.sessions == 2 and pair.to.sessions == 1
     assert captured is not None and not old
+    credit = pair.op.jitter.decoder.ledger.credit_j.copy()
     assert pair.op.receive_datagram(captured, 2600 * MS, TO_ADDR) == "wrong_session"
+    assert np.array_equal(pair.op.jitter.decoder.ledger.credit_j, credit), "no stale credit"
     # Passivity is per session: each session's encoder and ledger start at zero, so the new
     # session's output is paid from the new session's credit. The pair's margin mixes the new
     # teleoperator's encoder with the operator's old-session decoder until the new handshake

@@ -33,7 +33,7 @@ from hapnet.wire import (
     sealed_size,
 )
 from hapnet.wire.noise import Initiator, Responder, nonce
-from hapnet.wire.packet import DATA_HEADER_BYTES, handshake_message
+from hapnet.wire.packet import DATA_HEADER_BYTES, handshake_message, mac1_key, noise_part
 
 KEY = bytes(range(32))
 CIPHER = ChaCha20Poly1305(KEY)
@@ -63,11 +63,14 @@ HELLO_TS, RESPONSE_TS = 1_700_000_000_000_000_000, 1_700_000_000_001_000_000
 GOLDEN_HELLO = bytes.fromhex(
     "02010badcafe06453fcd9cef5a1f53acc4f942104c0c8e9e27d5c7b37f5507cdcd16281059635358e6977f7e4a"
     "354d722ae7a048d9194f973f5271820e1394d0c345ffa6bbd8cadac04eda39da7950d0a26c8bbad19822"
+    "1ad584efc37f22aa14530ad4006d1d90"
 )
 GOLDEN_RESPONSE = bytes.fromhex(
     "02020badcafed7b5e81d336e578b13b8d706e82d061e3038c96bce66cdcf50d566b96ddbba104db8e671c6a6c8"
     "79bfd8fb19d6c757c271f435259b4e0e40c6e91d06b3f7ae8dd96fd4f88cb24b5b82b520ac2c0a1722f3"
+    "e9a8a6361da8a537b0a30a85b602b3a9"
 )
+MAC1_KEY = mac1_key(KEY)
 GOLDEN_KEYS = (
     "d603a9deba639b834b1508d281e15588eff270d178378368a52ba524f3a94de8",
     "06306eb18116c29f043396a3ac955e61dec80d3bd185397bb92f845e446465cb",
@@ -101,17 +104,29 @@ def test_golden_bytes_data_event_codec() -> None:
 def test_golden_bytes_handshake() -> None:
     hello_payload = HandshakePayload("operator", PARAMS, HELLO_TS).pack()
     initiator, first = Initiator.write_first(KEY, PROLOGUE, bytes([0x20]) * 32, hello_payload)
-    assert handshake_message(MessageType.HELLO, 0x0BADCAFE, first) == GOLDEN_HELLO
-    responder, raw = Responder.read_first(KEY, PROLOGUE, GOLDEN_HELLO[6:])
+    assert handshake_message(MessageType.HELLO, 0x0BADCAFE, first, MAC1_KEY) == GOLDEN_HELLO
+    assert MAC1_KEY.hex() == "662647da05b80a245040de5e0052e185800c111ccfe122df973984a34113812b"
+    responder, raw = Responder.read_first(KEY, PROLOGUE, noise_part(GOLDEN_HELLO, MAC1_KEY))
     assert HandshakePayload.unpack(raw) == HandshakePayload("operator", PARAMS, HELLO_TS)
     reply = HandshakePayload("teleoperator", PARAMS, RESPONSE_TS).pack()
     second, keys = responder.write_second(bytes([0x40]) * 32, reply)
-    assert handshake_message(MessageType.RESPONSE, 0x0BADCAFE, second) == GOLDEN_RESPONSE
-    back, initiator_keys = initiator.read_second(GOLDEN_RESPONSE[6:])
+    assert handshake_message(MessageType.RESPONSE, 0x0BADCAFE, second, MAC1_KEY) == GOLDEN_RESPONSE
+    back, initiator_keys = initiator.read_second(noise_part(GOLDEN_RESPONSE, MAC1_KEY))
     assert HandshakePayload.unpack(back).role == "teleoperator"
     assert initiator_keys == keys
     assert (keys.initiator_to_responder.hex(), keys.responder_to_initiator.hex()) == GOLDEN_KEYS
-    assert len(GOLDEN_HELLO) == len(GOLDEN_RESPONSE) == 87
+    assert len(GOLDEN_HELLO) == len(GOLDEN_RESPONSE) == 103
+
+
+@settings(max_examples=300)
+@given(position=st.integers(0, len(GOLDEN_HELLO) - 1), flip=st.integers(1, 255))
+def test_any_flipped_byte_of_a_handshake_message_fails_mac1(position: int, flip: int) -> None:
+    damaged = bytearray(GOLDEN_HELLO)
+    damaged[position] ^= flip
+    with pytest.raises(WireError) as info:
+        peek(bytes(damaged))
+        noise_part(bytes(damaged), MAC1_KEY)
+    assert info.value.reason in ("bad_auth", "bad_version", "malformed")
 
 
 def test_a_v1_datagram_is_refused_with_its_reason() -> None:
@@ -179,8 +194,8 @@ def _open_any(data: bytes) -> None:
     header = peek(data)
     if header.type is MessageType.DATA:
         open_data(data, header, CIPHER)
-    elif header.type is MessageType.HELLO:
-        Responder.read_first(KEY, PROLOGUE, data[6:])
+    else:
+        Responder.read_first(KEY, PROLOGUE, noise_part(data, MAC1_KEY))
 
 
 @settings(max_examples=1000)
