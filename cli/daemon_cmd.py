@@ -352,8 +352,23 @@ ROWS: list[tuple[str, Callable[[dict[str, Any]], object]]] = [
     ("RTT ms p50/p99/max", lambda s: _triple(s["rtt_ms"], ".3f")),
     ("tick lateness µs p50/p99/max", lambda s: _triple(s["tick_lateness_us"], ".0f")),
     ("watchdog trips", lambda s: s["watchdog_trips"]),
+    ("sessions (hellos sent/answered)", lambda s: _sessions(s.get("session"))),
+    ("socket errors", lambda s: _socket_errors(s)),
     ("log messages written/dropped", lambda s: _log_counts(s.get("log"))),
 ]
+
+
+def _sessions(session: dict[str, Any] | None) -> str:
+    if session is None:  # a replay report: the log has the handshakes as events
+        return "-"
+    return f"{session['sessions']} ({session['hellos_sent']}/{session['hellos_answered']})"
+
+
+def _socket_errors(summary: dict[str, Any]) -> str:
+    by_errno = summary.get("socket_errors_by_errno")
+    if not by_errno:
+        return str(summary.get("socket_errors", "-"))
+    return ", ".join(f"{name} {count}" for name, count in sorted(by_errno.items()))
 
 
 def _log_counts(log: dict[str, Any] | None) -> str:

@@ -184,6 +184,8 @@ class Endpoint:
         """The tick at which the first session was established (-1: none yet)."""
         self.unsent = 0
         """Frames produced while there was no session to seal them under (not sent)."""
+        self.socket_errors: Counter[str] = Counter()
+        """Send and receive errors the shell met, by errno name (the shell reports them)."""
         self.tx_min_margin_j = np.zeros(channels)
         self.rx_min_margin_j = np.full(channels, math.inf)
         self._outbox: list[tuple[bytes, Address]] = []
@@ -217,6 +219,10 @@ class Endpoint:
         """Where this side's DATA goes: the current session's peer (or the configured one)."""
         current = self.session.current
         return current.peer if current is not None else self.session.peer
+
+    def socket_error(self, name: str) -> None:
+        """The shell met a socket error (``ECONNREFUSED``...): counted here, for stats and logs."""
+        self.socket_errors[name] += 1
 
     def set_peer(self, peer: Address) -> None:
         """Set the configured peer (before the first tick; loopback binds both sockets first)."""
@@ -502,6 +508,8 @@ class Endpoint:
             },
             "rtt_ms": percentiles(rtt),
             "watchdog_trips": self.watchdog_trips,
+            "socket_errors": sum(self.socket_errors.values()),
+            "socket_errors_by_errno": dict(self.socket_errors),
             "session": {
                 "state": str(self.session.state),
                 "session_id": self.session_id,

@@ -87,7 +87,7 @@ class _Protocol(asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable while the peer is not up yet: counted, never fatal.
-        self.service.socket_errors[errno_name(exc)] += 1
+        self.service.endpoint.socket_error(errno_name(exc))
 
 
 @dataclass(repr=False)  # never print a repr: it would hold the lateness window
@@ -100,8 +100,6 @@ class Service:
     ticks_limit: int | None = None
     """Stop after this many ticks (None: until stopped)."""
     transport: asyncio.DatagramTransport | None = None
-    socket_errors: Counter[str] = field(default_factory=Counter)
-    """Send and receive errors of the socket, by errno name (``ECONNREFUSED``: peer not up)."""
     event_counts: Counter[str] = field(default_factory=Counter)
     lateness_ns: deque[int] = field(default_factory=lambda: deque(maxlen=_LATENESS_WINDOW))
     """Tick lateness of the last ten minutes (the maximum covers the whole run)."""
@@ -154,12 +152,12 @@ class Service:
         transport = self.transport
         for data, addr in self.endpoint.datagrams_to_send():
             if transport is None:
-                self.socket_errors["not_open"] += 1
+                self.endpoint.socket_error("not_open")
                 continue
             try:
                 transport.sendto(data, addr)
             except (OSError, ValueError, TypeError) as exc:  # never let a send fail a tick
-                self.socket_errors[errno_name(exc)] += 1
+                self.endpoint.socket_error(errno_name(exc))
 
     def on_tick(self, deadline_ns: int) -> None:
         """One tick, called on the loop by the ticker thread."""
@@ -206,8 +204,6 @@ class Service:
         if lateness["max"] is not None:
             lateness["max"] = self._max_lateness_ns / 1e3  # the whole run, not only the window
         result["tick_lateness_us"] = lateness
-        result["socket_errors"] = sum(self.socket_errors.values())
-        result["socket_errors_by_errno"] = dict(self.socket_errors)
         result["events"] = dict(self.event_counts)
         if self.sink is not None:
             result["log"] = self.sink.summary()

@@ -130,6 +130,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "slips": _INT,
             "enforced_ticks": _INT,
             "watchdog_trips": _INT,
+            "socket_errors": _doc(_INT, "send and receive errors so far (by errno: the summary)"),
             "rtt_ms_p50": _doc(_NUM, "last second; -1 if no sample"),
             "rtt_ms_max": _doc(_NUM, "last second; -1 if no sample"),
             "tx_bitrate_bps": _doc(_NUM, "last second, with IPv4 and UDP headers"),

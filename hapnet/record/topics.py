@@ -242,6 +242,7 @@ class Recorder:
             "slips": ep.slips,
             "enforced_ticks": ep.enforced_samples,
             "watchdog_trips": ep.watchdog_trips,
+            "socket_errors": sum(ep.socket_errors.values()),
             "rtt_ms_p50": _percentile(self._rtt_ns, 50, 1e6),
             "rtt_ms_max": max(self._rtt_ns) / 1e6 if self._rtt_ns else -1.0,
             "tx_bitrate_bps": tx_bps,

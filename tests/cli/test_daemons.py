@@ -188,4 +188,4 @@ def test_example_configs_in_deploy_load() -> None:
     root = Path(__file__).resolve().parents[2] / "deploy"
     op = load_config(root / "operator.toml", "operator", {})
     to = load_config(root / "teleoperator.toml", "teleoperator", {})
-    assert op.peer and to.peer and op.codec == to.codec and op.k == to.k
+    assert op.peer and to.peer is None and op.codec == to.codec and op.k == to.k

@@ -386,6 +386,43 @@ def test_replay_send_runs_a_fresh_handshake_and_old_bytes_are_refused(
     assert rx(summary)["rejected"] == 30 and summary["session"]["sessions"] == 1
 
 
+def test_replay_send_of_a_teleoperator_log_answers_the_operators_handshake(
+    tmp_path: Path, loopback_key_file: Path
+) -> None:
+    _old_run(tmp_path)
+    listen = free_port()
+    log = tmp_path / "old" / "teleoperator.mcap"
+    resender = subprocess.Popen(
+        [EXE, "replay", str(log), "--send", "127.0.0.1:9", "--listen", f"127.0.0.1:{listen}",
+         "--key-file", str(loopback_key_file), "--speed", "2"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert resender.stderr is not None and "handshake" in resender.stderr.readline()
+    op = daemon("operator", loopback_key_file, "--peer", f"127.0.0.1:{listen}", "--seconds", "2")
+    summary, _ = finish(op)
+    _, err = resender.communicate(timeout=30)
+    assert resender.returncode == 0, err
+    from hapnet.record.reader import read_log
+
+    frames = len(read_log(log).tx)
+    assert f"sent {frames} frames" in err
+    assert rx(summary)["received"] == frames and rx(summary)["rejected"] == 0
+
+
+def test_a_v1_peer_is_refused_with_a_reason(key_file: Path) -> None:
+    from tests.wire.test_packet import GOLDEN_V1
+
+    port = free_port()
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "1")
+    listening(to)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as old_peer:
+        for _ in range(3):
+            old_peer.sendto(GOLDEN_V1, ("127.0.0.1", port))
+    summary, err = finish(to)
+    assert rx(summary)["statuses"]["bad_version"] == 3
+    assert "3 datagram(s) of another wire version refused" in err
+
+
 def test_replay_send_needs_the_key(tmp_path: Path) -> None:
     log = tmp_path / "x.mcap"
     log.write_bytes(b"")
