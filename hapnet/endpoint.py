@@ -19,9 +19,10 @@ ticks whatever the signal does; before it, frames are counted as unsent.
 Receive path: :class:`~hapnet.session.Session` does the handshake, the session lookup, the replay
 window and the AEAD; a datagram it refuses is counted by status and reported as an event, and
 none reaches the decoder. A new session (a completed handshake, never a data datagram) resets the
-receive state and the encoder, so each session's channel is passive on its own: energy claims of
-one session are never credited to another. The round-trip time comes from the echoed send time
-and the peer's hold time, so no clock sync is needed.
+encoder when this side starts sending under it, and the receive state (jitter buffer, decoder,
+ledger) when its first DATA arrives, so each session's channel is passive on its own: energy
+claims of one session are never credited to another. The round-trip time comes from the echoed
+send time and the peer's hold time, so no clock sync is needed.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from hapnet.session import (
     SESSION_STATUSES,
     Address,
     Established,
+    Receiving,
     Refused,
     Session,
 )
@@ -59,8 +61,9 @@ RECEIVE_STATUSES = (  # every status a received datagram can get (PROTOCOL.md)
     *HANDSHAKE_STATUSES,
     *SESSION_STATUSES,
 )
-ACCEPTED_STATUSES = ("ok", "late", "duplicate", "too_early", "handshake")
-"""Statuses of datagrams that were authentic, of the session and did their job (not rejected)."""
+ACCEPTED_STATUSES = ("ok", "late", "duplicate", "too_early", "handshake", "superseded")
+"""Statuses of datagrams that were authentic, of the session and did their job or were simply
+no longer needed (an answer to a HELLO already superseded): not rejected."""
 _RTT_SAMPLES = 4096
 
 
@@ -236,13 +239,24 @@ class Endpoint:
     # --- receive -----------------------------------------------------------------------------
 
     def _new_session_state(self) -> None:
-        """Fresh receive state and encoder: each session's channel is passive on its own."""
+        """Fresh send and receive state (at construction)."""
+        self._new_send_state()
+        self._new_receive_state()
+
+    def _new_send_state(self) -> None:
+        """A fresh encoder: the outgoing path of a new session starts at E_in = 0, so each
+        session's channel is passive on its own (its peer's decoder starts afresh with it)."""
+        c = self.config
+        self.encoder = self.spec.make_encoder(c.k, (c.dof,), self.ts_s)
+
+    def _new_receive_state(self) -> None:
+        """Fresh jitter buffer, decoder and ledger: no claim of one session is credited to
+        another (called when the first DATA of a new session arrives)."""
         c = self.config
         decoder = self.spec.make_decoder(c.k, (c.dof,), self.ts_s, c.policy)
         self.jitter = JitterBuffer(decoder, c.tick_ns, round(c.margin_ms * 1e6))
         if self.t0_ns is not None:
             self.jitter.start_clock(self.t0_ns)
-        self.encoder = self.spec.make_encoder(c.k, (c.dof,), self.ts_s)
         self._seq_low: int | None = None
         self._seq_high = -1
         self._session_received = 0
@@ -260,7 +274,9 @@ class Endpoint:
         self._take_session_output()
         if received.status == "handshake":
             self.statuses["handshake"] += 1
-            self._last_valid_ns = now_ns if self.session.established else self._last_valid_ns
+            if self.config.role == "operator" and self.session.established:
+                self._last_valid_ns = now_ns  # the peer's authentic answer: it is alive
+            # (The teleoperator's liveness is DATA only: answering HELLOs proves nothing.)
             return "handshake"
         datagram = received.datagram
         if datagram is None:
@@ -297,9 +313,12 @@ class Endpoint:
                     self._events.append(
                         events.PeerRestarted(self.ticks, news.replaced, news.session_id)
                     )
-                self._new_session_state()
+                self._new_send_state()
                 peer = "" if news.peer is None else f"{news.peer[0]}:{news.peer[1]}"
                 self._events.append(events.SessionEstablished(self.ticks, news.session_id, peer))
+            elif isinstance(news, Receiving):
+                self._new_receive_state()
+                self._events.append(events.SessionReceiving(self.ticks, news.session_id))
             elif isinstance(news, Refused):
                 self._events.append(events.HandshakeRefused(self.ticks, news.reason))
 

@@ -33,7 +33,10 @@ responder  ESTABLISHED    DATA under a pending session   ESTABLISHED (new sessio
 
 Everything else leaves the state as it is: a HELLO only adds a pending session on the responder;
 silence only makes the initiator send HELLOs again (every ``retry_ns``) while its current session
-keeps running; REFUSED is final (the operator exits; the mismatch is named on both sides).
+keeps running, and an answer that arrives once that session is alive again is ``superseded``;
+REFUSED is final (the operator exits; the mismatch is named on both sides). A new session switches
+*sending* at once; the initiator keeps *receiving* under the previous one until the new one's
+first DATA arrives (:class:`Receiving`), so a new handshake loses nothing in flight.
 """
 
 from __future__ import annotations
@@ -71,6 +74,8 @@ HELLO_RETRY_NS = 250 * MS
 PENDING_HELLOS = 8
 """Initiator: answers to the last 8 HELLOs are accepted, so a round trip up to 8 retries long
 (2 s) still completes."""
+SENT_HELLO_IDS = 64
+"""Initiator: ids of the HELLOs it sent that it still recognises (late answers: superseded)."""
 PENDING_SESSIONS = 8
 """Responder: answered but unconfirmed sessions kept (the oldest is dropped)."""
 SEEN_HELLOS = 4096
@@ -117,6 +122,7 @@ HANDSHAKE_STATUSES = (
     "stale_hello",  # a HELLO not newer than the newest answered, while the session is alive
     "rate_limited",  # a HELLO the response budget could not answer
     "unexpected_handshake",  # a message type this role never receives, or an unknown hello id
+    "superseded",  # an authentic answer no longer needed (another completed, or the session lives)
 )
 SESSION_STATUSES = (
     "unknown_session",  # DATA of no session this side has (a peer that restarted us, or garbage)
@@ -130,7 +136,7 @@ SESSION_STATUSES = (
 )
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, repr=False)
 class Keyed:
     """One keyed session: its direction ids and ciphers, replay window and peer."""
 
@@ -147,15 +153,29 @@ class Keyed:
     established_ns: int
     last_rx_ns: int
     tx_seq: int = 0
+    receiving: bool = False
+    """Whether DATA of this session has arrived (the receive side switched to it)."""
 
 
 @dataclass(frozen=True, slots=True)
 class Established:
-    """A new session is in use (``replaced``: the session id it retired, if any)."""
+    """This side now *sends* under a new session (``replaced``: the one it replaced, if any)."""
 
     session_id: int
     peer: Address | None
     replaced: int | None
+
+
+@dataclass(frozen=True, slots=True)
+class Receiving:
+    """The first DATA of a new session arrived: this side now *receives* under it.
+
+    The responder switches both directions at once (its session starts with that DATA); the
+    initiator switches sending at the RESPONSE and receiving here, and until then still plays the
+    previous session's DATA, so a new handshake loses no datagram in flight.
+    """
+
+    session_id: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,7 +186,7 @@ class Refused:
     status: str
 
 
-News = Established | Refused
+News = Established | Receiving | Refused
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,7 +206,7 @@ def direction_ids(keys: SessionKeys) -> tuple[int, int]:
     return int.from_bytes(h[:4], "big"), int.from_bytes(h[4:8], "big")
 
 
-@dataclass
+@dataclass(repr=False)  # it holds the PSK: never in a repr, a traceback or a log
 class Session:
     """The session layer of one side (``operator``: initiator; ``teleoperator``: responder)."""
 
@@ -204,6 +224,9 @@ class Session:
     replay_window: int = 1024
     state: State = State.IDLE
     current: Keyed | None = None
+    previous: Keyed | None = None
+    """Initiator: the session it sent under before the last handshake, still received under
+    until the first DATA of ``current`` arrives."""
     refusal: str | None = None
     """Why the last handshake was refused (a mismatch named field by field), if one was."""
     news: deque[News] = field(default_factory=deque)
@@ -221,6 +244,11 @@ class Session:
     _tokens: float = HELLO_BURST
     _tokens_at_ns: int | None = None
     _retired: deque[int] = field(default_factory=deque)
+    _sent_ids: deque[int] = field(default_factory=deque)
+    """Initiator: the last 64 hello ids sent; an answer to one no longer pending is superseded."""
+
+    def __repr__(self) -> str:
+        return f"Session({self.role_name}, {self.state}, session {self.session_id})"
 
     def __post_init__(self) -> None:
         if self.role_name not in ("operator", "teleoperator"):
@@ -277,6 +305,9 @@ class Session:
         self._hellos[hello_id] = initiator
         while len(self._hellos) > PENDING_HELLOS:
             del self._hellos[next(iter(self._hellos))]
+        self._sent_ids.append(hello_id)
+        while len(self._sent_ids) > SENT_HELLO_IDS:
+            self._sent_ids.popleft()
         assert self.peer is not None
         hello = handshake_message(MessageType.HELLO, hello_id, message, self._mac1_key)
         self.outbox.append((hello, self.peer))
@@ -297,13 +328,19 @@ class Session:
         except WireError as exc:
             return Received(exc.reason, None, str(exc))
 
+    def _lookup(self, index: int) -> tuple[Keyed | None, bool]:
+        """The session a DATA datagram's direction id names, and whether it is a pending one."""
+        for keyed in (self.current, self.previous):
+            if keyed is not None and keyed.receive_id == index:
+                return keyed, False
+        pending = self._pending.get(index)
+        return pending, pending is not None
+
     def _data(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
-        keyed, confirming = self.current, False
-        if keyed is None or header.index != keyed.receive_id:
-            keyed = self._pending.get(header.index)
-            confirming = keyed is not None
+        keyed, confirming = self._lookup(header.index)
         if keyed is None:
-            if self.current is not None and header.index == self.current.send_id:
+            ours = (k.send_id for k in (self.current, self.previous) if k is not None)
+            if header.index in ours:
                 return Received("reflected", None, "our own DATA came back")
             known = header.index in self._retired
             status = "wrong_session" if known else "unknown_session"
@@ -321,7 +358,16 @@ class Session:
             self._move("confirm")
         elif addr is not None and keyed.peer is not None and addr != keyed.peer:
             self.from_other_address += 1
+        if keyed is self.current and not keyed.receiving:
+            self._start_receiving(keyed)
         return Received("ok", datagram)
+
+    def _start_receiving(self, keyed: Keyed) -> None:
+        keyed.receiving = True
+        if self.previous is not None:
+            self._retire(self.previous)
+            self.previous = None
+        self.news.append(Receiving(keyed.session_id))
 
     def _hello(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
         message = noise_part(data, self._mac1_key)  # one keyed hash: forgeries stop here
@@ -362,8 +408,9 @@ class Session:
         self.hellos_answered += 1
         differs = mismatch(self.params, hello.params)
         if differs is not None:
-            self.refusal = differs
-            self.news.append(Refused(differs, "mismatch"))
+            if fresh:  # an old run's mismatched HELLO is answered, but never fails this run
+                self.refusal = differs
+                self.news.append(Refused(differs, "mismatch"))
             return Received("mismatch", None, differs)
         keyed = self._keyed(keys, addr, now_ns)
         self._pending[keyed.receive_id] = keyed
@@ -376,12 +423,19 @@ class Session:
             return Received("unexpected_handshake", None, "a RESPONSE this side did not ask for")
         initiator = self._hellos.get(header.index)
         if initiator is None:
+            noise_part(data, self._mac1_key)  # raises bad_auth unless authentic: then it is named
+            if header.index in self._sent_ids:
+                return Received("superseded", None, "answer to a HELLO already superseded")
             return Received("unexpected_handshake", None, f"no HELLO {header.index:#010x}")
         raw, keys = initiator.read_second(noise_part(data, self._mac1_key))
         reply = HandshakePayload.unpack(raw)
         if reply.role != "teleoperator":
             return Received("wrong_role", None, f"a RESPONSE from a peer that is an {reply.role}")
-        self._hellos.clear()
+        self._supersede_hellos()
+        if self.state is State.ESTABLISHED and self.alive(now_ns):
+            # The session came back while we asked for a new one (a stall, not a restart):
+            # keep it; a rekey would only reset both sides' playout for nothing.
+            return Received("superseded", None, "the current session is alive again")
         differs = mismatch(self.params, reply.params)
         if differs is not None:
             self.refusal = differs
@@ -415,12 +469,26 @@ class Session:
             now_ns,
         )
 
+    def _supersede_hellos(self) -> None:
+        self._hellos.clear()
+
+    def _retire(self, keyed: Keyed) -> None:
+        self._retired.append(keyed.receive_id)
+        while len(self._retired) > RETIRED_SESSIONS:
+            self._retired.popleft()
+
     def _adopt(self, keyed: Keyed) -> None:
+        """Send under ``keyed`` from now on. The responder receives under it at once; the
+        initiator keeps receiving under the old session until ``keyed``'s first DATA."""
         old = self.current
+        if self.previous is not None:  # a second handshake before the first one's DATA came
+            self._retire(self.previous)
+            self.previous = None
         if old is not None:
-            self._retired.append(old.receive_id)
-            while len(self._retired) > RETIRED_SESSIONS:
-                self._retired.popleft()
+            if self.role is Role.INITIATOR and old.receiving:
+                self.previous = old
+            else:
+                self._retire(old)
         self.current = keyed
         replaced = None if old is None else old.session_id
         self.news.append(Established(keyed.session_id, keyed.peer, replaced))

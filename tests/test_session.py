@@ -22,6 +22,7 @@ from hapnet.session import (
     SESSION_STATUSES,
     TRANSITIONS,
     Established,
+    Receiving,
     Refused,
     Session,
     State,
@@ -164,11 +165,13 @@ class SessionMachine(RuleBasedStateMachine):
         if result.status == "ok":
             # Only DATA of the receiver's current session, sealed by the live peer, never twice.
             assert receiver.current is not None and result.datagram is not None
-            assert result.datagram.session == receiver.current.receive_id
+            # The current session's, or (initiator) the previous one's until the new one's DATA.
+            live = {k.receive_id for k in (receiver.current, receiver.previous) if k is not None}
+            assert result.datagram.session in live
             # Sealed by the other role in this very session (an in-flight datagram of a peer
             # that has since restarted is still that session's, and plays).
             peer_role = "operator" if receiver is self.to else "teleoperator"
-            assert self.sealed_by[data] == (peer_role, receiver.current.receive_id)
+            assert self.sealed_by[data] == (peer_role, result.datagram.session)
             assert data not in self.accepted
             self.accepted.add(data)
         self._ship(self.op, "to_to")
@@ -217,7 +220,8 @@ class SessionMachine(RuleBasedStateMachine):
             assert session.established == (session.current is not None)
             assert (session.state is State.ESTABLISHED) == (session.current is not None)
             news = list(session.news)
-            assert all(isinstance(n, Established) for n in news)
+            assert all(isinstance(n, Established | Receiving) for n in news)
+            assert session.previous is None or session.role_name == "operator"
 
 
 SessionMachine.TestCase.settings = settings(max_examples=150, stateful_step_count=40)
@@ -304,8 +308,9 @@ def test_the_responder_switches_only_when_the_new_initiator_sends_data() -> None
     assert to.receive(send(restarted, 102 * MS), OP, 102 * MS).status == "ok"
     assert to.session_id == restarted.session_id != first
     assert to.receive(send(op, 103 * MS), OP, 103 * MS).status == "wrong_session"
-    news = list(to.news)
-    assert isinstance(news[-1], Established) and news[-1].replaced == first
+    established = [n for n in to.news if isinstance(n, Established)]
+    assert established[-1].replaced == first
+    assert isinstance(list(to.news)[-1], Receiving), "the responder receives under it at once"
 
 
 def test_a_restarted_responder_is_back_after_the_initiators_silence() -> None:
@@ -464,3 +469,72 @@ def test_any_bytes_give_a_session_a_status_and_change_nothing(garbage: bytes, ro
     result = session.receive(garbage, EVIL, 2 * MS)
     assert result.status in HANDSHAKE_STATUSES + SESSION_STATUSES
     assert snapshot(session)[:2] == before[:2]
+
+
+def test_no_repr_shows_key_material() -> None:
+    op, to = connect()
+    assert op.current is not None
+    keys_hex = {PSK.hex(), repr(PSK)}
+    _, first = Initiator.write_first(PSK, PROLOGUE, bytes(range(32)), b"")
+    responder, _ = Responder.read_first(PSK, PROLOGUE, first)
+    _, session_keys = responder.write_second(bytes(range(1, 33)), b"")
+    keys_hex |= {
+        session_keys.initiator_to_responder.hex(),
+        repr(session_keys.initiator_to_responder),
+    }
+    for thing in (op, to, op.current, session_keys, responder):
+        text = repr(thing)
+        assert not any(secret in text for secret in keys_hex), text
+
+
+def test_an_old_runs_mismatched_hello_never_fails_this_run() -> None:
+    _, to = connect()
+    old = operator(5, params=LinkParams(2, 2, 20, 1, 40.0, 1000.0), wall=WALL_NS - 10**9)
+    old.poll(0)
+    dead = 10_000 * MS  # the link is dead, so the old HELLO is answered from the budget
+    assert to.receive(old.outbox.pop()[0], EVIL, dead).status == "mismatch"
+    assert to.refusal is None and not any(isinstance(n, Refused) for n in to.news)
+
+
+def test_a_new_handshake_loses_no_datagram_in_flight() -> None:
+    op, to = connect()
+    assert op.receive(send(to, 2 * MS), TO, 2 * MS).status == "ok"
+    first = op.session_id
+    silent = 300 * MS  # nothing from the teleoperator for longer than the silence limit
+    op.poll(silent)
+    hello = op.outbox.pop()[0]
+    in_flight = send(to, silent)  # the teleoperator still sends under the first session
+    to.receive(hello, OP, silent)
+    op.receive(to.outbox.pop()[0], TO, silent + MS)
+    assert op.session_id != first and op.previous is not None
+    assert op.receive(in_flight, TO, silent + 2 * MS).status == "ok", "still received under it"
+    assert to.receive(send(op, silent + 3 * MS), OP, silent + 3 * MS).status == "ok"
+    assert to.session_id == op.session_id
+    assert op.receive(send(to, silent + 4 * MS), TO, silent + 4 * MS).status == "ok"
+    assert op.previous is None and isinstance(list(op.news)[-1], Receiving)
+    assert op.receive(in_flight, TO, silent + 5 * MS).status in ("wrong_session", "replayed")
+
+
+def test_an_answer_after_the_session_came_back_is_superseded() -> None:
+    op, to = connect()
+    first = op.session_id
+    op.poll(300 * MS)
+    hello = op.outbox.pop()[0]
+    assert op.receive(send(to, 301 * MS), TO, 301 * MS).status == "ok"  # it was only a stall
+    to.receive(hello, OP, 301 * MS)
+    assert op.receive(to.outbox.pop()[0], TO, 302 * MS).status == "superseded"
+    assert op.session_id == first and op.previous is None
+
+
+def test_late_answers_to_retried_hellos_are_superseded_not_rejected() -> None:
+    op, to = operator(1), teleoperator(2)
+    hellos = []
+    for n in range(3):
+        op.poll(n * HELLO_RETRY_NS)
+        hellos.append(op.outbox.pop()[0])
+    answers = []
+    for hello in hellos:
+        to.receive(hello, OP, 3 * HELLO_RETRY_NS)
+        answers.append(to.outbox.pop()[0])
+    statuses = [op.receive(a, TO, 3 * HELLO_RETRY_NS).status for a in answers]
+    assert statuses == ["handshake", "superseded", "superseded"]

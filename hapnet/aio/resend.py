@@ -89,22 +89,22 @@ def resend(
     family = socket.getaddrinfo(target[0], target[1], type=socket.SOCK_DGRAM)[0][0]
     if family == socket.AF_INET6 and listen == ("0.0.0.0", 0):
         listen = ("::", 0)
-    _send_errors["count"] = 0
     with socket.socket(family, socket.SOCK_DGRAM) as sock:
         sock.bind(listen)
         sock.setblocking(False)
         peer = target if role == "operator" else None
-        session = Session(role, params, key, os.urandom, peer=peer)
-        session.wall_offset_ns = time.time_ns() - time.monotonic_ns()
+        wall_offset_ns = time.time_ns() - time.monotonic_ns()
+        session = Session(role, params, key, os.urandom, peer=peer, wall_offset_ns=wall_offset_ns)
+        resender = _Resender(sock, session)
         start = time.monotonic_ns()
-        handshake_ms = _establish(sock, session, handshake_timeout_s)
-        lateness_us = _send_frames(sock, session, frames, speed)
-        _drain(sock, session)  # answer anything that arrived meanwhile (a retried HELLO)
+        handshake_ms = resender.establish(handshake_timeout_s)
+        lateness_us = resender.send_frames(frames, speed)
+        resender.drain()  # answer anything that arrived meanwhile (a retried HELLO)
     lateness_us.sort()
     return {
         "sent": len(lateness_us),
         "session_id": session.session_id or 0,
-        "send_errors": _send_errors["count"],
+        "send_errors": resender.send_errors,
         "handshake_ms": handshake_ms,
         "elapsed_s": (time.monotonic_ns() - start) / 1e9,
         "lateness_us_p50": lateness_us[len(lateness_us) // 2] if lateness_us else 0.0,
@@ -112,70 +112,72 @@ def resend(
     }
 
 
-_send_errors = {"count": 0}
+@dataclass
+class _Resender:
+    """One socket and the session layer on it."""
 
+    sock: socket.socket
+    session: Session
+    send_errors: int = 0
 
-def _sendto(sock: socket.socket, data: bytes, addr: Address) -> None:
-    try:
-        sock.sendto(data, addr)
-    except OSError:  # counted; a refused HELLO (target not up yet) is retried by its timer
-        _send_errors["count"] += 1
-
-
-def _flush(sock: socket.socket, session: Session) -> None:
-    for data, addr in session.outbox:
-        _sendto(sock, data, addr)
-    session.outbox.clear()
-
-
-def _drain(sock: socket.socket, session: Session) -> None:
-    while True:
+    def _sendto(self, data: bytes, addr: Address) -> None:
         try:
-            data, addr = sock.recvfrom(65_535)
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError:  # ICMP port unreachable surfacing on the socket
-            continue
-        session.receive(data, (str(addr[0]), int(addr[1])), time.monotonic_ns())
-        _flush(sock, session)
+            self.sock.sendto(data, addr)
+        except OSError:  # counted; a refused HELLO (target not up yet) is retried by its timer
+            self.send_errors += 1
 
+    def flush(self) -> None:
+        """Send what the session layer produced (handshake messages)."""
+        for data, addr in self.session.outbox:
+            self._sendto(data, addr)
+        self.session.outbox.clear()
 
-def _establish(sock: socket.socket, session: Session, timeout_s: float) -> float:
-    """Run the handshake until this side can send; returns how long it took (ms)."""
-    start = time.monotonic_ns()
-    deadline = start + round(timeout_s * 1e9)
-    while session.current is None or session.current.peer is None:
-        now = time.monotonic_ns()
-        if session.refusal is not None:
-            raise ResendError(f"the target refused the handshake: {session.refusal}")
-        if now > deadline:
-            what = "answer" if session.role_name == "operator" else "HELLO"
-            raise ResendError(f"no handshake {what} from the target within {timeout_s:g} s")
-        session.poll(now)
-        _flush(sock, session)
-        select.select([sock], [], [], _POLL_S)
-        _drain(sock, session)
-    return (time.monotonic_ns() - start) / 1e6
+    def drain(self) -> None:
+        """Hand every datagram waiting on the socket to the session layer."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65_535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable surfacing on the socket
+                continue
+            self.session.receive(data, (str(addr[0]), int(addr[1])), time.monotonic_ns())
+            self.flush()
 
+    def establish(self, timeout_s: float) -> float:
+        """Run the handshake until this side can send; returns how long it took (ms)."""
+        session = self.session
+        start = time.monotonic_ns()
+        deadline = start + round(timeout_s * 1e9)
+        while session.current is None or session.current.peer is None:
+            now = time.monotonic_ns()
+            if session.refusal is not None:
+                raise ResendError(f"the target refused the handshake: {session.refusal}")
+            if now > deadline:
+                what = "answer" if session.role_name == "operator" else "HELLO"
+                raise ResendError(f"no handshake {what} from the target within {timeout_s:g} s")
+            session.poll(now)
+            self.flush()
+            select.select([self.sock], [], [], _POLL_S)
+            self.drain()
+        return (time.monotonic_ns() - start) / 1e6
 
-def _send_frames(
-    sock: socket.socket, session: Session, frames: Sequence[LoggedFrame], speed: float
-) -> list[float]:
-    lateness_us: list[float] = []
-    start = time.monotonic_ns()
-    base = frames[0].time_ns if frames else 0
-    echo_ns = 0
-    for logged in frames:
-        deadline = start + round((logged.time_ns - base) / speed)
-        while (wait := deadline - time.monotonic_ns()) > 0:
-            select.select([sock], [], [], wait / 1e9)
-            _drain(sock, session)
-        now = time.monotonic_ns()
-        lateness_us.append((now - deadline) / 1e3)
-        codec, k = session.params.codec, session.params.k
-        sealed = session.seal(codec, k, logged.frame, now, echo_ns, 0)
-        if sealed is None:  # the session went away (cannot happen without a new handshake)
-            raise ResendError("the session ended while sending")
-        _, data, addr = sealed
-        _sendto(sock, data, addr)
-    return lateness_us
+    def send_frames(self, frames: Sequence[LoggedFrame], speed: float) -> list[float]:
+        """Seal and send each frame at its logged spacing; returns each send's lateness (µs)."""
+        lateness_us: list[float] = []
+        start = time.monotonic_ns()
+        base = frames[0].time_ns if frames else 0
+        codec, k = self.session.params.codec, self.session.params.k
+        for logged in frames:
+            deadline = start + round((logged.time_ns - base) / speed)
+            while (wait := deadline - time.monotonic_ns()) > 0:
+                select.select([self.sock], [], [], wait / 1e9)
+                self.drain()
+            now = time.monotonic_ns()
+            lateness_us.append((now - deadline) / 1e3)
+            sealed = self.session.seal(codec, k, logged.frame, now, 0, 0)
+            if sealed is None:  # the session went away (cannot happen without a new handshake)
+                raise ResendError("the session ended while sending")
+            _, data, addr = sealed
+            self._sendto(data, addr)
+        return lateness_us

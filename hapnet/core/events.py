@@ -72,11 +72,19 @@ class PassivityEnforced(Event):
 
 @dataclass(frozen=True, slots=True)
 class SessionEstablished(Event):
-    """A handshake completed: DATA now goes under ``session_id``'s keys to ``peer``."""
+    """A handshake completed: DATA now goes under ``session_id``'s keys to ``peer`` (the encoder
+    was reset for it)."""
 
     session_id: int
     peer: str
     """``HOST:PORT``; empty if not known yet."""
+
+
+@dataclass(frozen=True, slots=True)
+class SessionReceiving(Event):
+    """The first DATA of session ``session_id`` arrived: the receive state was reset for it."""
+
+    session_id: int
 
 
 @dataclass(frozen=True, slots=True)

@@ -64,6 +64,8 @@ def describe(event: events.Event) -> str:
             return f"new handshake: session {old:#010x} -> {new:#010x}; receive state reset"
         case events.SessionEstablished(session_id=session, peer=peer):
             return f"session {session:#010x} established with {peer or 'the peer'}"
+        case events.SessionReceiving(session_id=session):
+            return f"first DATA of session {session:#010x}: receive state reset"
         case events.HandshakeRefused(reason=reason):
             return f"handshake refused: {reason}"
         case events.PassivityEnforced(channels=channels):

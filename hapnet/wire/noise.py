@@ -53,7 +53,7 @@ def _sha256(data: bytes) -> bytes:
     return hashlib.sha256(data).digest()
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, repr=False)  # every state here is key material: no repr shows it
 class _Symmetric:
     """Noise's SymmetricState with its CipherState (``k`` None: no key yet)."""
 
@@ -103,7 +103,7 @@ class _Symmetric:
         return first, second
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, repr=False)
 class SessionKeys:
     """What a completed handshake gives both sides."""
 
@@ -129,7 +129,7 @@ def private_key(seed: bytes) -> X25519PrivateKey:
     return X25519PrivateKey.from_private_bytes(seed)
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, repr=False)
 class Initiator:
     """The initiator between its first message and the responder's answer."""
 
@@ -165,7 +165,7 @@ class Initiator:
         return payload, SessionKeys(first, second, state.h)
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, repr=False)
 class Responder:
     """The responder after reading a first message, before answering it."""
 

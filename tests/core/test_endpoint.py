@@ -192,11 +192,13 @@ def test_restarted_peer_is_recognised_and_its_old_session_is_refused() -> None:
     restart = len(pair.op_wave_in)
     pair.to = Endpoint(pair.to.config, KEY, entropy(99))
     run_pair(pair, 1500, start_tick=restart)
-    kinds, established = [], []
+    kinds, established, receiving = [], [], []
     while (event := pair.op.next_event()) is not None:
         kinds.append(type(event).__name__)
         if isinstance(event, events.SessionEstablished):
             established.append(event.tick)
+        if isinstance(event, events.SessionReceiving):
+            receiving.append(event.tick)
     assert "PeerRestarted" in kinds
     assert pair.op.sessions == 2 and pair.to.sessions == 1
     assert captured is not None and not old
@@ -205,12 +207,13 @@ def test_restarted_peer_is_recognised_and_its_old_session_is_refused() -> None:
     assert np.array_equal(pair.op.jitter.decoder.ledger.credit_j, credit), "no stale credit"
     # Passivity is per session: each session's encoder and ledger start at zero, so the new
     # session's output is paid from the new session's credit. The pair's margin mixes the new
-    # teleoperator's encoder with the operator's old-session decoder until the new handshake
-    # (~watchdog time later), so it is checked within each session.
+    # teleoperator's encoder with the operator's old-session decoder until the operator receives
+    # the new session's first DATA (~watchdog time later), so it is checked within each session.
     assert len(established) == 2 and established[1] - restart < 400, "back within 0.4 s"
+    assert len(receiving) == 2 and receiving[1] - restart < 400
     assert np.all(np.array(pair.command_margin) >= 0)
     assert np.all(np.array(pair.reflection_margin[:restart]) >= 0)
-    assert np.all(np.array(pair.reflection_margin[established[1] + 1 :]) >= 0)
+    assert np.all(np.array(pair.reflection_margin[receiving[1] + 1 :]) >= 0)
 
 
 def test_watchdog_goes_safe_in_silence_and_resumes_without_a_burst() -> None:
