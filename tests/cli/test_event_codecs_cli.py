@@ -57,7 +57,7 @@ def test_daemons_and_replay_recode(tmp_path: Path) -> None:
         tx = next(p for p in paths if p["direction"] == "tx")
         rx = next(p for p in paths if p["direction"] == "rx")
         assert 0 < tx["sent"] <= 5 + 2000 // 10
-        assert rx["rejected"] == 0 and rx["received"] > 0
+        assert rx["rejected"] == 0 and rx["received"] > 0, rx["statuses"]
         assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0
     done = subprocess.run(
         [EXE, "replay", str(tmp_path / "operator.mcap"), "--recode", "edslin:k=11", "--json"],
