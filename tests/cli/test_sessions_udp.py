@@ -163,6 +163,32 @@ def test_host_name_peers_work_and_nothing_escapes_a_send(key_file: Path) -> None
         assert summary["socket_errors"] <= 2  # at most the teleoperator's first refused sends
 
 
+def _ipv6_loopback() -> bool:
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as probe:
+            probe.bind(("::1", 0))
+        return True
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _ipv6_loopback(), reason="this host has no IPv6 loopback")
+def test_ipv6_peers(key_file: Path) -> None:
+    with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as probe:
+        probe.bind(("::1", 0))
+        port = probe.getsockname()[1]
+    to = daemon("teleoperator", key_file, "--listen", f"[::1]:{port}", "--seconds", "2")
+    listening(to)
+    op = daemon("operator", key_file, "--listen", "[::1]:0", "--peer", f"[::1]:{port}",
+                "--seconds", "1.5")  # fmt: skip
+    op_summary, _ = finish(op)
+    to_summary, _ = finish(to)
+    for summary in (op_summary, to_summary):
+        assert_healthy(summary)
+        assert rx(summary)["rejected"] == 0
+    assert to_summary["events"]["SessionEstablished"] == 1
+
+
 def test_a_peer_name_that_does_not_resolve_exits_naming_the_flag(
     key_file: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
