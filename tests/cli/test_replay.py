@@ -157,7 +157,13 @@ def test_replay_report_matches_the_live_summary(
             for key, value in live[name].items():
                 assert side[name][key] == value, (role, name, key)
     for name, path in report["paths"].items():
-        assert path["lost"] == 0 and path["energy_claims_altered"] == 0, name
+        # Not "nothing lost": a busy machine may drop loopback datagrams. What the two logs say
+        # arrived is what the receiver counted live, none is altered, and the path stays passive
+        # whatever was lost.
+        _, receiver_rx = _paths(summaries[path["to"]])
+        assert path["delivered"] == receiver_rx["received"], name
+        assert path["sent"] == _paths(summaries[path["from"]])[0]["sent"], name
+        assert path["energy_claims_altered"] == 0, name
         assert path["passive"] is True and min(path["min_margin_j"]) >= 0
 
 
