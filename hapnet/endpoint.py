@@ -272,12 +272,12 @@ class Endpoint:
         self.last_rx, self.last_rx_playout_tick, self.last_rtt_ns = None, -1, -1
         received = self.session.receive(data, addr, now_ns)
         self._take_session_output()
-        if received.status == "handshake":
-            self.statuses["handshake"] += 1
-            if self.config.role == "operator" and self.session.established:
+        if received.status in ("handshake", "superseded"):  # authentic, and not a rejection
+            self.statuses[received.status] += 1
+            if received.status == "handshake" and self.config.role == "operator":
                 self._last_valid_ns = now_ns  # the peer's authentic answer: it is alive
             # (The teleoperator's liveness is DATA only: answering HELLOs proves nothing.)
-            return "handshake"
+            return received.status
         datagram = received.datagram
         if datagram is None:
             self._reject(received.status, received.detail)

@@ -309,3 +309,24 @@ def test_jitter_without_drift_never_slips(distribution: str) -> None:
 def test_bad_endpoint_config_names_the_field(kwargs: dict[str, object], field: str) -> None:
     with pytest.raises(ConfigError, match=rf"^{field} = "):
         EndpointConfig(**kwargs)  # type: ignore[arg-type]
+
+
+def test_a_superseded_answer_is_neither_rejected_nor_an_event() -> None:
+    pair = make_pair("eds", 10)
+    op, to = pair.op, pair.to
+    hellos = []
+    for n in (0, 251):  # no answer yet: the operator sends a second HELLO after 250 ms
+        op.tick(n * MS, pair.hsi)
+        hellos += [data for data, _ in op.datagrams_to_send() if data[1] == 1]
+    answers = []
+    for hello in hellos:
+        to.receive_datagram(hello, 252 * MS, OP_ADDR)
+        answers += [data for data, _ in to.datagrams_to_send()]
+    statuses = [op.receive_datagram(a, 253 * MS, TO_ADDR) for a in answers]
+    assert statuses == ["handshake", "superseded"]
+    summary = op.summary()
+    assert summary["reflection"]["rejected"] == 0  # type: ignore[index]
+    kinds = []
+    while (event := op.next_event()) is not None:
+        kinds.append(type(event).__name__)
+    assert "DatagramRejected" not in kinds and kinds.count("SessionEstablished") == 1
