@@ -38,6 +38,7 @@ import numpy as np
 from hapnet.core import events
 from hapnet.core.codecs import Frame, HoldPolicy, ReceiveOutcome, get_codec
 from hapnet.core.energy import FloatArray
+from hapnet.core.histogram import LogHistogram
 from hapnet.core.jitter import JitterBuffer
 from hapnet.core.wave import check_impedance
 from hapnet.errors import ConfigError
@@ -64,7 +65,6 @@ RECEIVE_STATUSES = (  # every status a received datagram can get (PROTOCOL.md)
 ACCEPTED_STATUSES = ("ok", "late", "duplicate", "too_early", "handshake", "superseded")
 """Statuses of datagrams that were authentic, of the session and did their job or were simply
 no longer needed (an answer to a HELLO already superseded): not rejected."""
-_RTT_SAMPLES = 4096
 
 
 class WavePort(Protocol):
@@ -176,7 +176,8 @@ class Endpoint:
         self.tx = PathCounters()
         self.rx = PathCounters()
         self.statuses: Counter[str] = Counter()
-        self.rtt_ns: deque[int] = deque(maxlen=_RTT_SAMPLES)
+        self.rtt = LogHistogram()
+        """Every round trip measured (constant memory: quantiles within 2.3 %)."""
         self.slips = 0
         self.reordered = 0
         self.watchdog_trips = 0
@@ -336,7 +337,7 @@ class Endpoint:
         if datagram.echo_ns:
             rtt = now_ns - datagram.echo_ns - datagram.hold_ns
             if rtt >= 0:
-                self.rtt_ns.append(rtt)
+                self.rtt.add(rtt)
                 self.last_rtt_ns = rtt
         self._start_clock(now_ns)
         outcome = self.jitter.receive(datagram.frame, now_ns, self.ticks)
@@ -486,7 +487,6 @@ class Endpoint:
             if self.config.role == "operator"
             else ("reflection", "command")
         )
-        rtt = np.array(self.rtt_ns, dtype=np.float64) / 1e6
         rejected = sum(self.statuses[s] for s in RECEIVE_STATUSES if s not in ACCEPTED_STATUSES)
 
         def rate(counters: PathCounters) -> float:
@@ -525,7 +525,7 @@ class Endpoint:
                 "slips": self.slips,
                 "enforced_ticks": self.enforced_samples,
             },
-            "rtt_ms": percentiles(rtt),
+            "rtt_ms": self.rtt.percentiles(1e6),
             "watchdog_trips": self.watchdog_trips,
             "socket_errors": sum(self.socket_errors.values()),
             "socket_errors_by_errno": dict(self.socket_errors),

@@ -18,22 +18,20 @@ import errno
 import os
 import socket
 import time
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from hapnet.endpoint import Endpoint, WavePort, percentiles
+from hapnet.core.histogram import LogHistogram
+from hapnet.endpoint import Endpoint, WavePort
 from hapnet.errors import HapnetError
 from hapnet.record.sink import McapSink
 from hapnet.record.topics import Recorder
 from hapnet.record.writer import Record
 
 Address = tuple[str, int]
-_LATENESS_WINDOW = 600_000
 
 
 def errno_name(exc: BaseException) -> str:
@@ -90,7 +88,7 @@ class _Protocol(asyncio.DatagramProtocol):
         self.service.endpoint.socket_error(errno_name(exc))
 
 
-@dataclass(repr=False)  # never print a repr: it would hold the lateness window
+@dataclass(repr=False)  # never print a repr: the endpoint's state is no message for a user
 class Service:
     """One daemon: endpoint + device + socket + ticker."""
 
@@ -101,15 +99,14 @@ class Service:
     """Stop after this many ticks (None: until stopped)."""
     transport: asyncio.DatagramTransport | None = None
     event_counts: Counter[str] = field(default_factory=Counter)
-    lateness_ns: deque[int] = field(default_factory=lambda: deque(maxlen=_LATENESS_WINDOW))
-    """Tick lateness of the last ten minutes (the maximum covers the whole run)."""
+    lateness: LogHistogram = field(default_factory=LogHistogram)
+    """Tick lateness of the whole run, in constant memory (quantiles within 2.3 %)."""
     done: asyncio.Event = field(default_factory=asyncio.Event)
     recorder: Recorder | None = None
     sink: McapSink | None = None
     """Where records go when logging (both or neither)."""
     failure: str | None = None
     """Why the daemon stopped before its time (the operator's refused handshake), if it did."""
-    _max_lateness_ns: int = 0
     _pending: list[Record] = field(default_factory=list)
 
     async def open(self) -> Address:
@@ -166,8 +163,7 @@ class Service:
         self.endpoint.start_clock(deadline_ns)
         now = time.monotonic_ns()
         late = now - deadline_ns
-        self.lateness_ns.append(late)
-        self._max_lateness_ns = max(self._max_lateness_ns, late)
+        self.lateness.add(late)
         wave_in = self.endpoint.tick(now, self.device)
         self._send_all()
         self._drain_events(now)
@@ -200,10 +196,7 @@ class Service:
     def summary(self) -> dict[str, object]:
         """The endpoint's summary plus tick lateness, socket errors and event counts."""
         result = self.endpoint.summary()
-        lateness = percentiles(np.array(self.lateness_ns, dtype=np.float64) / 1e3)
-        if lateness["max"] is not None:
-            lateness["max"] = self._max_lateness_ns / 1e3  # the whole run, not only the window
-        result["tick_lateness_us"] = lateness
+        result["tick_lateness_us"] = self.lateness.percentiles(1e3)
         result["events"] = dict(self.event_counts)
         if self.sink is not None:
             result["log"] = self.sink.summary()

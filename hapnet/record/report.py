@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from hapnet.core.codecs import get_codec
+from hapnet.core.histogram import LogHistogram
 from hapnet.endpoint import ACCEPTED_STATUSES, RECEIVE_STATUSES, percentiles
 from hapnet.record.reader import Columns, LogData
 from hapnet.wire import UDP_IP_HEADER_BYTES
@@ -115,8 +116,9 @@ def side_report(log: LogData) -> Report:
     values_sent = sum(len(v) for v in log.tx.values.get("values", [])) / int(config["dof"])
     events = Counter(e["kind"] for e in log.events)
     rtt = log.rx.array("rtt_ns", np.int64)
-    rtt = rtt[rtt >= 0] / 1e6
-    lateness_us = log.signals.array("tick_lateness_ns") / 1e3
+    # The live summary's histograms, built from the same samples in the same order: equal.
+    rtt_hist = LogHistogram().add_all(rtt[rtt >= 0].tolist())
+    lateness_hist = LogHistogram().add_all(log.signals.values.get("tick_lateness_ns", []))
     started = log.energy.array("playout_started", bool)
     offsets = log.energy.array("playout_offset_ticks", np.int64)
     last_offset = int(offsets[-1]) if started.size and started[-1] else None
@@ -173,8 +175,8 @@ def side_report(log: LogData) -> Report:
             "enforced_ticks": events["PassivityEnforced"],
         },
         "passive": passive,
-        "rtt_ms": percentiles(rtt),
-        "tick_lateness_us": percentiles(lateness_us),
+        "rtt_ms": rtt_hist.percentiles(1e6),
+        "tick_lateness_us": lateness_hist.percentiles(1e3),
         "watchdog_trips": events["WatchdogTripped"],
         "events": dict(events),
         "log": {
