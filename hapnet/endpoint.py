@@ -11,7 +11,7 @@ The shell drives it::
 Inside a tick: the session layer sends a HELLO if one is due (operator); the watchdog is checked;
 the jitter buffer plays this tick's incoming wave through the decoder's ledger; the device (a
 plant, or later real hardware) steps with it and returns the outgoing wave (scattering is inside
-the device step, so the HSI's implicit solve sees this tick's wave: docs/DESIGN.md §5, trap 1);
+the device step, so the HSI's implicit solve sees this tick's wave: DESIGN.md §5, trap 1);
 the encoder absorbs it, and any frame becomes exactly one DATA datagram sealed under the session's
 key for this direction. So once a session runs, every path carries exactly one datagram per ``k``
 ticks whatever the signal does; before it, frames are counted as unsent.
@@ -340,7 +340,10 @@ class Endpoint:
                 self.rtt.add(rtt)
                 self.last_rtt_ns = rtt
         self._start_clock(now_ns)
+        before = self.jitter.offset_ticks
         outcome = self.jitter.receive(datagram.frame, now_ns, self.ticks)
+        if before is None and self.jitter.offset_ticks is not None:
+            self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
         self.last_rx_playout_tick = self._playout_tick(datagram.frame, outcome)
         self.peer_energy_j = np.maximum(self.peer_energy_j, datagram.frame.energy_in_j)
         if outcome is ReceiveOutcome.LATE:
@@ -377,7 +380,10 @@ class Endpoint:
         self._take_session_output()
         self._watchdog(now_ns)
         self.last_sent = []
+        before = self.jitter.offset_ticks
         result = self.jitter.play(self.ticks)
+        if before is None and self.jitter.offset_ticks is not None:
+            self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
         self.last_playing = result is not None
         for step in self.jitter.take_slips():
             self.slips += 1

@@ -1,9 +1,22 @@
 """Jitter buffer: sender samples to local ticks with a fixed offset (DESIGN.md §4).
 
-``playout_tick = first_sample + offset``. The offset is fixed when the first frame arrives, as the
-transit of that frame (arrival time minus the sender sample's nominal time on our timeline, which
-includes the unknown clock offset between the hosts; no clock sync is needed) plus the jitter
-margin, rounded up to whole ticks. It is then held.
+``playout_tick = first_sample + offset``. The offset is fixed at the end of a warm-up window
+(``warmup_ns``, 200 ms from the first frame's arrival) as the lowest transit seen in it (arrival
+time minus the sender sample's nominal time on our timeline, which includes the unknown clock
+offset between the hosts; no clock sync is needed) plus the jitter margin, rounded up to whole
+ticks. It is then held. The first version took the first frame's transit: with jitter, the offset
+then depended on which frame happened to come first (a slow first frame: more delay; a fast one:
+more late frames), and two runs of one link differed. The lowest transit of a window is the
+link's own delay, so the delay is that plus the margin whichever frame comes first: jitter up to
+the margin gives no late frame and no extra delay, and beyond it the late frames are the link's,
+not the first frame's luck (tests in ``tests/core/test_endpoint.py``). The price is playout
+starting 200 ms after the first frame (the device is in its safe state until then).
+``warmup_ns = 0`` is the first-frame rule.
+
+Lateness that persists after a step *increase* of the delay (a route change) is not re-anchored
+at once: the drift tracker below moves the offset by one tick per two windows, and meanwhile the
+late frames' energy claims are kept and the ledger covers what plays, so the link stays passive; a
+step re-anchor would be a step in the delay the hand feels. A counted re-anchor is future work.
 
 Drift: the lowest transit seen in each window of ``drift_window_ticks`` is smoothed
 (exponentially, weight ``DRIFT_SMOOTHING`` per window). Its value after ``DRIFT_WARMUP_WINDOWS``
@@ -38,6 +51,10 @@ DRIFT_WARMUP_WINDOWS = 4
 """Windows smoothed before the reference is taken."""
 DRIFT_THRESHOLD_TICKS = 1.5
 """Drift beyond which (in two consecutive windows) a slip is made."""
+WARMUP_NS = 200_000_000
+"""The window whose lowest transit anchors the playout offset: 200 ms holds 20 frames at k = 10
+and 200 at raw's 1 kHz (under the decoder's 256 frames ahead), enough to see a link's lowest
+transit under jitter of a few ms, and short against a session."""
 
 
 @dataclass(slots=True)
@@ -48,6 +65,7 @@ class JitterBuffer:
     tick_ns: int
     margin_ns: int
     drift_window_ticks: int = 2000
+    warmup_ns: int = WARMUP_NS
     offset_ticks: int | None = field(init=False, default=None)
     slips: int = field(init=False, default=0)
     _t0_ns: int | None = field(init=False, default=None)
@@ -60,6 +78,8 @@ class JitterBuffer:
     _windows: int = field(init=False, default=0)
     _suspect: int = field(init=False, default=0)
     """The sign of the last window's drift beyond a tick (0: none): a slip needs two in a row."""
+    _first_arrival_ns: int | None = field(init=False, default=None)
+    _warmup_min_ns: int | None = field(init=False, default=None)
 
     def start_clock(self, t0_ns: int) -> None:
         """Anchor local tick 0 at ``t0_ns``; tick ``n`` is nominally at ``t0 + n·tick_ns``."""
@@ -75,12 +95,22 @@ class JitterBuffer:
             raise AssertionError("start_clock() before the first receive")
         transit = self._transit_ns(frame, now_ns)
         if self.offset_ticks is None:
-            self.offset_ticks = math.ceil((transit + self.margin_ns) / self.tick_ns)
-            self._window_start = next_tick
-            self.decoder.seek(max(0, next_tick - self.offset_ticks))
+            if self._first_arrival_ns is None:
+                self._first_arrival_ns = now_ns
+            if self._warmup_min_ns is None or transit < self._warmup_min_ns:
+                self._warmup_min_ns = transit
+            if now_ns - self._first_arrival_ns >= self.warmup_ns:
+                self._anchor(next_tick)
         if self._window_min_ns is None or transit < self._window_min_ns:
             self._window_min_ns = transit
         return self.decoder.receive(frame)
+
+    def _anchor(self, next_tick: int) -> None:
+        """Fix the offset: the warm-up's lowest transit plus the margin, in whole ticks."""
+        assert self._warmup_min_ns is not None
+        self.offset_ticks = math.ceil((self._warmup_min_ns + self.margin_ns) / self.tick_ns)
+        self._window_start = next_tick
+        self.decoder.seek(max(0, next_tick - self.offset_ticks))
 
     def _track_drift(self, tick: int) -> None:
         if self._window_min_ns is None or tick - self._window_start < self.drift_window_ticks:
@@ -119,7 +149,12 @@ class JitterBuffer:
     def play(self, tick: int) -> PlayResult | None:
         """The wave for local ``tick``; None before playout has started."""
         if self.offset_ticks is None:
-            return None
+            if self._first_arrival_ns is None or self._t0_ns is None:
+                return None
+            if self._t0_ns + tick * self.tick_ns - self._first_arrival_ns < self.warmup_ns:
+                return None
+            self._anchor(tick)  # the warm-up ended between frames
+        assert self.offset_ticks is not None
         self._track_drift(tick)
         sample = tick - self.offset_ticks
         if sample < 0:

@@ -81,7 +81,8 @@ def test_constant_playout_offset_while_jitter_is_under_the_margin(
     for _ in range(20):
         run_pair(pair, 200, start_tick=len(pair.op_wave_in))
         offsets.append((pair.op.jitter.offset_ticks, pair.to.jitter.offset_ticks))
-    assert len(set(offsets)) == 1, "the playout offset never moves"
+    anchored = [o for o in offsets if None not in o]
+    assert len(anchored) >= 18 and len(set(anchored)) == 1, "the playout offset never moves"
     assert pair.op.statuses["late"] == pair.to.statuses["late"] == 0
     assert pair.op.slips == pair.to.slips == 0
     assert_passive(pair)
@@ -330,3 +331,50 @@ def test_a_superseded_answer_is_neither_rejected_nor_an_event() -> None:
     while (event := op.next_event()) is not None:
         kinds.append(type(event).__name__)
     assert "DatagramRejected" not in kinds and kinds.count("SessionEstablished") == 1
+
+
+def _late_frames(transits_ns: np.ndarray, margin_ns: int) -> tuple[int, int | None]:
+    """Frames every 10 ms with these transits through one jitter buffer: (late, offset)."""
+    from hapnet.core.codecs import get_codec
+    from hapnet.core.jitter import JitterBuffer
+
+    spec = get_codec("eds")
+    buffer = JitterBuffer(spec.make_decoder(10, (1,), 1e-3), MS, margin_ns)
+    buffer.start_clock(0)
+    frame = spec.make_encoder(10, (1,), 1e-3).push(np.zeros((10, 1)))[0].frame
+    arrivals = sorted((n * 10 * MS + int(t), n) for n, t in enumerate(transits_ns))
+    late, tick = 0, 0
+    for at, n in arrivals:
+        while tick * MS < at:
+            buffer.play(tick)
+            tick += 1
+        moved = dataclasses.replace(frame, first_sample=n * 10)
+        late += buffer.receive(moved, at, tick).name == "LATE"
+    return late, buffer.offset_ticks
+
+
+def _transits(jitter_ms: int, first: str) -> np.ndarray:
+    """10 ms + U[0, jitter] ms, the first frame the slowest or the fastest of all."""
+    rng = np.random.default_rng(3)
+    transits = 10 * MS + rng.integers(0, jitter_ms * MS, 300)
+    transits[:2] = (10 + jitter_ms) * MS, 10 * MS
+    return transits if first == "slowest" else transits[[1, 0, *range(2, 300)]]
+
+
+@pytest.mark.parametrize("first", ["slowest", "fastest"])
+def test_jitter_within_the_margin_gives_no_late_frame_and_no_extra_delay(first: str) -> None:
+    # The offset comes from the warm-up's lowest transit: 10 ms + the 5 ms margin whichever
+    # frame comes first (the first-frame rule gave 20 ticks when the first was the slowest).
+    assert _late_frames(_transits(5, first), 5 * MS) == (0, 15)
+
+
+def test_jitter_beyond_the_margin_is_late_by_the_link_not_by_the_first_frame() -> None:
+    # Jitter of twice the margin: the same offset and the same late frames (to the two swapped
+    # ones) whichever came first. The first-frame rule gave 0 late with a slow first frame and
+    # about half late with a fast one.
+    slow, fast = (
+        _late_frames(_transits(10, "slowest"), 5 * MS),
+        _late_frames(_transits(10, "fastest"), 5 * MS),
+    )
+    assert slow[1] == fast[1] == 15
+    assert abs(slow[0] - fast[0]) <= 1 and 100 < slow[0] < 200
