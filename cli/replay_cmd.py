@@ -157,7 +157,7 @@ def _plot(logs: list[LogData], path: Path) -> None:
     metavar="HOST:PORT",
     help="Send the (first) log's frames again to a running peer at HOST:PORT, with their original "
     "timing, in a new session: an operator's log starts the handshake; a teleoperator's log waits "
-    "on --listen for the operator's HELLO. Needs --key-file.",
+    "on --listen for a HELLO from HOST:PORT (the operator). Needs --key-file.",
 )
 @click.option("--key-file", default=None, help="--send: the link's pre-shared key (mode 600).")
 @click.option(

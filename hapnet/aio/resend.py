@@ -5,7 +5,8 @@ was sent in, which a fresh peer never has (and must refuse, or a replay attack w
 resender runs the handshake as the logged role (:class:`~hapnet.session.Session`, the daemons'
 own session layer), then re-seals each logged frame (first sample, values, ``E_in`` and modes,
 exactly as logged) under the new session with its original spacing. An operator's log starts the
-handshake to the target; a teleoperator's log waits for the target's HELLO on ``listen``.
+handshake to the target; a teleoperator's log waits on ``listen`` for a HELLO from the target (the
+operator's address, as a teleoperator's ``--peer``).
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def resend(
     with socket.socket(family, socket.SOCK_DGRAM) as sock:
         sock.bind(listen)
         sock.setblocking(False)
-        peer = target if role == "operator" else None
+        peer = target  # the initiator's destination; the responder's only accepted source
         wall_offset_ns = time.time_ns() - time.monotonic_ns()
         session = Session(role, params, key, os.urandom, peer=peer, wall_offset_ns=wall_offset_ns)
         resender = _Resender(sock, session)

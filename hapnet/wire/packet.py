@@ -155,7 +155,8 @@ class Datagram:
     """One decoded DATA datagram."""
 
     session: int
-    """The session id both sides derived from the handshake."""
+    """The direction id: names the session and the direction the datagram travels (from the
+    handshake hash; PROTOCOL.md's key schedule)."""
     seq: int
     """Per-session, per-direction sequence number, +1 per datagram (nonce and replay key)."""
     codec: int
@@ -176,7 +177,7 @@ class Header:
 
     type: MessageType
     index: int
-    """DATA: the session id; HELLO and RESPONSE: the hello id."""
+    """DATA: the direction id; HELLO and RESPONSE: the hello id."""
     seq: int
     """DATA: the sequence number; 0 otherwise."""
 

@@ -416,15 +416,16 @@ def test_replay_send_of_a_teleoperator_log_answers_the_operators_handshake(
     tmp_path: Path, loopback_key_file: Path
 ) -> None:
     _old_run(tmp_path)
-    listen = free_port()
+    listen, operator_port = free_port(), free_port()
     log = tmp_path / "old" / "teleoperator.mcap"
     resender = subprocess.Popen(
-        [EXE, "replay", str(log), "--send", "127.0.0.1:9", "--listen", f"127.0.0.1:{listen}",
-         "--key-file", str(loopback_key_file), "--speed", "2"],
+        [EXE, "replay", str(log), "--send", f"127.0.0.1:{operator_port}", "--listen",
+         f"127.0.0.1:{listen}", "--key-file", str(loopback_key_file), "--speed", "2"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     assert resender.stderr is not None and "handshake" in resender.stderr.readline()
-    op = daemon("operator", loopback_key_file, "--peer", f"127.0.0.1:{listen}", "--seconds", "2")
+    op = daemon("operator", loopback_key_file, "--listen", f"127.0.0.1:{operator_port}",
+                "--peer", f"127.0.0.1:{listen}", "--seconds", "2")  # fmt: skip
     summary, _ = finish(op)
     _, err = resender.communicate(timeout=30)
     assert resender.returncode == 0, err
