@@ -61,7 +61,7 @@ def describe(event: events.Event) -> str:
         case events.WatchdogCleared():
             return "valid datagrams again: left the safe state"
         case events.PeerRestarted(old_session=old, new_session=new):
-            return f"new handshake: session {old:#010x} -> {new:#010x}; receive state reset"
+            return f"new handshake: session {old:#010x} -> {new:#010x}; the encoder restarts"
         case events.SessionEstablished(session_id=session, peer=peer):
             return f"session {session:#010x} established with {peer or 'the peer'}"
         case events.SessionReceiving(session_id=session):
