@@ -26,6 +26,7 @@ from hapnet.config import DaemonConfig, load_config, parse_address
 from hapnet.core.codecs import codec_names
 from hapnet.endpoint import Endpoint, WavePort
 from hapnet.errors import HapnetError
+from hapnet.health import health
 from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
 from hapnet.plant.environment import ENVIRONMENTS
@@ -60,6 +61,13 @@ def _common(command: F) -> F:
             help="How long to run [until SIGINT/SIGTERM; loopback: 10].",
         ),
         click.option("--json", "as_json", is_flag=True, help="Print the exit summary as JSON."),
+        click.option(
+            "--fail-on-late",
+            type=click.IntRange(min=0),
+            default=None,
+            metavar="N",
+            help="Exit 1 if more than N frames arrived late (after their playout tick) on a side.",
+        ),
     ]
     for option in reversed(options):
         command = option(command)
@@ -135,6 +143,7 @@ def _daemon(
     as_json: bool,
     overrides: dict[str, Any],
 ) -> None:
+    fail_on_late = overrides.pop("fail_on_late", None)
     try:
         config = load_config(config_file, role, {**overrides, "key_file": key_file})
         if config.key_file is None:
@@ -164,15 +173,26 @@ def _daemon(
     finally:
         _close_logs([service])
     click.echo(json.dumps(summary) if as_json else format_summaries({role: summary}))
-    _exit_verdict({role: (service, summary)}, errors)
+    _exit_verdict({role: (service, summary)}, errors, fail_on_late)
 
 
-def _exit_verdict(sides: dict[str, tuple[Service, dict[str, Any]]], internal_errors: int) -> None:
+def _exit_verdict(
+    sides: dict[str, tuple[Service, dict[str, Any]]],
+    internal_errors: int,
+    fail_on_late: int | None = None,
+) -> None:
     """Headlines on stderr for what the user must know, and exit 1 if the run failed."""
     failed = internal_errors > 0
     if internal_errors:
         click.echo(f"hapnet: {internal_errors} internal error(s); see above", err=True)
     for role, (service, summary) in sides.items():
+        verdict = health(summary)
+        for line in verdict.headlines(role):
+            click.echo(line, err=True)
+        if fail_on_late is not None and verdict.late_frames > fail_on_late:
+            click.echo(f"{role}: {verdict.late_frames} late frames > --fail-on-late {fail_on_late}",
+                       err=True)  # fmt: skip
+            failed = True
         statuses = _path(summary, "rx")["statuses"]
         if service.failure:
             click.echo(f"{role}: {service.failure}", err=True)
@@ -289,6 +309,7 @@ def loopback(
     No configuration needed. Prints both exit summaries side by side (--json: one object with
     "operator" and "teleoperator").
     """
+    fail_on_late = overrides.pop("fail_on_late", None)
     if overrides.get("seconds") is None:
         overrides["seconds"] = 10.0
     try:
@@ -318,9 +339,8 @@ def loopback(
     finally:
         _close_logs(services)
     click.echo(json.dumps(summaries) if as_json else format_summaries(summaries))
-    _exit_verdict(
-        {s.endpoint.config.role: (s, summaries[s.endpoint.config.role]) for s in services}, errors
-    )
+    sides = {s.endpoint.config.role: (s, summaries[s.endpoint.config.role]) for s in services}
+    _exit_verdict(sides, errors, fail_on_late)
 
 
 @click.command()

@@ -28,7 +28,7 @@ FORBIDDEN = {
     "secrets",
 }
 PURE_PACKAGES = ["core", "wire", "plant", "sim", "perceive"]
-PURE_MODULES = ["session.py", "endpoint.py"]
+PURE_MODULES = ["session.py", "endpoint.py", "health.py"]
 """The session layer and the endpoint: sans-I/O, driven by ``now`` and bytes; the shell passes
 entropy in."""
 ROOT = Path(hapnet.__file__).parent

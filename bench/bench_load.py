@@ -1,0 +1,257 @@
+"""The loop's timing on a busy machine (prints numbers; not a test): issue 14's benchmark.
+
+python bench/bench_load.py [--seconds 10] [--codec eds --k 10]
+
+For each setup (``hapnet loopback``: both daemons in one process; ``processes``: operator and
+teleoperator as two processes) and each condition (idle; beside two CPU-bound processes; under a
+20,000/s flood of 60-byte garbage from a foreign port, at the operator's port, or split over both
+of loopback's sockets), it runs the daemons and prints, per side: late frames, tick lateness
+p50/p99/max, and the CPU time per daemon process. Then the per-tick cost by stage on two pure
+endpoints on a virtual clock (thread CPU time): the endpoint's receive, its tick without the
+device, and the device (plant) step. Everything it starts it stops; traffic stays on 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import random
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from hapnet.endpoint import Endpoint, EndpointConfig
+from hapnet.keys import LOOPBACK_KEY, generate_key_file
+from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
+
+EXE = shutil.which("hapnet") or "hapnet"
+FLOOD_PER_S = 20_000
+MS = 1_000_000
+
+_FLOOD = """
+import os, socket, sys, time
+targets = [("127.0.0.1", int(p)) for p in sys.argv[1].split(",")]
+rate, seconds = int(sys.argv[2]), float(sys.argv[3])
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+sock.bind(("127.0.0.1", 0))
+start = time.monotonic(); n = 0; junk = [os.urandom(60) for _ in range(64)]
+while time.monotonic() - start < seconds:
+    due = int((time.monotonic() - start) * rate)
+    while n < due:
+        try:
+            sock.sendto(junk[n % 64], targets[n % len(targets)])
+        except OSError:
+            pass
+        n += 1
+    time.sleep(0.0005)
+print(n)
+"""
+
+
+@contextmanager
+def hogs(count: int) -> Iterator[None]:
+    """``count`` CPU-bound processes for the duration of the block."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for proc in procs:
+            proc.kill()
+            proc.wait()
+
+
+def flood(ports: list[int], seconds: float) -> subprocess.Popen[str]:
+    """A bounded garbage flood at ``ports`` (it stops by itself after ``seconds``)."""
+    return subprocess.Popen(
+        [sys.executable, "-c", _FLOOD, ",".join(map(str, ports)), str(FLOOD_PER_S), str(seconds)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def finish(proc: subprocess.Popen[str]) -> tuple[dict[str, Any], float]:
+    """The process's JSON summary and its CPU seconds (user + system)."""
+    assert proc.stdout is not None
+    out = proc.stdout.read()
+    _, _, usage = os.wait4(proc.pid, 0)
+    proc.returncode = 0
+    return json.loads(out), usage.ru_utime + usage.ru_stime
+
+
+def udp_ports(pid: int) -> list[int]:
+    """The UDP ports a process has bound (loopback's two sockets)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        target = os.readlink(fd)
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    ports = []
+    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes:
+            ports.append(int(fields[1].split(":")[1], 16))
+    return sorted(ports)
+
+
+def run_loopback(
+    args: argparse.Namespace, condition: str
+) -> list[tuple[str, dict[str, Any], float]]:
+    cmd = [EXE, "loopback", "--seconds", str(args.seconds), "--codec", args.codec,
+           "--k", str(args.k), "--json"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    flooder = None
+    if condition == "flood":
+        deadline = time.monotonic() + 10
+        while len(ports := udp_ports(proc.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        flooder = flood(ports, args.seconds + 1)
+    summaries, cpu = finish(proc)
+    if flooder is not None:
+        flooder.kill()
+        flooder.wait()
+    return [(role, summaries[role], cpu) for role in ("operator", "teleoperator")]
+
+
+def run_processes(
+    args: argparse.Namespace, condition: str, key: Path
+) -> list[tuple[str, dict[str, Any], float]]:
+    to_port, op_port = free_port(), free_port()
+    common = ["--key-file", str(key), "--codec", args.codec, "--k", str(args.k), "--json"]
+    to = subprocess.Popen(
+        [EXE, "teleoperator", "--listen", f"127.0.0.1:{to_port}", "--seconds",
+         str(args.seconds + 0.5), *common],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    time.sleep(0.5)
+    op = subprocess.Popen(
+        [EXE, "operator", "--listen", f"127.0.0.1:{op_port}", "--peer", f"127.0.0.1:{to_port}",
+         "--seconds", str(args.seconds), *common],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    flooder = flood([op_port], args.seconds + 1) if condition == "flood" else None
+    op_summary, op_cpu = finish(op)
+    to_summary, to_cpu = finish(to)
+    if flooder is not None:
+        flooder.kill()
+        flooder.wait()
+    return [("operator", op_summary, op_cpu), ("teleoperator", to_summary, to_cpu)]
+
+
+def print_row(setup: str, condition: str, role: str, s: dict[str, Any], cpu: float) -> None:
+    rx = next(p for p in (s["command"], s["reflection"]) if p["direction"] == "rx")
+    lat = s["tick_lateness_us"]
+    print(f"| {setup} | {condition} | {role} | {rx['late']} | {rx['lost']} | {rx['received']} | "
+          f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | "
+          f"{100 * cpu / s['seconds']:.0f} % | {rx['rejected']} |")  # fmt: skip
+
+
+class TimedDevice:
+    """A device wrapper that adds up the thread CPU time of its steps."""
+
+    def __init__(self, device: Any) -> None:
+        self.device = device
+        self.ns = 0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.device, name)
+
+    def step(self, wave_in: Any) -> Any:
+        start = time.thread_time_ns()
+        out = self.device.step(wave_in)
+        self.ns += time.thread_time_ns() - start
+        return out
+
+    def safe_step(self) -> Any:
+        start = time.thread_time_ns()
+        out = self.device.safe_step()
+        self.ns += time.thread_time_ns() - start
+        return out
+
+
+def stage_costs(codec: str, k: int, dof: int, ticks: int) -> dict[str, float]:
+    """µs per tick per side, thread CPU time, on two pure endpoints (2 ms link, no loss)."""
+    env = environment("medium")
+    rng = random.Random(0)
+    op_addr, to_addr = ("127.0.0.1", 1), ("127.0.0.1", 2)
+
+    def make(role: str, peer: tuple[str, int] | None) -> Endpoint:
+        config = EndpointConfig(role=role, codec=codec, k=k, dof=dof)
+        return Endpoint(config, LOOPBACK_KEY, rng.randbytes, peer=peer)
+
+    op, to = make("operator", to_addr), make("teleoperator", None)
+    hsi = TimedDevice(HsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, dof, 0)))
+    robot = TimedDevice(Teleoperator(40.0, 1e-3, env, (dof,)))
+    in_flight: list[tuple[int, bytes, Endpoint, tuple[str, int]]] = []
+    receive_ns = tick_ns = 0
+    for n in range(ticks):
+        now = n * MS
+        due = [f for f in in_flight if f[0] <= now]
+        in_flight = [f for f in in_flight if f[0] > now]
+        for _, data, target, source in due:
+            start = time.thread_time_ns()
+            target.receive_datagram(data, now, source)
+            receive_ns += time.thread_time_ns() - start
+        for ep, device, peer, source in ((op, hsi, to, op_addr), (to, robot, op, to_addr)):
+            start = time.thread_time_ns()
+            ep.tick(now, device)
+            tick_ns += time.thread_time_ns() - start
+            in_flight += [(now + 2 * MS, d, peer, source) for d, _ in ep.datagrams_to_send()]
+    sides = 2 * ticks
+    device_ns = hsi.ns + robot.ns
+    return {
+        "receive": receive_ns / sides / 1e3,
+        "endpoint tick (without device)": (tick_ns - device_ns) / sides / 1e3,
+        "device step (plant)": device_ns / sides / 1e3,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--codec", default="eds")
+    parser.add_argument("--k", type=int, default=10)
+    parser.add_argument("--setups", default="loopback,processes")
+    parser.add_argument("--conditions", default="idle,hogs,flood")
+    args = parser.parse_args()
+    print(f"# {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"{args.codec} k={args.k}, {args.seconds:g} s per run, load before: "
+          f"{os.getloadavg()[0]:.2f}")  # fmt: skip
+    print("| setup | condition | side | late | lost | received | tick lateness µs p50 / p99 / "
+          "max | CPU | rejected |")  # fmt: skip
+    print("|---|---|---|---:|---:|---:|---|---:|---:|")
+    with tempfile.TemporaryDirectory() as tmp:
+        key = Path(tmp) / "bench.key"
+        generate_key_file(key)
+        for setup in args.setups.split(","):
+            for condition in args.conditions.split(","):
+                with hogs(2 if condition == "hogs" else 0):
+                    if setup == "loopback":
+                        rows = run_loopback(args, condition)
+                    else:
+                        rows = run_processes(args, condition, key)
+                for role, summary, cpu in rows:
+                    print_row(setup, condition, role, summary, cpu)
+                sys.stdout.flush()
+    print("\n# per-tick cost by stage, µs per side (thread CPU time, pure endpoints, 10 s)")
+    for dof in (1, 6):
+        costs = stage_costs(args.codec, args.k, dof, 10_000)
+        print(f"  {dof} DoF: " + ", ".join(f"{name} {us:.1f}" for name, us in costs.items()))
+
+
+if __name__ == "__main__":
+    main()
