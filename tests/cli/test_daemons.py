@@ -121,7 +121,7 @@ def test_sigterm_stops_cleanly_with_a_summary(key_file: Path) -> None:
 def test_loopback_json_has_both_sides() -> None:
     result = CliRunner().invoke(main, ["loopback", "--seconds", "2", "--json"])
     assert result.exit_code == 0, result.output
-    both = json.loads(result.output)
+    both = json.loads(result.stdout)
     check_side(both["operator"], 2.0, 10)
     check_side(both["teleoperator"], 2.0, 10)
 

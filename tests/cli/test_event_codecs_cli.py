@@ -24,7 +24,7 @@ def test_codec_command(tmp_path: Path, codec: str, k: int) -> None:
     args = ["codec", codec, "--k", str(k), str(tmp_path / "in.npy"), str(tmp_path / "out.npy")]
     result = CliRunner().invoke(main, [*args, "--json"])
     assert result.exit_code == 0, result.output
-    summary = json.loads(result.output)
+    summary = json.loads(result.stdout)
     assert min(summary["min_margin_j"]) >= 0 and summary["frames"] > 0
     # Every frame is counted under one of the codec's modes (db: deadband or keep-alive).
     assert sum(sum(counts) for counts in summary["modes"].values()) == summary["frames"] * 2
@@ -35,7 +35,7 @@ def test_simulate_reports_the_peak_rate() -> None:
     args = ["simulate", "--codec", "edsev", "--k", "10", "--env", "medium", "--seconds", "3"]
     result = CliRunner().invoke(main, [*args, "--json"])
     assert result.exit_code == 0, result.output
-    rep = json.loads(result.output)
+    rep = json.loads(result.stdout)
     for path in rep["paths"].values():
         # The bucket: at most BURST (5) + 100/10 frames in any 100 ms.
         assert 0 < path["peak_frames_100ms"] <= 15

@@ -17,7 +17,7 @@ def test_one_condition_as_json(tmp_path: Path) -> None:
     args = ["perceive", "--codec", "eds", "--env", "medium", *SMALL, "--json", "--plot", str(plot)]
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
-    out = json.loads(result.output)
+    out = json.loads(result.stdout)
     (condition,) = out["conditions"]
     assert condition["codec"] == "eds" and condition["env"] == "medium"
     assert condition["paper_cr_dt"] == {"relation": "=", "value": 9.23}
