@@ -240,7 +240,10 @@ def test_reflected_datagrams_change_nothing(key_file: Path) -> None:
     for summary, direction in ((op, "to_to"), (to, "to_op")):
         assert_healthy(summary)
         statuses = rx(summary)["statuses"]
-        assert statuses["reflected"] == reflected[direction], "each reflection named"
+        # Every reflection that arrived is named, and nothing else was refused; the last one or
+        # two can still be on their way when their target stops.
+        assert rx(summary)["rejected"] == statuses["reflected"], "only reflections refused"
+        assert reflected[direction] - 2 <= statuses["reflected"] <= reflected[direction]
         assert "PeerRestarted" not in summary["events"]
     assert reflected["to_to"] > 100 and reflected["to_op"] > 100
 
