@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -50,6 +50,7 @@ from hapnet.session import (
     Receiving,
     Refused,
     Session,
+    State,
 )
 from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkParams
 
@@ -218,12 +219,6 @@ class Endpoint:
         """The current session's id (0 before the first handshake completes)."""
         return self.session.session_id or 0
 
-    @property
-    def peer(self) -> Address | None:
-        """Where this side's DATA goes: the current session's peer (or the configured one)."""
-        current = self.session.current
-        return current.peer if current is not None else self.session.peer
-
     def socket_error(self, name: str) -> None:
         """The shell met a socket error (``ECONNREFUSED``...): counted here, for stats and logs."""
         self.socket_errors[name] += 1
@@ -236,6 +231,17 @@ class Endpoint:
     def refusal(self) -> str | None:
         """Why a handshake was refused (a mismatch, named), if one was."""
         return self.session.refusal
+
+    @property
+    def failure(self) -> str | None:
+        """Why this side cannot go on, if it cannot: the operator whose handshake was refused.
+
+        Its answer is authentic and bound to its own fresh HELLO, so nobody else can cause this.
+        The teleoperator never fails here: a corrected operator may still come.
+        """
+        if self.session.state is State.REFUSED and self.refusal is not None:
+            return f"handshake refused: {self.refusal}"
+        return None
 
     # --- receive -----------------------------------------------------------------------------
 
@@ -298,8 +304,10 @@ class Endpoint:
         self.session.outbox.clear()
         self._take_news()
 
-    def take_handshakes_sent(self) -> list[tuple[bytes, Address]]:
+    def take_handshakes_sent(self) -> Sequence[tuple[bytes, Address]]:
         """Handshake messages produced since the last call (for the log's ``/hapnet/handshake``)."""
+        if not self._handshakes_sent:  # nearly every tick: no new list on the 1 kHz path
+            return ()
         out, self._handshakes_sent = self._handshakes_sent, []
         return out
 

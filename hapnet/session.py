@@ -150,7 +150,6 @@ class Keyed:
     receive: ChaCha20Poly1305
     peer: Address | None
     replay: ReplayWindow
-    established_ns: int
     last_rx_ns: int
     tx_seq: int = 0
     receiving: bool = False
@@ -183,7 +182,6 @@ class Refused:
     """An authenticated peer's handshake was refused; ``reason`` names what differs."""
 
     reason: str
-    status: str
 
 
 News = Established | Receiving | Refused
@@ -410,7 +408,7 @@ class Session:
         if differs is not None:
             if fresh:  # an old run's mismatched HELLO is answered, but never fails this run
                 self.refusal = differs
-                self.news.append(Refused(differs, "mismatch"))
+                self.news.append(Refused(differs))
             return Received("mismatch", None, differs)
         keyed = self._keyed(keys, addr, now_ns)
         self._pending[keyed.receive_id] = keyed
@@ -431,7 +429,7 @@ class Session:
         reply = HandshakePayload.unpack(raw)
         if reply.role != "teleoperator":
             return Received("wrong_role", None, f"a RESPONSE from a peer that is an {reply.role}")
-        self._supersede_hellos()
+        self._hellos.clear()  # any other answer to these is superseded (_sent_ids)
         if self.state is State.ESTABLISHED and self.alive(now_ns):
             # The session came back while we asked for a new one (a stall, not a restart):
             # keep it; a rekey would only reset both sides' playout for nothing.
@@ -440,7 +438,7 @@ class Session:
         if differs is not None:
             self.refusal = differs
             self._move("mismatch")
-            self.news.append(Refused(differs, "mismatch"))
+            self.news.append(Refused(differs))
             return Received("mismatch", None, differs)
         self._adopt(self._keyed(keys, self.peer, now_ns))
         self._move("response")
@@ -466,11 +464,7 @@ class Session:
             peer,
             ReplayWindow(self.replay_window),
             now_ns,
-            now_ns,
         )
-
-    def _supersede_hellos(self) -> None:
-        self._hellos.clear()
 
     def _retire(self, keyed: Keyed) -> None:
         self._retired.append(keyed.receive_id)

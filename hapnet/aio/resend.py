@@ -97,7 +97,6 @@ def resend(
         wall_offset_ns = time.time_ns() - time.monotonic_ns()
         session = Session(role, params, key, os.urandom, peer=peer, wall_offset_ns=wall_offset_ns)
         resender = _Resender(sock, session)
-        start = time.monotonic_ns()
         handshake_ms = resender.establish(handshake_timeout_s)
         lateness_us = resender.send_frames(frames, speed)
         resender.drain()  # answer anything that arrived meanwhile (a retried HELLO)
@@ -107,7 +106,6 @@ def resend(
         "session_id": session.session_id or 0,
         "send_errors": resender.send_errors,
         "handshake_ms": handshake_ms,
-        "elapsed_s": (time.monotonic_ns() - start) / 1e9,
         "lateness_us_p50": lateness_us[len(lateness_us) // 2] if lateness_us else 0.0,
         "lateness_us_max": lateness_us[-1] if lateness_us else 0.0,
     }

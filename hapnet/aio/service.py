@@ -138,11 +138,8 @@ class Service:
             self._pending.extend(self.recorder.handshakes(now))
         self._send_all()  # a handshake answer goes out at once, not at the next tick
         self._drain_events(now)
-        refusal = self.endpoint.refusal
-        if refusal is not None and self.endpoint.config.role == "operator":
-            # The initiator cannot go on with a peer that disagrees (an authenticated answer,
-            # bound to our fresh HELLO, so nobody else can cause this): stop at once.
-            self.failure = f"handshake refused: {refusal}"
+        if self.endpoint.failure is not None:  # the endpoint decides; the shell stops
+            self.failure = self.endpoint.failure
             self.done.set()
 
     def _send_all(self) -> None:

@@ -378,3 +378,33 @@ def test_jitter_beyond_the_margin_is_late_by_the_link_not_by_the_first_frame() -
     )
     assert slow[1] == fast[1] == 15
     assert abs(slow[0] - fast[0]) <= 1 and 100 < slow[0] < 200
+
+
+def test_a_late_first_tick_does_not_shift_the_tick_clock() -> None:
+    pair = make_pair("eds", 10)
+    pair.op.start_clock(0)  # the shell passes its first deadline
+    pair.op.tick(7 * MS, pair.hsi)  # the first tick ran 7 ms late (the case once seen at start)
+    assert pair.op.t0_ns == 0 and pair.op.jitter._t0_ns == 0
+    pair.op.start_clock(5 * MS)
+    assert pair.op.t0_ns == 0, "anchored once"
+
+
+def test_playout_started_is_reported_once_with_its_offset() -> None:
+    pair = run_pair(make_pair("eds", 10), 1000)
+    started = []
+    while (event := pair.op.next_event()) is not None:
+        if isinstance(event, events.PlayoutStarted):
+            started.append(event)
+    assert len(started) == 1 and started[0].offset_ticks == pair.op.jitter.offset_ticks
+
+
+def test_only_the_refused_operator_fails() -> None:
+    pair = make_pair("eds", 10)
+    to = Endpoint(dataclasses.replace(pair.to.config, k=20), KEY, entropy(5))
+    pair.op.tick(0, pair.hsi)
+    for hello, _ in pair.op.datagrams_to_send():
+        to.receive_datagram(hello, MS, OP_ADDR)
+    for answer, _ in to.datagrams_to_send():
+        pair.op.receive_datagram(answer, 2 * MS, TO_ADDR)
+    assert pair.op.failure == "handshake refused: peer has k = 20; this side k = 10"
+    assert to.failure is None and to.refusal == "peer has k = 10; this side k = 20"
