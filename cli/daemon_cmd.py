@@ -13,6 +13,7 @@ from typing import Any
 
 import click
 
+from hapnet.aio.realtime import DEFAULT_PRIORITY, MODES, RealtimeRefusedError, RealtimeState
 from hapnet.aio.run import run, serve
 from hapnet.aio.service import (
     CLOCK_OFFSET_NS,
@@ -22,6 +23,7 @@ from hapnet.aio.service import (
     describe_os_error,
     resolve,
 )
+from hapnet.aio.tickloop import TickLoop
 from hapnet.config import DaemonConfig, load_config, parse_address
 from hapnet.core.codecs import codec_names
 from hapnet.endpoint import Endpoint, WavePort
@@ -61,6 +63,34 @@ def _common(command: F) -> F:
             help="How long to run [until SIGINT/SIGTERM; loopback: 10].",
         ),
         click.option("--json", "as_json", is_flag=True, help="Print the exit summary as JSON."),
+        click.option(
+            "--realtime",
+            type=click.Choice(MODES),
+            default=None,
+            help="The tick thread's scheduling: auto asks for SCHED_FIFO and locked memory and "
+            "says in the summary what it got; on exits if refused; off asks for nothing [auto].",
+        ),
+        click.option(
+            "--rt-priority",
+            type=click.IntRange(1, 99),
+            default=None,
+            help=f"SCHED_FIFO priority of the tick thread [{DEFAULT_PRIORITY}].",
+        ),
+        click.option(
+            "--cpu",
+            type=click.IntRange(min=0),
+            default=None,
+            metavar="N",
+            help="Pin the tick thread to CPU N (best one isolated: see deploy/README.md).",
+        ),
+        click.option(
+            "--spin-us",
+            type=click.IntRange(min=0),
+            default=None,
+            metavar="US",
+            help="Spin the last US µs before each deadline instead of sleeping: removes the "
+            "wake-up latency for that share of a core (docs/timing.md) [0].",
+        ),
         click.option(
             "--fail-on-late",
             type=click.IntRange(min=0),
@@ -103,7 +133,6 @@ def _addresses(config: DaemonConfig) -> tuple[tuple[str, int], tuple[str, int] |
 def _service(
     config: DaemonConfig,
     key: bytes,
-    log: Path | None = None,
     addresses: tuple[tuple[str, int], tuple[str, int] | None] | None = None,
 ) -> Service:
     listen, peer = addresses if addresses is not None else _addresses(config)
@@ -111,29 +140,37 @@ def _service(
         config.endpoint(), key, os.urandom, peer=peer, wall_offset_ns=CLOCK_OFFSET_NS
     )
     ticks = None if config.seconds is None else round(config.seconds * config.fs_hz)
-    service = Service(endpoint, _device(config), listen, ticks)
-    if log is not None:
-        _open_log(service, config, log)
-    return service
+    return Service(endpoint, _device(config), listen, ticks)
 
 
-def _open_log(service: Service, config: DaemonConfig, path: Path) -> None:
+def _start_ticks(config: DaemonConfig) -> TickLoop:
+    """The tick thread, started and made real-time (before any log opens: the log's config says
+    what it got). ``--realtime on`` refused exits here with status 1 and the reason."""
+    ticks = TickLoop(config.realtime_request(), config.spin_us)
+    try:
+        state = ticks.start()
+    except RealtimeRefusedError as exc:
+        raise click.ClickException(str(exc)) from exc
+    if state.refused:
+        click.echo(f"{config.role}: real time not granted: {'; '.join(state.refused)}", err=True)
+    return ticks
+
+
+def _open_log(
+    service: Service, config: DaemonConfig, path: Path, state: RealtimeState | None
+) -> None:
     values = dataclasses.asdict(config)
     values["seconds"] = -1.0 if config.seconds is None else float(config.seconds)
     values["log"] = str(path)
+    values["cpu"] = -1 if config.cpu is None else config.cpu
+    got = state.as_dict() if state is not None else {}
+    values.update({f"realtime_{name}": value for name, value in got.items()})
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         attach_log(service, path, values)
     except OSError as exc:
         raise click.ClickException(f"cannot write the log {path}: {exc.strerror or exc}") from exc
     click.echo(f"{config.role} logging to {path}", err=True)
-
-
-def _close_logs(services: list[Service]) -> None:
-    """Close logs opened before the loop ran (after an error at start)."""
-    for service in services:
-        if service.sink is not None:
-            service.sink.close()
 
 
 def _daemon(
@@ -156,22 +193,29 @@ def _daemon(
     except ResolveError as exc:
         raise click.UsageError(str(exc)) from exc
     log = None if config.log is None else unique_paths([Path(config.log)])[0]
-    service = _service(config, key, log, addresses)
-
-    async def main() -> tuple[dict[str, Any], int]:
-        try:
-            bound = await service.open()
-        except OSError as exc:
-            detail = describe_os_error(exc)
-            raise click.ClickException(f"cannot bind {config.listen}: {detail}") from exc
-        click.echo(f"{role} listening on {bound[0]}:{bound[1]}", err=True)
-        errors = await serve([service])
-        return service.summary(), errors
-
+    service = _service(config, key, addresses)
     try:
+        bound = service.open()
+    except OSError as exc:
+        detail = describe_os_error(exc)
+        raise click.ClickException(f"cannot bind {config.listen}: {detail}") from exc
+    ticks: TickLoop | None = None
+    try:
+        ticks = _start_ticks(config)
+        if log is not None:
+            _open_log(service, config, log, ticks.state)
+        click.echo(f"{role} listening on {bound[0]}:{bound[1]}", err=True)
+
+        async def main() -> tuple[dict[str, Any], int]:
+            assert ticks is not None
+            errors = await serve([service], ticks)
+            return service.summary(), errors
+
         summary, errors = run(main)
     finally:
-        _close_logs([service])
+        if ticks is not None:
+            ticks.stop()
+        service.close()  # after an error at start (after a run it was closed already)
     click.echo(json.dumps(summary) if as_json else format_summaries({role: summary}))
     _exit_verdict({role: (service, summary)}, errors, fail_on_late)
 
@@ -323,21 +367,33 @@ def loopback(
     if log_dir is not None:
         logs = list(unique_paths([log_dir / f"{c.role}.mcap" for c in configs]))
     services: list[Service] = []
+    ticks: TickLoop | None = None
     try:
-        for config, log in zip(configs, logs, strict=True):
+        for config in configs:
             listen = parse_address("listen", config.listen)
-            services.append(_service(config, LOOPBACK_KEY, log, (listen, None)))
+            services.append(_service(config, LOOPBACK_KEY, (listen, None)))
+        op, to = services
+        try:
+            op.endpoint.set_peer(to.open())
+            to.endpoint.set_peer(op.open())
+        except OSError as exc:
+            raise click.ClickException(f"cannot bind: {describe_os_error(exc)}") from exc
+        ticks = _start_ticks(configs[0])
+        for service, config, log in zip(services, configs, logs, strict=True):
+            if log is not None:
+                _open_log(service, config, log, ticks.state)
 
         async def main() -> tuple[dict[str, Any], int]:
-            op, to = services
-            op.endpoint.set_peer(await to.open())
-            to.endpoint.set_peer(await op.open())
-            errors = await serve(services)
+            assert ticks is not None
+            errors = await serve(services, ticks)
             return {"operator": op.summary(), "teleoperator": to.summary()}, errors
 
         summaries, errors = run(main)
     finally:
-        _close_logs(services)
+        if ticks is not None:
+            ticks.stop()
+        for service in services:
+            service.close()
     click.echo(json.dumps(summaries) if as_json else format_summaries(summaries))
     sides = {s.endpoint.config.role: (s, summaries[s.endpoint.config.role]) for s in services}
     _exit_verdict(sides, errors, fail_on_late)

@@ -8,11 +8,13 @@ allowed range. ``deploy/operator.toml`` and ``deploy/teleoperator.toml`` are exa
 from __future__ import annotations
 
 import dataclasses
+import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hapnet.aio.realtime import DEFAULT_PRIORITY, MODES, RealtimeRequest
 from hapnet.endpoint import EndpointConfig
 from hapnet.errors import ConfigError
 from hapnet.plant.environment import ENVIRONMENTS
@@ -56,6 +58,16 @@ class DaemonConfig:
     watchdog_ms: float = 250.0
     log: str | None = None
     """MCAP log file; never overwritten (``-1``, ``-2``… is added to the name instead)."""
+    realtime: str = "auto"
+    """The tick thread's scheduling: ``auto`` (ask for SCHED_FIFO and locked memory, say what
+    was granted), ``on`` (refuse to run without them) or ``off``."""
+    rt_priority: int = DEFAULT_PRIORITY
+    """SCHED_FIFO priority of the tick thread (1-99)."""
+    cpu: int | None = None
+    """Pin the tick thread to this CPU (one isolated from others: deploy/README.md)."""
+    spin_us: int = 0
+    """The last part of each wait before a deadline spent spinning instead of sleeping: it
+    removes the wake-up latency (measured in docs/timing.md) for that share of a core."""
 
     def __post_init__(self) -> None:
         parse_address("listen", self.listen)
@@ -67,7 +79,21 @@ class DaemonConfig:
             raise ConfigError("scenario", self.scenario, "one of " + ", ".join(SCENARIOS))
         if self.seconds is not None and not 0 < self.seconds <= 86_400 * 365:
             raise ConfigError("seconds", self.seconds, "more than 0 s (omit to run until stopped)")
+        if self.realtime not in MODES:
+            raise ConfigError("realtime", self.realtime, " or ".join(MODES))
+        if not 1 <= self.rt_priority <= 99:
+            raise ConfigError("rt_priority", self.rt_priority, "1 to 99")
+        cpus = os.cpu_count() or 1
+        if self.cpu is not None and not 0 <= self.cpu < cpus:
+            raise ConfigError("cpu", self.cpu, f"0 to {cpus - 1} (this machine's CPUs)")
+        period_us = 1e6 / self.fs_hz if self.fs_hz > 0 else 0
+        if not 0 <= self.spin_us < period_us:
+            raise ConfigError("spin_us", self.spin_us, f"0 to {period_us:g} µs (the tick period)")
         self.endpoint()
+
+    def realtime_request(self) -> RealtimeRequest:
+        """What the tick thread asks of the scheduler."""
+        return RealtimeRequest(self.realtime, self.rt_priority, self.cpu)
 
     def endpoint(self) -> EndpointConfig:
         """The pure endpoint's configuration (validates codec, k, dof, b, fs, margins)."""
@@ -88,7 +114,7 @@ _TYPES: dict[str, tuple[type, ...]] = {
         (int, float)
         if f.type in ("float", "float | None")
         else (int,)
-        if f.type == "int"
+        if f.type in ("int", "int | None")
         else (str,)
     )
     for f in dataclasses.fields(DaemonConfig)

@@ -189,6 +189,12 @@ class Endpoint:
         """The tick at which the first session was established (-1: none yet)."""
         self.unsent = 0
         """Frames produced while there was no session to seal them under (not sent)."""
+        self.overruns = 0
+        """Wake-ups that found more than one tick due (:mod:`hapnet.core.pacing`)."""
+        self.caught_up_ticks = 0
+        """Ticks run late, back to back, to catch up."""
+        self.skipped_ticks = 0
+        """Ticks skipped: the device did not step; the outgoing wave was held for them."""
         self.socket_errors: Counter[str] = Counter()
         """Send and receive errors the shell met, by errno name (the shell reports them)."""
         self.tx_min_margin_j = np.zeros(channels)
@@ -207,7 +213,8 @@ class Endpoint:
         self.last_rtt_ns = -1
         """The round trip measured from the last datagram; -1 if it carried no echo."""
         self.last_sent: list[tuple[Datagram, bytes]] = []
-        """The DATA datagrams the last tick produced, with their bytes."""
+        """The DATA datagrams the last tick produced (and any skip before it), with their bytes."""
+        self._sent_while_skipping: list[tuple[Datagram, bytes]] = []
         self.last_wave_out = np.zeros(config.dof)
         """The wave the last tick gave the encoder."""
         self.last_playing = False
@@ -387,7 +394,7 @@ class Endpoint:
         self.session.poll(now_ns)
         self._take_session_output()
         self._watchdog(now_ns)
-        self.last_sent = []
+        self.last_sent, self._sent_while_skipping = self._sent_while_skipping, []
         before = self.jitter.offset_ticks
         result = self.jitter.play(self.ticks)
         if before is None and self.jitter.offset_ticks is not None:
@@ -417,6 +424,35 @@ class Endpoint:
         np.minimum(self.tx_min_margin_j, margin, out=self.tx_min_margin_j)
         self.ticks += 1
         return wave_in
+
+    def skip(self, ticks: int, now_ns: int) -> None:
+        """Skip ``ticks`` ticks the loop had no time for (the overload policy,
+        :mod:`hapnet.core.pacing`), keeping the sample timeline on both paths.
+
+        Outgoing: the last wave is held for the skipped samples, as a zero-order hold on a lost
+        sample would, and encoded (its energy counted in ``E_in`` as any sample's), so the
+        peer's frames stay on their sample times and its jitter buffer sees no drift. The frames
+        this completes are sent now. Incoming: the next tick plays its own sample; the decoder
+        seeks past the skipped ones. The device does not step (its time pauses for them).
+        """
+        if ticks <= 0:
+            return
+        self._start_clock(now_ns)
+        held = np.broadcast_to(self.last_wave_out, (ticks, self.config.dof))
+        sent_before = self.last_sent
+        self.last_sent = self._sent_while_skipping
+        for emission in self.encoder.push(held):
+            self._send(emission.frame, now_ns)
+        self.last_sent = sent_before  # the next tick reports these with its own
+        self.ticks += ticks
+        self.skipped_ticks += ticks
+
+    def overrun(self, late_ns: int, caught_up: int, skipped: int) -> None:
+        """The shell woke ``late_ns`` after a deadline with more than one tick due: counted, and
+        a ``TickOverrun`` event."""
+        self.overruns += 1
+        self.caught_up_ticks += caught_up
+        self._events.append(events.TickOverrun(self.ticks, late_ns, caught_up, skipped))
 
     def start_clock(self, t0_ns: int) -> None:
         """Anchor local tick 0 at ``t0_ns`` (the shell passes its first tick's deadline, so a
@@ -541,6 +577,11 @@ class Endpoint:
             },
             "rtt_ms": self.rtt.percentiles(1e6),
             "watchdog_trips": self.watchdog_trips,
+            "overruns": {
+                "count": self.overruns,
+                "caught_up_ticks": self.caught_up_ticks,
+                "skipped_ticks": self.skipped_ticks,
+            },
             "socket_errors": sum(self.socket_errors.values()),
             "socket_errors_by_errno": dict(self.socket_errors),
             "session": {

@@ -25,12 +25,17 @@ class Health:
     watchdog_trips: int
     tick_p99_us: float | None
     tick_max_us: float | None
+    overruns: int = 0
+    """Wake-ups with more than one tick due (the overload policy caught up or skipped)."""
+    skipped_ticks: int = 0
+    realtime_refused: str = ""
+    """What real-time scheduling asked for and did not get (``--realtime auto``)."""
 
     @property
     def fell_behind(self) -> bool:
-        """Late frames, or ticks later than a period at p99."""
+        """Late frames, overruns, or ticks later than a period at p99."""
         slow = self.tick_p99_us is not None and self.tick_p99_us > LATENESS_WARN_US
-        return self.late_frames > 0 or slow
+        return self.late_frames > 0 or self.overruns > 0 or slow
 
     def headlines(self, role: str) -> list[str]:
         """Lines for stderr (none when all is well). Watchdog trips get their own line: the peer
@@ -46,8 +51,15 @@ class Health:
             lines.append(
                 f"{role}: the loop fell behind: {self.late_frames} late frame(s); {timing}"
             )
-        elif self.fell_behind:
+        elif self.fell_behind and not self.overruns:
             lines.append(f"{role}: ticks ran late ({timing}), but no frame was late")
+        if self.overruns:
+            lines.append(
+                f"{role}: the loop woke more than a period late {self.overruns} time(s) and "
+                f"skipped {self.skipped_ticks} tick(s) (the device held; the timeline kept)"
+            )
+        if self.realtime_refused:
+            lines.append(f"{role}: ran without real-time scheduling: {self.realtime_refused}")
         if self.watchdog_trips:
             lines.append(
                 f"{role}: {self.watchdog_trips} watchdog trip(s): the peer was silent for the "
@@ -60,6 +72,14 @@ def health(summary: Mapping[str, Any]) -> Health:
     """The verdict of one side's exit summary."""
     rx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
     lateness = summary.get("tick_lateness_us") or {}
+    overruns = summary.get("overruns") or {}
+    realtime = summary.get("realtime") or {}
     return Health(
-        int(rx["late"]), int(summary["watchdog_trips"]), lateness.get("p99"), lateness.get("max")
+        int(rx["late"]),
+        int(summary["watchdog_trips"]),
+        lateness.get("p99"),
+        lateness.get("max"),
+        int(overruns.get("count", 0)),
+        int(overruns.get("skipped_ticks", 0)),
+        str(realtime.get("refused", "")),
     )

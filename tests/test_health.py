@@ -39,6 +39,19 @@ def test_late_frames_slow_ticks_and_trips_each_get_a_line() -> None:
     assert "2 watchdog trip(s)" in tripped.headlines("teleoperator")[0]
 
 
+def test_overruns_and_refused_real_time_each_get_a_line() -> None:
+    s = summary(0, 0, 400.0)
+    s["overruns"] = {"count": 3, "caught_up_ticks": 1, "skipped_ticks": 40}
+    s["realtime"] = {"refused": "SCHED_FIFO: not permitted"}
+    verdict = health(s)
+    assert verdict.fell_behind
+    assert verdict.headlines("operator") == [
+        "operator: the loop woke more than a period late 3 time(s) and skipped 40 tick(s) "
+        "(the device held; the timeline kept)",
+        "operator: ran without real-time scheduling: SCHED_FIFO: not permitted",
+    ]
+
+
 def test_fail_on_late_refuses_a_negative_count() -> None:
     result = CliRunner().invoke(main, ["loopback", "--seconds", "1", "--fail-on-late", "-1"])
     assert result.exit_code == 2 and "--fail-on-late" in result.output

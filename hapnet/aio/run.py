@@ -1,4 +1,4 @@
-"""Running services: the event loop (uvloop, or asyncio's own), tickers and signals."""
+"""Running services: the event loop (uvloop, or asyncio's own) supervising the tick thread."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from collections.abc import Awaitable, Callable
 from typing import Any, TypeVar
 
 from hapnet.aio.service import Service
-from hapnet.aio.ticker import Ticker
+from hapnet.aio.tickloop import TickLoop, run_prepared
 from hapnet.wire.noise import warm_up
 
 T = TypeVar("T")
@@ -46,10 +46,17 @@ def _exception_handler(counts: list[int]) -> Callable[[asyncio.AbstractEventLoop
     return handle
 
 
-async def serve(services: list[Service]) -> int:
-    """Tick every service until each reaches its tick limit or SIGINT/SIGTERM arrives.
+def _print_internal_error(counts: list[int], exc: BaseException) -> None:
+    counts[0] += 1
+    print(f"hapnet: internal error in the tick thread: {type(exc).__name__}: {exc}",
+          file=sys.stderr)  # fmt: skip
 
-    Returns how many internal errors the event loop caught (0 in a healthy run).
+
+async def serve(services: list[Service], ticks: TickLoop) -> int:
+    """Tick every service on ``ticks`` (started: real time applied) until each reaches its tick
+    limit, one fails, or SIGINT/SIGTERM arrives; the tick thread has ended when this returns.
+
+    Returns how many internal errors were caught (0 in a healthy run).
     """
     loop = asyncio.get_running_loop()
     warm_up()
@@ -59,32 +66,27 @@ async def serve(services: list[Service]) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
-    tickers = [Ticker(loop, s.endpoint.config.tick_ns, s.on_tick) for s in services]
-    for ticker in tickers:
-        ticker.start()
+    finished = asyncio.Event()
 
-    async def all_done() -> None:
-        pending = {asyncio.ensure_future(s.done.wait()) for s in services}
-        try:
-            while pending:
-                _, pending = await asyncio.wait(pending, return_when=asyncio.FIRST_COMPLETED)
-                if any(s.failure for s in services):
-                    return  # one side failed (loopback: the other stops with it)
-        finally:
-            for waiter in pending:
-                waiter.cancel()
+    def on_finished() -> None:  # on the tick thread: one hop to the loop, once per run
+        with contextlib.suppress(RuntimeError):  # the loop has closed
+            loop.call_soon_threadsafe(finished.set)
 
-    finished = asyncio.create_task(all_done())
-    stopped = asyncio.create_task(stop.wait())
+    undo = run_prepared(ticks, services, on_finished)
+    waiters = {asyncio.create_task(finished.wait()), asyncio.create_task(stop.wait())}
     try:
-        await asyncio.wait({finished, stopped}, return_when=asyncio.FIRST_COMPLETED)
+        await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
     finally:
-        finished.cancel()
-        stopped.cancel()
-        for ticker in tickers:
-            ticker.stop()
+        for waiter in waiters:
+            waiter.cancel()
+        ticks.stop()
+        undo()
+        if ticks.error is not None:
+            _print_internal_error(errors, ticks.error)
+        state = ticks.state.as_dict() if ticks.state is not None else {}
         for service in services:
-            service.done.set()
+            service.done = True
+            service.realtime = state
             service.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):

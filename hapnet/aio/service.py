@@ -1,10 +1,17 @@
-"""An asyncio service around one pure :class:`~hapnet.endpoint.Endpoint`.
+"""One daemon's side of the shell: a UDP socket, a device and one pure
+:class:`~hapnet.endpoint.Endpoint`, driven by the tick thread (:mod:`hapnet.aio.tickloop`).
 
-It owns a UDP socket, a :class:`~hapnet.aio.ticker.Ticker` and the device, passes ``now`` in,
-sends what the endpoint returns, and counts events. Bad datagrams never raise here: the endpoint
-drops and counts them. A send never fails a tick: ``sendto`` errors are counted by errno
-(``socket_errors``). Where datagrams go is the session's decision (the handshake sets the peer);
-the shell only resolves host names, once, at start (:func:`resolve`).
+The thread calls :meth:`Service.drain` when the socket is readable (a bounded number of
+datagrams per tick), :meth:`Service.tick` at each deadline and :meth:`Service.skip` when the
+overload policy skips ticks; this module passes ``now`` in, sends what the endpoint returns and
+counts events. Bad datagrams never raise here: the endpoint drops and counts them. A send never
+fails a tick: ``sendto`` errors are counted by errno (``socket_errors``). Where datagrams go is
+the session's decision (the handshake sets the peer); the shell only resolves host names, once,
+at start (:func:`resolve`).
+
+The socket's receive buffer is sized for a flood (``SO_RCVBUF``, 4 MiB, forced where root may),
+and the kernel's own drops on it (a full buffer) are read from every datagram's ``SO_RXQ_OVFL``
+count and reported: a datagram lost before hapnet saw it is not lost silently.
 
 With a log, the pure :class:`~hapnet.record.topics.Recorder` turns each receive and tick into
 records and the :class:`~hapnet.record.sink.McapSink` takes them without blocking (one batch per
@@ -13,16 +20,16 @@ tick): the control loop never waits for the disk.
 
 from __future__ import annotations
 
-import asyncio
+import contextlib
 import errno
 import os
 import socket
+import sys
 import time
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from hapnet.core.histogram import LogHistogram
 from hapnet.endpoint import Endpoint, WavePort
@@ -76,58 +83,92 @@ def resolve(flag: str, host: str, port: int, family: int = 0) -> tuple[int, Addr
     return int(found_family), (str(sockaddr[0]), int(sockaddr[1]))
 
 
-class _Protocol(asyncio.DatagramProtocol):
-    def __init__(self, service: Service) -> None:
-        self.service = service
+RCVBUF_BYTES = 4 << 20
+"""The socket's receive buffer: 4 MiB holds 0.2 s of a 20,000/s flood of 1 kB datagrams (or
+~50,000 small ones), so a flood the loop drains within its receive budget loses nothing valid."""
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux; Python does not export it
+_SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
+_ANCILLARY_BYTES = socket.CMSG_SPACE(4)
+MAX_DATAGRAM_BYTES = 65_535
 
-    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
-        self.service.on_datagram(data, (str(addr[0]), int(addr[1])))
 
-    def error_received(self, exc: Exception) -> None:
-        # ICMP port unreachable while the peer is not up yet: counted, never fatal.
-        self.service.endpoint.socket_error(errno_name(exc))
+def _open_socket(listen: Address) -> tuple[socket.socket, int]:
+    """A bound, non-blocking UDP socket with a large receive buffer and drop counting."""
+    family = socket.AF_INET6 if ":" in listen[0] else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        sock.bind(listen)
+    except OSError:
+        sock.close()
+        raise
+    sock.setblocking(False)
+    try:  # root may exceed net.core.rmem_max; others get what rmem_max allows
+        sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, RCVBUF_BYTES)
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+    with contextlib.suppress(OSError):  # not Linux: drops are not counted
+        sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+    return sock, sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
 
 
 @dataclass(repr=False)  # never print a repr: the endpoint's state is no message for a user
 class Service:
-    """One daemon: endpoint + device + socket + ticker."""
+    """One daemon: endpoint + device + socket, ticked by the tick thread."""
 
     endpoint: Endpoint
     device: WavePort
     listen: Address
     ticks_limit: int | None = None
     """Stop after this many ticks (None: until stopped)."""
-    transport: asyncio.DatagramTransport | None = None
+    sock: socket.socket | None = None
     event_counts: Counter[str] = field(default_factory=Counter)
     lateness: LogHistogram = field(default_factory=LogHistogram)
     """Tick lateness of the whole run, in constant memory (quantiles within 2.3 %)."""
-    done: asyncio.Event = field(default_factory=asyncio.Event)
+    done: bool = False
+    """Set (by the tick thread) when the tick limit is reached or the endpoint failed."""
     recorder: Recorder | None = None
     sink: McapSink | None = None
     """Where records go when logging (both or neither)."""
     failure: str | None = None
     """Why the daemon stopped before its time (the operator's refused handshake), if it did."""
+    rcvbuf_bytes: int = 0
+    """The receive buffer the kernel granted (Linux reports twice the request: its overhead)."""
+    kernel_drops: int = 0
+    """Datagrams the kernel dropped on this socket because its buffer was full (SO_RXQ_OVFL)."""
+    deferred_ticks: int = 0
+    """Ticks whose receive budget ran out (what was left in the socket waited for the next)."""
+    realtime: dict[str, object] = field(default_factory=dict)
+    """What the tick thread got (:class:`~hapnet.aio.realtime.RealtimeState`), for the summary."""
     _pending: list[Record] = field(default_factory=list)
+    _closed: bool = False
+    _buffer: bytearray = field(default_factory=lambda: bytearray(MAX_DATAGRAM_BYTES))
 
-    async def open(self) -> Address:
-        """Bind the socket; returns the bound address (port 0 picks a free one).
-
-        The socket is bound here, not by the event loop, so a bind error keeps its errno (uvloop's
-        own says only "could not bind")."""
-        loop = asyncio.get_running_loop()
-        family = socket.AF_INET6 if ":" in self.listen[0] else socket.AF_INET
-        sock = socket.socket(family, socket.SOCK_DGRAM)
-        try:
-            sock.bind(self.listen)
-        except OSError:
-            sock.close()
-            raise
-        sock.setblocking(False)
-        transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=sock)
-        self.transport = transport
-        host, port = transport.get_extra_info("sockname")[:2]
+    def open(self) -> Address:
+        """Bind the socket; returns the bound address (port 0 picks a free one)."""
+        self.sock, self.rcvbuf_bytes = _open_socket(self.listen)
+        host, port = self.sock.getsockname()[:2]
         self.listen = (host, port)
         return self.listen
+
+    def drain(self, budget: int) -> int:
+        """Read and handle up to ``budget`` datagrams waiting on the socket; returns how many."""
+        sock = self.sock
+        if sock is None:
+            return 0
+        view = memoryview(self._buffer)
+        for handled in range(budget):
+            try:
+                size, ancillary, _, addr = sock.recvmsg_into([view], _ANCILLARY_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return handled
+            except OSError as exc:  # ICMP port unreachable while the peer is not up yet
+                self.endpoint.socket_error(errno_name(exc))
+                continue
+            for level, kind, value in ancillary:
+                if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
+                    self.kernel_drops = int.from_bytes(value[:4], sys.byteorder)
+            self.on_datagram(bytes(view[:size]), (str(addr[0]), int(addr[1])))
+        return budget
 
     def on_datagram(self, data: bytes, addr: Address) -> None:
         """A datagram from the socket."""
@@ -140,22 +181,31 @@ class Service:
         self._drain_events(now)
         if self.endpoint.failure is not None:  # the endpoint decides; the shell stops
             self.failure = self.endpoint.failure
-            self.done.set()
+            self.done = True
 
     def _send_all(self) -> None:
-        transport = self.transport
+        sock = self.sock
         for data, addr in self.endpoint.datagrams_to_send():
-            if transport is None:
+            if sock is None:
                 self.endpoint.socket_error("not_open")
                 continue
             try:
-                transport.sendto(data, addr)
+                sock.sendto(data, addr)
             except (OSError, ValueError, TypeError) as exc:  # never let a send fail a tick
                 self.endpoint.socket_error(errno_name(exc))
 
-    def on_tick(self, deadline_ns: int) -> None:
-        """One tick, called on the loop by the ticker thread."""
-        if self.done.is_set():
+    def skip(self, ticks: int, now_ns: int) -> None:
+        """Skip ``ticks`` ticks (the overload policy): the endpoint keeps the sample timeline."""
+        self.endpoint.skip(ticks, now_ns)
+        self._send_all()
+
+    def overrun(self, late_ns: int, caught_up: int, skipped: int) -> None:
+        """The tick thread woke with more than one tick due (counted by the endpoint)."""
+        self.endpoint.overrun(late_ns, caught_up, skipped)
+
+    def tick(self, deadline_ns: int) -> None:
+        """One tick, due at ``deadline_ns``, on the tick thread."""
+        if self.done:
             return
         self.endpoint.start_clock(deadline_ns)
         now = time.monotonic_ns()
@@ -171,7 +221,7 @@ class Service:
             self.sink.put(self._pending)
             self._pending = []
         if self.ticks_limit is not None and self.endpoint.ticks >= self.ticks_limit:
-            self.done.set()
+            self.done = True
 
     def _drain_events(self, now_ns: int) -> None:
         while (event := self.endpoint.next_event()) is not None:
@@ -180,9 +230,12 @@ class Service:
                 self._pending.append(self.recorder.event(event, now_ns))
 
     def close(self) -> None:
-        """Close the socket, then the log (what is still queued is written first)."""
-        if self.transport is not None:
-            self.transport.close()
+        """Close the socket, then the log (what is still queued is written first); once."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.sock is not None:
+            self.sock.close()
         if self.sink is not None:
             if self._pending:
                 self.sink.put(self._pending)
@@ -191,9 +244,15 @@ class Service:
             self.sink.close(time.monotonic_ns() + offset_ns)
 
     def summary(self) -> dict[str, object]:
-        """The endpoint's summary plus tick lateness, socket errors and event counts."""
+        """The endpoint's summary plus tick lateness, the socket, real time and event counts."""
         result = self.endpoint.summary()
         result["tick_lateness_us"] = self.lateness.percentiles(1e3)
+        result["socket"] = {
+            "rcvbuf_bytes": self.rcvbuf_bytes,
+            "kernel_drops": self.kernel_drops,
+            "deferred_ticks": self.deferred_ticks,
+        }
+        result["realtime"] = dict(self.realtime)
         result["events"] = dict(self.event_counts)
         if self.sink is not None:
             result["log"] = self.sink.summary()

@@ -43,6 +43,17 @@ class ClockSlipped(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class TickOverrun(Event):
+    """The loop woke ``late_ns`` after a deadline with more than one tick due (overload policy,
+    :mod:`hapnet.core.pacing`): ``caught_up`` ticks ran late back to back, ``skipped`` were
+    skipped (their samples advanced without running the device)."""
+
+    late_ns: int
+    caught_up: int
+    skipped: int
+
+
+@dataclass(frozen=True, slots=True)
 class WatchdogTripped(Event):
     """No valid datagram for the watchdog time: the device went to its safe state."""
 

@@ -102,7 +102,8 @@ def side_report(log: LogData) -> Report:
     """One side's report (``hapnet replay LOG``)."""
     config = log.config
     ts_s = 1.0 / float(config["fs_hz"])
-    ticks = len(log.energy)
+    # Ticks the overload policy skipped have no message but count, as they do live.
+    ticks = int(log.energy.array("tick", np.int64)[-1]) + 1 if len(log.energy) else 0
     seconds = ticks * ts_s
     start_ns = int(log.energy.time_ns[0]) if ticks else 0
     tx_name, rx_name = _names(log.role)

@@ -56,6 +56,11 @@ def describe(event: events.Event) -> str:
         case events.ClockSlipped(step=step, offset_ticks=offset):
             what = "repeated a sample (peer clock slow)" if step > 0 else "skipped a sample"
             return f"clock drift: {what}; playout offset now {offset} ticks"
+        case events.TickOverrun(late_ns=late, caught_up=caught_up, skipped=skipped):
+            return (
+                f"the loop woke {late / 1e6:.2f} ms late: {caught_up} tick(s) caught up, "
+                f"{skipped} skipped"
+            )
         case events.WatchdogTripped(silent_ns=silent):
             return f"no valid datagram for {silent / 1e6:.1f} ms: safe state"
         case events.WatchdogCleared():

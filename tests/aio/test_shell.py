@@ -15,15 +15,15 @@ from hapnet.aio.service import ResolveError, Service, resolve
 from tests.core.pair import make_pair
 
 
-class FailingTransport:
-    """A datagram transport whose sends fail as a real one can (and one that uvloop raises)."""
+class FailingSocket:
+    """A datagram socket whose sends fail as a real one can."""
 
     def __init__(self) -> None:
         self.sent = 0
         self.errors = [
             OSError(errno.ENETUNREACH, "Network is unreachable"),
             OSError(errno.EPERM, "Operation not permitted"),
-            ValueError("a DNS lookup is required"),
+            ValueError("an address of the wrong family"),
         ]
 
     def sendto(self, data: bytes, addr: Any) -> None:
@@ -43,15 +43,15 @@ def test_send_errors_are_counted_by_errno_and_never_fail_a_tick(
     monkeypatch.setattr(time, "monotonic_ns", lambda: clock[0])  # the shell's clock, virtual
     pair = make_pair("raw", 1)
     service = Service(pair.op, pair.hsi, ("127.0.0.1", 0), ticks_limit=800)
-    service.transport = FailingTransport()  # type: ignore[assignment]
+    service.sock = FailingSocket()  # type: ignore[assignment]
     for n in range(800):  # HELLOs at 0, 250, 500 and 750 ms: every one of them fails
         clock[0] = n * 1_000_000
-        service.on_tick(clock[0])  # raises nothing
+        service.tick(clock[0])  # raises nothing
     assert dict(pair.op.socket_errors) == {"ENETUNREACH": 2, "EPERM": 1, "ValueError": 1}
     summary = service.summary()
     assert summary["socket_errors"] == pair.op.session.hellos_sent == 4
     assert summary["socket_errors_by_errno"] == dict(pair.op.socket_errors)
-    assert summary["ticks"] == 800 and service.done.is_set()
+    assert summary["ticks"] == 800 and service.done
     assert repr(service).startswith("<hapnet.aio.service.Service object"), "no field repr"
 
 

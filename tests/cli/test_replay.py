@@ -20,6 +20,7 @@ from mcap.reader import make_reader
 
 from hapnet.core.energy import accumulate_energy
 from hapnet.record.reader import read_log
+from hapnet.record.recode import encoder_input
 from tests.cli.test_daemons import EXE, start_operator
 
 JS = Path(__file__).parent.parent / "record" / "js"
@@ -87,7 +88,10 @@ def test_energies_recomputed_from_signals_match_the_energy_topic(
     _, log_dir = loopback_logs
     for role in ("operator", "teleoperator"):
         log = read_log(log_dir / f"{role}.mcap")
-        enc_in = accumulate_energy(np.zeros(1), log.signals.array("wave_out"), 1e-3)
+        # The encoder took a held wave at each tick the overload policy skipped (none logged);
+        # the decoder played nothing at them.
+        ticks = log.energy.array("tick", np.int64)
+        enc_in = accumulate_energy(np.zeros(1), encoder_input(log), 1e-3)[ticks]
         dec_out = accumulate_energy(np.zeros(1), log.signals.array("wave_in"), 1e-3)
         np.testing.assert_allclose(enc_in, log.energy.array("enc_in_j"), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(dec_out, log.energy.array("dec_out_j"), rtol=1e-12, atol=1e-15)
@@ -134,7 +138,10 @@ def test_an_independent_reader_reads_them(loopback_logs: tuple[dict[str, Any], P
         log = read_log(path)
         assert seen["profile"] == "hapnet"
         assert seen["messageCount"] == log.messages == sum(seen["topics"].values())
-        assert seen["topics"]["/hapnet/energy"] == len(log.energy) == round(SECONDS * 1000)
+        # One record per tick run: the overload policy's skipped ticks have none (a busy machine).
+        ran = round(SECONDS * 1000) - summaries[role]["overruns"]["skipped_ticks"]
+        assert summaries[role]["ticks"] == round(SECONDS * 1000)
+        assert seen["topics"]["/hapnet/energy"] == len(log.energy) == ran
         assert seen["topics"]["/hapnet/tx"] == _paths(summaries[role])[0]["sent"]
         assert seen["config"]["role"] == role
         assert {s["type"] for s in seen["schemas"].values()} == {"object"}
@@ -249,7 +256,8 @@ def test_sigterm_closes_the_log_cleanly_and_never_overwrites(
     summary = json.loads(out)
     data = read_log(written)
     assert data.complete and not data.warning
-    assert len(data.energy) == summary["ticks"]
+    assert len(data.energy) == summary["ticks"] - summary["overruns"]["skipped_ticks"]
+    assert int(data.energy.array("tick")[-1]) + 1 == summary["ticks"]
     assert summary["log"]["written"] == data.messages and summary["log"]["dropped"] == 0
 
 
@@ -286,7 +294,10 @@ def test_a_frozen_writer_never_stalls_the_control_loop(tmp_path: Path, key_file:
     assert summary["ticks"] == 4000, "the loop kept its rate"
     assert summary["log"]["dropped"] == 0, "2 s fit in the pipe and the buffer"
     data = read_log(log)
-    assert data.complete and [int(t) for t in data.energy.array("tick")] == list(range(4000))
+    ticks = [int(t) for t in data.energy.array("tick")]
+    skipped = summary["overruns"]["skipped_ticks"]
+    assert data.complete and len(ticks) == 4000 - skipped and ticks[-1] == 3999
+    assert ticks == sorted(set(ticks)), "every tick run logged once, in order"
 
 
 def test_end_to_end_margin_needs_no_clock_sync(

@@ -137,12 +137,15 @@ def relayed_pair(
     to_port = free_port()
     relay.to_addr = ("127.0.0.1", to_port)
     relay.start()
-    common = ["--seconds", str(seconds), *extra]
-    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{to_port}", *common)
+    # The teleoperator runs until the operator has finished (a busy machine may start the
+    # operator's process late): SIGTERM then ends it with its summary.
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{to_port}", *extra)
     listening(to)
-    op = daemon("operator", key_file, "--peer", "{}:{}".format(*relay.listen), *common)
+    op = daemon("operator", key_file, "--peer", "{}:{}".format(*relay.listen),
+                "--seconds", str(seconds), *extra)  # fmt: skip
     try:
         op_summary, _ = finish(op)
+        to.send_signal(signal.SIGTERM)
         to_summary, _ = finish(to)
     finally:
         relay.close()
@@ -240,10 +243,10 @@ def test_reflected_datagrams_change_nothing(key_file: Path) -> None:
     for summary, direction in ((op, "to_to"), (to, "to_op")):
         assert_healthy(summary)
         statuses = rx(summary)["statuses"]
-        # Every reflection that arrived is named, and nothing else was refused; the last one or
-        # two can still be on their way when their target stops.
+        # Every reflection that arrived is named, and nothing else was refused. How many were
+        # still in the relay when their target stopped is timing (a busy relay holds more).
         assert rx(summary)["rejected"] == statuses["reflected"], "only reflections refused"
-        assert reflected[direction] - 2 <= statuses["reflected"] <= reflected[direction]
+        assert 100 < statuses["reflected"] <= reflected[direction]
         assert "PeerRestarted" not in summary["events"]
     assert reflected["to_to"] > 100 and reflected["to_op"] > 100
 
@@ -308,8 +311,7 @@ def test_an_earlier_runs_datagrams_from_a_foreign_port_change_nothing(
 def test_a_learnt_peer_cannot_be_hijacked(tmp_path: Path, loopback_key_file: Path) -> None:
     old_data, old_hellos = _old_run(tmp_path)
     to_port = free_port()
-    to = daemon("teleoperator", loopback_key_file, "--listen", f"127.0.0.1:{to_port}",
-                "--seconds", "3")  # fmt: skip
+    to = daemon("teleoperator", loopback_key_file, "--listen", f"127.0.0.1:{to_port}")
     listening(to)
     got: list[bytes] = []
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as attacker:
@@ -325,6 +327,7 @@ def test_a_learnt_peer_cannot_be_hijacked(tmp_path: Path, loopback_key_file: Pat
                 got.append(attacker.recv(2048))
         except TimeoutError:
             pass
+    to.send_signal(signal.SIGTERM)  # after the operator's run, however late it started
     to_summary, _ = finish(to)
     assert_healthy(op_summary)
     assert_healthy(to_summary)

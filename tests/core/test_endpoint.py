@@ -408,3 +408,59 @@ def test_only_the_refused_operator_fails() -> None:
         pair.op.receive_datagram(answer, 2 * MS, TO_ADDR)
     assert pair.op.failure == "handshake refused: peer has k = 20; this side k = 10"
     assert to.failure is None and to.refusal == "peer has k = 10; this side k = 20"
+
+
+def _stall_operator(pair: Pair, start: int, ticks: int, skip: bool) -> None:
+    """The operator's loop stalls for ``ticks`` ticks from ``start`` (the teleoperator runs on);
+    then it either skips them (the overload policy) or simply carries on one tick late each."""
+    for n in range(start, start + ticks):
+        now = n * MS
+        for data in pair.to_link.deliver(now):
+            pair.to.receive_datagram(data, now, OP_ADDR)
+        pair.to.tick(now, pair.robot)
+        for data, _ in pair.to.datagrams_to_send():
+            pair.op_link.send(now, data, len(data) + 28)
+    now = (start + ticks) * MS
+    for data in pair.op_link.deliver(now):  # what waited in the socket during the stall
+        pair.op.receive_datagram(data, now, TO_ADDR)
+    if skip:
+        pair.op.overrun(ticks * MS, 0, ticks)
+        pair.op.skip(ticks, now)
+        for data, _ in pair.op.datagrams_to_send():
+            pair.to_link.send(now, data, len(data) + 28)
+
+
+@pytest.mark.parametrize("skip", [True, False])
+def test_skipped_ticks_keep_the_sample_timeline(skip: bool) -> None:
+    pair = run_pair(make_pair("eds", 10), 600)
+    _stall_operator(pair, 600, 50, skip)
+    if skip:
+        run_pair(pair, 2000, start_tick=650)
+    else:  # the operator is 50 ticks behind its own clock for good: run it with a lag
+        for n in range(650, 2650):
+            now = n * MS
+            for data in pair.to_link.deliver(now):
+                pair.to.receive_datagram(data, now, OP_ADDR)
+            for data in pair.op_link.deliver(now):
+                pair.op.receive_datagram(data, now, TO_ADDR)
+            pair.op.tick(now, pair.hsi)
+            pair.to.tick(now, pair.robot)
+            for data, _ in pair.op.datagrams_to_send():
+                pair.to_link.send(now, data, len(data) + 28)
+            for data, _ in pair.to.datagrams_to_send():
+                pair.op_link.send(now, data, len(data) + 28)
+    late = pair.to.statuses["late"]
+    if skip:
+        # The frames the skip completed are late (sent 50 ms after their samples), nothing after.
+        assert pair.op.ticks == pair.to.ticks == 2650
+        assert pair.op.skipped_ticks == 50 and pair.op.overruns == 1
+        assert late <= 50 // 10 + 1 and pair.to.slips == 0
+        assert pair.op.summary()["overruns"] == {
+            "count": 1, "caught_up_ticks": 0, "skipped_ticks": 50
+        }  # fmt: skip
+    else:
+        # Without the skip the operator's samples run 50 ms behind the teleoperator's timeline:
+        # every later frame is late (until the drift tracker slowly slipped, a tick per 4 s).
+        assert pair.op.ticks == 2600 and late > 150
+    assert min(min(m) for m in pair.command_margin) >= 0
+    assert pair.to.jitter.decoder.ledger.available_j.min() >= 0

@@ -1,0 +1,242 @@
+"""The tick thread: it owns the sockets and runs every tick itself, at its deadline.
+
+Why a thread and not the event loop (DESIGN.md §7, measured in docs/timing.md): asyncio's timers
+work in whole milliseconds (uvloop) or round waits up, so ticks ran ~0.5 ms late at p50. The first
+design had a thread sleep to each deadline and post the tick to the loop with
+``call_soon_threadsafe``; the hop added 10-25 µs idle, and under load the loop fell seconds
+behind: the ticker posted 1000 callbacks a second whatever the loop did, a queue with no bound,
+and SIGTERM waited behind it. Here the thread that wakes at the deadline is the one that ticks:
+
+1. Until the deadline it waits in ``select`` on the sockets, so a datagram is handled when it
+   arrives (its receive time is its own, and a handshake is answered at once), up to a receive
+   budget per tick (``RECEIVE_BUDGET``, ``RECEIVE_BUDGET_FRACTION`` of the period). A flood
+   beyond the budget waits in the socket buffer, never in the tick: the tick runs on time. The
+   last ``spin_us`` before the deadline may be spent spinning on the clock (``--spin-us``):
+   this VM wakes a sleeping thread 50-80 µs late at p50 and 250-400 µs at p99 even in C under
+   SCHED_FIFO (docs/timing.md); a spin of 200 µs brought C's p99 to 63 µs.
+2. At the deadline it asks the :class:`~hapnet.core.pacing.Pacer` what is due: normally one
+   tick; after a stall, up to two caught up, or all but the newest skipped (``TickOverrun``).
+3. Each due tick runs the endpoint, sends and hands the log batch on (the sink never blocks).
+4. After the tick, with time to spare, a young-generation garbage collection (the collector is
+   otherwise off during the run, its long-lived objects frozen: no collection inside a tick).
+
+asyncio supervises: signals, waiting for the end, and later a live view. Everything a tick
+touches is touched only by this thread while it runs; the supervisor reads the services after
+:meth:`TickLoop.stop` has joined it. The GIL switch interval is lowered while the thread runs
+(``SWITCH_INTERVAL_S``), so a Python thread holding the GIL delays a deadline by at most that.
+"""
+
+from __future__ import annotations
+
+import gc
+import select
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+from hapnet.aio import realtime
+from hapnet.aio.service import Service
+from hapnet.core.histogram import LogHistogram
+from hapnet.core.pacing import Pacer
+
+RECEIVE_BUDGET = 256
+"""Datagrams handled per socket per tick at most. Valid traffic is at most one DATA per tick plus
+a few handshakes; at ~5 µs per rejected datagram (bench_load.py), 256 is ~1.3 ms of a flood of
+256,000/s, and the time budget below stops it sooner."""
+RECEIVE_BUDGET_FRACTION = 0.3
+"""Of each period, the most spent handling datagrams before the tick (the rest is the tick's)."""
+SWITCH_INTERVAL_S = 2e-4
+"""The GIL switch interval while the tick thread runs (Python's default is 5 ms)."""
+GC_EVERY_TICKS = 100
+"""A young-generation collection every 100 ticks, after a tick with time to spare."""
+GC_FULL_EVERY_TICKS = 60_000
+"""And a full one every minute (objects that survive young collections)."""
+GC_SLACK_NS = 300_000
+"""The time to the next deadline a collection needs (a young one takes tens of µs)."""
+START_LEAD_NS = 2_000_000
+"""The first deadline, after the thread is ready: two periods, so tick 0 is not already late."""
+
+
+class _ReceiveBudget:
+    """What one tick may still spend on receiving: datagrams per socket and time in all."""
+
+    __slots__ = ("budget_ns", "by_socket", "counts", "open_sockets", "spent_ns")
+
+    def __init__(self, by_socket: dict[socket.socket, Service], budget_ns: int) -> None:
+        self.by_socket = by_socket
+        self.counts = dict.fromkeys(by_socket, 0)
+        self.open_sockets = list(by_socket)
+        self.spent_ns = 0
+        self.budget_ns = budget_ns
+
+    def spent(self) -> bool:
+        """The time budget is used up."""
+        return self.spent_ns >= self.budget_ns
+
+    def drain(self, ready: list[socket.socket]) -> None:
+        """Handle what waits on the ``ready`` sockets, within the budget."""
+        for sock in list(ready):
+            if self.spent():
+                return
+            started = time.monotonic_ns()
+            self.counts[sock] += self.by_socket[sock].drain(RECEIVE_BUDGET - self.counts[sock])
+            self.spent_ns += time.monotonic_ns() - started
+            if self.counts[sock] >= RECEIVE_BUDGET:
+                self.open_sockets.remove(sock)
+
+    def account(self) -> None:
+        """Count a deferral on every socket whose budget ran out this tick."""
+        for sock, count in self.counts.items():
+            if count >= RECEIVE_BUDGET or self.spent():
+                self.by_socket[sock].deferred_ticks += 1
+
+
+class TickLoop:
+    """One real-time thread ticking every service of a process (loopback's two share it)."""
+
+    def __init__(self, request: realtime.RealtimeRequest, spin_us: int = 0) -> None:
+        self.request = request
+        self.spin_ns = spin_us * 1000
+        """The last part of each wait spent spinning on the clock instead of sleeping."""
+        self.state: realtime.RealtimeState | None = None
+        self.gc_pause = LogHistogram()
+        """Duration of each collection run off the tick path."""
+        self.error: BaseException | None = None
+        """An unexpected exception that ended the thread (the supervisor reports it)."""
+        self._services: Sequence[Service] = ()
+        self._on_finished: Callable[[], None] = lambda: None
+        self._go = threading.Event()
+        self._applied = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._main, name="hapnet-tick", daemon=True)
+
+    def start(self) -> realtime.RealtimeState:
+        """Start the thread and make it real-time; returns what it got.
+
+        Raises :class:`~hapnet.aio.realtime.RealtimeRefusedError` in ``on`` mode if refused."""
+        self._thread.start()
+        self._applied.wait()
+        if self.error is not None:
+            self._thread.join()
+            raise self.error
+        assert self.state is not None
+        return self.state
+
+    def run(self, services: Sequence[Service], on_finished: Callable[[], None]) -> None:
+        """Begin ticking ``services``; ``on_finished`` is called (on this thread) once every
+        service is done or one has failed."""
+        self._services = services
+        self._on_finished = on_finished
+        self._go.set()
+
+    def stop(self) -> None:
+        """End the thread (within one period) and wait for it."""
+        self._stop.set()
+        self._go.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+    # --- the thread ---------------------------------------------------------------------------
+
+    def _main(self) -> None:
+        realtime.name_thread(b"hapnet-tick")
+        try:
+            self.state = realtime.apply(self.request)
+        except realtime.RealtimeRefusedError as exc:
+            self.error = exc
+            self._applied.set()
+            return
+        self._applied.set()
+        self._go.wait()
+        if self._stop.is_set():
+            return
+        try:
+            self._ticks()
+        except BaseException as exc:  # reported by the supervisor, never lost
+            self.error = exc
+            self._on_finished()
+
+    def _ticks(self) -> None:
+        services = list(self._services)
+        periods = {s.endpoint.config.tick_ns for s in services}
+        if len(periods) != 1:
+            raise ValueError("one tick thread ticks services of one rate only")
+        period = periods.pop()
+        t0 = time.monotonic_ns() + START_LEAD_NS
+        pacer = Pacer(t0, period)
+        for service in services:
+            service.endpoint.start_clock(t0)
+        by_socket = {s.sock: s for s in services if s.sock is not None}
+        budget_ns = round(period * RECEIVE_BUDGET_FRACTION)
+        finished = False
+        while not self._stop.is_set():
+            deadline = pacer.next_deadline_ns
+            self._receive_until(deadline, _ReceiveBudget(by_socket, budget_ns))
+            now = time.monotonic_ns()
+            plan = pacer.plan(now)
+            for service in services:
+                if plan.overrun:
+                    service.overrun(plan.late_ns, plan.run - 1, plan.skip)
+                if plan.skip:
+                    service.skip(plan.skip, now)
+                for tick in range(
+                    plan.first_tick + plan.skip, plan.first_tick + plan.skip + plan.run
+                ):
+                    service.tick(pacer.deadline_ns(tick))
+            if not finished and (all(s.done for s in services) or any(s.failure for s in services)):
+                finished = True
+                self._on_finished()
+            self._collect(pacer)
+
+    def _receive_until(self, deadline_ns: int, budget: _ReceiveBudget) -> None:
+        """Handle datagrams as they arrive until ``deadline_ns`` (the last ``spin_ns`` of it
+        spinning on the clock), then what arrived meanwhile, all within the tick's budget."""
+        wake_ns = deadline_ns - self.spin_ns
+        while not self._stop.is_set():
+            remaining = wake_ns - time.monotonic_ns()
+            if remaining <= 0:
+                break
+            if not budget.open_sockets or budget.spent():
+                time.sleep(remaining / 1e9)  # the rest waits in the socket buffer
+                break
+            ready, _, _ = select.select(budget.open_sockets, [], [], remaining / 1e9)
+            budget.drain(ready)
+        while time.monotonic_ns() < deadline_ns:  # the spin: no wake-up latency
+            pass
+        budget.drain(budget.open_sockets)
+        budget.account()
+
+    def _collect(self, pacer: Pacer) -> None:
+        """A garbage collection off the tick path, when due and the next deadline is far."""
+        tick = pacer.next_tick
+        if tick % GC_EVERY_TICKS or pacer.next_deadline_ns - time.monotonic_ns() < GC_SLACK_NS:
+            return
+        started = time.perf_counter_ns()
+        gc.collect(2 if tick % GC_FULL_EVERY_TICKS == 0 else 0)
+        self.gc_pause.add(time.perf_counter_ns() - started)
+
+
+def run_prepared(
+    loop: TickLoop, services: Sequence[Service], on_finished: Callable[[], None]
+) -> Callable[[], None]:
+    """Freeze the collector's long-lived objects, turn it off, lower the switch interval and
+    start ticking; returns the function that undoes all of it (call after :meth:`stop`)."""
+    gc.collect()
+    gc.freeze()
+    was_enabled = gc.isenabled()
+    gc.disable()
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    loop.run(services, on_finished)
+
+    def undo() -> None:
+        sys.setswitchinterval(interval)
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
+        if loop.state is not None:
+            realtime.release(loop.state)
+
+    return undo

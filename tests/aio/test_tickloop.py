@@ -1,0 +1,190 @@
+"""The tick thread's shell on real loopback sockets: bounded receive work, kernel drops counted,
+the real-time request granted or refused clearly, and a stall handled by the overload policy."""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+from typing import Any
+
+import pytest
+
+from hapnet.aio import realtime
+from hapnet.aio.service import Service
+from hapnet.aio.tickloop import RECEIVE_BUDGET, TickLoop, _ReceiveBudget, run_prepared
+from tests.core.pair import make_pair
+
+
+def _service(ticks: int | None = None) -> Service:
+    pair = make_pair("eds", 10)
+    service = Service(pair.op, pair.hsi, ("127.0.0.1", 0), ticks_limit=ticks)
+    service.open()
+    return service
+
+
+def _flood(port: int, count: int, size: int = 60) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+        for _ in range(count):
+            sender.sendto(os.urandom(size), ("127.0.0.1", port))
+
+
+def test_drain_takes_at_most_its_budget_and_leaves_the_rest_in_the_socket() -> None:
+    service = _service()
+    try:
+        _flood(service.listen[1], 300)
+        assert service.drain(256) == 256
+        assert service.drain(256) == 44
+        assert service.drain(256) == 0
+        assert service.endpoint.statuses["malformed"] + service.endpoint.statuses[
+            "bad_version"
+        ] == 300  # fmt: skip
+        assert service.kernel_drops == 0 and service.rcvbuf_bytes >= 1 << 20
+    finally:
+        service.close()
+
+
+def test_the_kernels_drops_on_a_full_buffer_are_read_and_counted() -> None:
+    service = _service()
+    try:
+        assert service.sock is not None
+        service.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # a tiny buffer
+        _flood(service.listen[1], 500, size=500)
+        received = 0
+        while (n := service.drain(64)) > 0:
+            received += n
+        assert 0 < received < 500
+        # A datagram carries the socket's drop count when it was queued: the drops show at the
+        # next datagram that gets through, and then every one lost is counted.
+        _flood(service.listen[1], 1)
+        assert service.drain(64) == 1
+        assert service.kernel_drops > 0
+        assert service.kernel_drops + received + 1 == 501
+        socket_summary: Any = service.summary()["socket"]
+        assert socket_summary["kernel_drops"] == service.kernel_drops
+    finally:
+        service.close()
+
+
+def test_the_receive_budget_stops_at_its_count_per_socket() -> None:
+    a, b = _service(), _service()
+    try:
+        _flood(a.listen[1], RECEIVE_BUDGET + 10)
+        _flood(b.listen[1], 5)
+        assert a.sock is not None and b.sock is not None
+        budget = _ReceiveBudget({a.sock: a, b.sock: b}, budget_ns=10**12)
+        budget.drain([a.sock, b.sock])
+        assert budget.counts == {a.sock: RECEIVE_BUDGET, b.sock: 5}
+        assert budget.open_sockets == [b.sock]  # a is done for this tick
+        budget.account()
+        assert (a.deferred_ticks, b.deferred_ticks) == (1, 0)
+        assert a.drain(100) == 10  # the rest waited in the socket, none was lost
+    finally:
+        a.close()
+        b.close()
+
+
+def test_the_receive_budget_stops_at_its_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    a = _service()
+    try:
+        _flood(a.listen[1], 20)
+        assert a.sock is not None
+        clock = iter(range(0, 10**9, 400_000))  # every reading 0.4 ms later: 0.8 ms a drain
+        monkeypatch.setattr(time, "monotonic_ns", lambda: next(clock))
+        budget = _ReceiveBudget({a.sock: a}, budget_ns=300_000)
+        budget.drain([a.sock])
+        assert budget.spent()
+        budget.drain([a.sock])  # nothing more this tick
+        assert budget.counts[a.sock] == 20 and a.drain(10) == 0
+        budget.account()
+        assert a.deferred_ticks == 1
+    finally:
+        a.close()
+
+
+def test_realtime_off_asks_for_nothing() -> None:
+    state = realtime.apply(realtime.RealtimeRequest("off"))
+    assert (state.policy, state.memory_locked, state.refused) == ("other", False, [])
+
+
+def _in_thread(request: realtime.RealtimeRequest) -> realtime.RealtimeState | BaseException:
+    result: list[realtime.RealtimeState | BaseException] = []
+
+    def run() -> None:
+        try:
+            state = realtime.apply(request)
+            result.append(state)
+            realtime.release(state)
+        except realtime.RealtimeRefusedError as exc:
+            result.append(exc)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join()
+    return result[0]
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling only")
+def test_realtime_on_is_granted_to_root_and_refused_by_name_otherwise() -> None:
+    got = _in_thread(realtime.RealtimeRequest("on", priority=10))
+    if os.geteuid() == 0:
+        assert isinstance(got, realtime.RealtimeState)
+        assert (got.policy, got.priority, got.memory_locked, got.refused) == ("fifo", 10, True, [])
+    else:  # an ordinary user without LimitRTPRIO
+        assert isinstance(got, realtime.RealtimeRefusedError)
+        assert "SCHED_FIFO" in str(got) or "mlockall" in str(got)
+
+
+def test_auto_reports_what_was_refused_and_on_fails_with_the_reason(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def refuse(*args: object) -> None:
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse, raising=False)
+    state = _in_thread(realtime.RealtimeRequest("auto"))
+    assert isinstance(state, realtime.RealtimeState)
+    assert state.policy == "other" and "LimitRTPRIO" in state.refused[0]
+    assert "LimitRTPRIO" in str(state.as_dict()["refused"])
+    refused = _in_thread(realtime.RealtimeRequest("on"))
+    assert isinstance(refused, realtime.RealtimeRefusedError)
+    assert str(refused).startswith("--realtime on: SCHED_FIFO: not permitted")
+
+
+def test_pinning_to_a_cpu_outside_the_allowed_set_is_refused() -> None:
+    if not hasattr(os, "sched_getaffinity"):
+        pytest.skip("no CPU affinity on this platform")
+    state = _in_thread(realtime.RealtimeRequest("auto", cpu=4096))
+    assert isinstance(state, realtime.RealtimeState)
+    assert state.cpu is None and any("--cpu 4096" in r for r in state.refused)
+
+
+def test_a_stall_is_skipped_not_queued_and_the_tick_count_holds() -> None:
+    pair = make_pair("eds", 10)
+    service = Service(pair.op, pair.hsi, ("127.0.0.1", 0), ticks_limit=400)
+    service.open()
+    done = threading.Event()
+    loop = TickLoop(realtime.RealtimeRequest("off"))
+    loop.start()
+    original = pair.op.tick
+
+    def stalling_tick(now_ns: int, dev: object) -> object:
+        if pair.op.ticks == 100:
+            time.sleep(0.05)  # 50 ms inside tick 100: at least 48 deadlines pass
+        return original(now_ns, dev)  # type: ignore[arg-type]
+
+    pair.op.tick = stalling_tick  # type: ignore[method-assign, assignment]
+    undo = run_prepared(loop, [service], done.set)
+    try:
+        assert done.wait(10)
+    finally:
+        loop.stop()
+        undo()
+        service.close()
+    summary: dict[str, Any] = service.summary()
+    overruns = summary["overruns"]
+    assert summary["ticks"] == 400  # the timeline: skipped ticks count
+    assert overruns["count"] >= 1 and overruns["skipped_ticks"] >= 47
+    assert service.lateness.count == 400 - overruns["skipped_ticks"]
+    assert service.event_counts["TickOverrun"] == overruns["count"]
