@@ -131,6 +131,10 @@ class EnergyLedger:
         ``allowed`` equals ``values`` wherever the budget covers it; ``enforced`` marks the
         channels where the ledger had to scale the sample down.
         """
+        after = self.debit_j + sample_energy_j(values, ts_s)  # fit_hold's first sum, exactly
+        if not (after > self.credit_j).any():  # covered: what fit_hold returns, in 3 operations
+            self.debit_j = after
+            return np.array(values, dtype=np.float64), np.zeros(values.shape, dtype=np.bool_)
         allowed, self.debit_j = fit_hold(values, self.debit_j, self.credit_j, 1, ts_s)
         enforced: BoolArray = allowed != values
         return allowed, enforced

@@ -74,6 +74,11 @@ def port_passivity_margin(params: TeleoperatorParams, env: Environment) -> float
     return float(np.min(port_impedance(omega, params, env).real))
 
 
+SCALAR_CHANNELS = 16
+"""Up to this many channels (a daemon's DoF) a plant steps in Python floats, not numpy: at a few
+elements numpy's per-call cost (~1 µs) dominates; the simulator's DoF × trials arrays stay numpy."""
+
+
 @dataclass(frozen=True, slots=True)
 class HsiParams:
     """The operator-side carriage."""
@@ -200,6 +205,9 @@ class Teleoperator:
         return h_r
 
     def _advance(self, g_r: FloatArray, coupled: bool) -> None:
+        if self.position_m.ndim == 1 and self.position_m.shape[0] <= SCALAR_CHANNELS:
+            self._advance_scalar(g_r, coupled)
+            return
         b = self.b_ns_per_m
         root = math.sqrt(2.0 * b)
         p = self.params
@@ -233,3 +241,57 @@ class Teleoperator:
                 x_c = x_c + h * (a - force / b)
         self.position_m, self.velocity_m_per_s, self.command_position_m = x, v, x_c
         self.force_n = total / p.substeps
+
+    def _advance_scalar(self, g_r: FloatArray, coupled: bool) -> None:
+        """:meth:`_advance` channel by channel in Python floats: the same operations in the same
+        order (IEEE doubles both), so the same result to the bit, without numpy's per-call cost
+        on arrays of a few elements (a daemon's tick: 5 sub-steps × ~20 operations)."""
+        b = self.b_ns_per_m
+        root = math.sqrt(2.0 * b)
+        p = self.params
+        h = self.ts_s / p.substeps
+        k_v, k_p = p.velocity_gain_ns_per_m, p.position_gain_n_per_m
+        k_eff = k_v + k_p * h
+        gain = 1.0 + k_eff / b if coupled else 1.0
+        k_e, b_e, wall = self.env.stiffness_n_per_m, self.env.damping_ns_per_m, self.env.wall_m
+        m_over_h = p.mass_kg / h
+        free_den = m_over_h + k_eff
+        contact_c = k_e * h + b_e
+        contact_den = free_den + gain * contact_c
+        positions, velocities, commands, forces = [], [], [], []
+        for g, x, v, x_c in zip(
+            g_r.tolist(),
+            self.position_m.tolist(),
+            self.velocity_m_per_s.tolist(),
+            self.command_position_m.tolist(),
+            strict=True,
+        ):
+            a = root * g / b
+            total = 0.0
+            for _ in range(p.substeps):
+                known = m_over_h * v + k_v * a
+                known = known + k_p * (x_c - x + h * a)
+                v_free = known / free_den
+                force = 0.0
+                if k_e > 0.0:
+                    offset = k_e * (x - wall)
+                    v_contact = (known - gain * offset) / contact_den
+                    f_contact = offset + contact_c * v_contact
+                    if x + h * v_free > wall and f_contact > 0.0:
+                        v, force = v_contact, f_contact
+                    else:
+                        v = v_free
+                    total = total + force
+                else:
+                    v = v_free
+                x = x + h * v
+                if coupled:
+                    x_c = x_c + h * (a - force / b)
+            positions.append(x)
+            velocities.append(v)
+            commands.append(x_c)
+            forces.append(total / p.substeps)
+        self.position_m = np.array(positions)
+        self.velocity_m_per_s = np.array(velocities)
+        self.command_position_m = np.array(commands)
+        self.force_n = np.array(forces)

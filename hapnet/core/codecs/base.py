@@ -24,7 +24,7 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 
-from hapnet.core.energy import EnergyLedger, FloatArray, accumulate_energy
+from hapnet.core.energy import EnergyLedger, FloatArray, accumulate_energy, sample_energy_j
 from hapnet.errors import ConfigError, InputError
 
 # The largest wave amplitude the core accepts, in √W. Physical waves are below ~1e4; the bound
@@ -119,6 +119,10 @@ def check_samples(samples: npt.ArrayLike, channels: tuple[int, ...]) -> FloatArr
             f"samples have shape {x.shape}; expected (n, {', '.join(map(str, channels))}) "
             f"for {channels} channel(s)"
         )
+    # One reduction for both checks on the 1 kHz path (NaN fails the comparison too); the
+    # detailed message is built only when something is wrong.
+    if x.size and float(np.abs(x).max()) <= MAX_ABS_WAVE:
+        return x
     if not np.all(np.isfinite(x)):
         bad = np.argwhere(~np.isfinite(x))[0]
         raise InputError(f"sample {tuple(int(i) for i in bad)} is {x[tuple(bad)]}; finite only")
@@ -157,7 +161,10 @@ class Encoder(ABC):
         x = check_samples(samples, self.channels)
         if x.shape[0] == 0:
             return []
-        energies = accumulate_energy(self.energy_in_j, x, self.ts_s)
+        if x.shape[0] == 1:  # the daemons' tick: the same float additions, fewer temporaries
+            energies = (self.energy_in_j + sample_energy_j(x[0], self.ts_s))[np.newaxis]
+        else:
+            energies = accumulate_energy(self.energy_in_j, x, self.ts_s)
         emissions = self._absorb(x, energies)
         self.energy_in_j = energies[-1].copy()
         self.samples_in += x.shape[0]
@@ -177,6 +184,10 @@ class Encoder(ABC):
 
 
 Reconstruct = Callable[[Frame, npt.NDArray[np.int64]], FloatArray]
+
+_HELD = np.ones(1, dtype=np.bool_)
+_NOT_HELD = np.zeros(1, dtype=np.bool_)
+_HELD.flags.writeable = _NOT_HELD.flags.writeable = False  # shared by every one-sample result
 
 
 def hold_values(frame: Frame, offsets: npt.NDArray[np.int64]) -> FloatArray:
@@ -310,6 +321,29 @@ class Decoder:
         if self._anchor is None or frame.first_sample > self._anchor.first_sample:
             self._anchor = frame
 
+    def _play_one_held(self) -> PlayResult:
+        """:meth:`play` of one sample for a one-value codec (raw, iDS, eDS): the same result,
+        without the run machinery's arrays (the daemons play one sample per tick)."""
+        n = self.next_sample
+        index = n // self.k
+        frame = self._frames.get(index)
+        if frame is not None:
+            candidate = frame.values[0]
+            self._last = candidate.copy()
+            held = _NOT_HELD
+        else:
+            candidate = self._last if self.policy is HoldPolicy.HOLD else np.zeros(self.channels)
+            held = _HELD
+            self.stats.samples_held += 1
+        allowed, enforced = self.ledger.spend(candidate, self.ts_s)
+        self.next_sample = n + 1
+        if self.next_sample % self.k == 0:
+            self._frames.pop(index, None)
+        self.stats.samples_played += 1
+        if enforced.any():
+            self.stats.samples_enforced += 1
+        return PlayResult(allowed[np.newaxis], enforced[np.newaxis], held)
+
     def repeat(self) -> PlayResult:
         """Play the held value once more without advancing (a backward slip), ledger-checked."""
         candidate = self._last[np.newaxis].copy()
@@ -320,6 +354,8 @@ class Decoder:
 
     def play(self, count: int = 1) -> PlayResult:
         """Output the next ``count`` samples of the sender's timeline."""
+        if count == 1 and not self.event and self.reconstruct is hold_values:
+            return self._play_one_held()
         out = np.empty((count, *self.channels))
         enforced = np.zeros((count, *self.channels), dtype=np.bool_)
         held = np.zeros(count, dtype=np.bool_)

@@ -27,6 +27,8 @@ class EdsEncoder(Encoder):
 
     def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
         first = self.samples_in
+        if x.shape[0] == 1:  # the daemons' tick: no index arrays for one sample
+            return [self._emit(first, x[0], energies_j[0])] if (first + 1) % self.k == 0 else []
         # Offsets in this chunk of the last input of each horizon: (first + i + 1) % k == 0.
         offsets = np.arange((-first - 1) % self.k, x.shape[0], self.k)
         return [self._emit(first + int(i), x[i], energies_j[i]) for i in offsets]
