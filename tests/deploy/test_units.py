@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from hapnet.cli.main import main
 
+from hapnet.aio.realtime import DEFAULT_PRIORITY
 from hapnet.config import load_config
 
 DEPLOY = Path(__file__).parents[2] / "deploy"
@@ -34,6 +35,16 @@ def test_units_have_restart_a_dedicated_user_and_sandboxing(role: str) -> None:
     assert service["LoadCredential"] == "link.key:/etc/hapnet/link.key"
     sysusers = (DEPLOY / "systemd" / "hapnet.sysusers.conf").read_text()
     assert "u hapnet " in sysusers
+
+
+@pytest.mark.parametrize("role", ROLES)
+def test_units_let_the_tick_thread_be_real_time(role: str) -> None:
+    service = _unit(role)["Service"]
+    assert "RestrictRealtime" not in service, "it rules out SCHED_FIFO"
+    assert service["CPUSchedulingPolicy"] == "fifo"
+    assert service["CPUSchedulingResetOnFork"] == "yes", "the log writer must not inherit FIFO"
+    assert int(service["LimitRTPRIO"]) >= DEFAULT_PRIORITY  # the thread raises itself to it
+    assert service["LimitMEMLOCK"] == "infinity"  # mlockall(MCL_FUTURE) needs no ceiling
 
 
 @pytest.mark.parametrize("role", ROLES)
