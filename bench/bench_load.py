@@ -1,14 +1,17 @@
 """The loop's timing on a busy machine (prints numbers; not a test): issue 14's benchmark.
 
-python bench/bench_load.py [--seconds 10] [--codec eds --k 10]
+python bench/bench_load.py [--seconds 10] [--codec eds --k 10] [--realtime auto] [--spin-us 0]
 
 For each setup (``hapnet loopback``: both daemons in one process; ``processes``: operator and
 teleoperator as two processes) and each condition (idle; beside two CPU-bound processes; under a
 20,000/s flood of 60-byte garbage from a foreign port, at the operator's port, or split over both
 of loopback's sockets), it runs the daemons and prints, per side: late frames, tick lateness
-p50/p99/max, and the CPU time per daemon process. Then the per-tick cost by stage on two pure
-endpoints on a virtual clock (thread CPU time): the endpoint's receive, its tick without the
-device, and the device (plant) step. Everything it starts it stops; traffic stays on 127.0.0.1.
+p50/p99/max, overruns (wake-ups more than a period late) and the ticks they skipped, datagrams
+the kernel dropped on a full socket buffer, the CPU time per daemon process, and for processes
+how long the teleoperator took to exit after SIGTERM (it runs until signalled). Then the
+per-tick cost by stage on two pure endpoints on a virtual clock (thread CPU time): the endpoint's
+receive, its tick without the device, and the device (plant) step. Everything it starts it
+stops; traffic stays on 127.0.0.1.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import os
 import platform
 import random
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -108,11 +112,17 @@ def udp_ports(pid: int) -> list[int]:
     return sorted(ports)
 
 
-def run_loopback(
-    args: argparse.Namespace, condition: str
-) -> list[tuple[str, dict[str, Any], float]]:
-    cmd = [EXE, "loopback", "--seconds", str(args.seconds), "--codec", args.codec,
-           "--k", str(args.k), "--json"]  # fmt: skip
+Row = tuple[str, dict[str, Any], float, float | None]
+"""role, summary, CPU seconds, seconds from SIGTERM to exit (None: not signalled)."""
+
+
+def _daemon_flags(args: argparse.Namespace) -> list[str]:
+    return ["--codec", args.codec, "--k", str(args.k), "--realtime", args.realtime,
+            "--spin-us", str(args.spin_us), "--json"]  # fmt: skip
+
+
+def run_loopback(args: argparse.Namespace, condition: str) -> list[Row]:
+    cmd = [EXE, "loopback", "--seconds", str(args.seconds), *_daemon_flags(args)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     flooder = None
     if condition == "flood":
@@ -124,17 +134,14 @@ def run_loopback(
     if flooder is not None:
         flooder.kill()
         flooder.wait()
-    return [(role, summaries[role], cpu) for role in ("operator", "teleoperator")]
+    return [(role, summaries[role], cpu, None) for role in ("operator", "teleoperator")]
 
 
-def run_processes(
-    args: argparse.Namespace, condition: str, key: Path
-) -> list[tuple[str, dict[str, Any], float]]:
+def run_processes(args: argparse.Namespace, condition: str, key: Path) -> list[Row]:
     to_port, op_port = free_port(), free_port()
-    common = ["--key-file", str(key), "--codec", args.codec, "--k", str(args.k), "--json"]
-    to = subprocess.Popen(
-        [EXE, "teleoperator", "--listen", f"127.0.0.1:{to_port}", "--seconds",
-         str(args.seconds + 0.5), *common],
+    common = ["--key-file", str(key), *_daemon_flags(args)]
+    to = subprocess.Popen(  # until SIGTERM: how long it takes to stop is measured
+        [EXE, "teleoperator", "--listen", f"127.0.0.1:{to_port}", *common],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
     time.sleep(0.5)
@@ -145,19 +152,32 @@ def run_processes(
     )  # fmt: skip
     flooder = flood([op_port], args.seconds + 1) if condition == "flood" else None
     op_summary, op_cpu = finish(op)
+    signalled = time.monotonic()
+    to.send_signal(signal.SIGTERM)
     to_summary, to_cpu = finish(to)
+    stopped_s = time.monotonic() - signalled
     if flooder is not None:
         flooder.kill()
         flooder.wait()
-    return [("operator", op_summary, op_cpu), ("teleoperator", to_summary, to_cpu)]
+    return [("operator", op_summary, op_cpu, None), ("teleoperator", to_summary, to_cpu, stopped_s)]
 
 
-def print_row(setup: str, condition: str, role: str, s: dict[str, Any], cpu: float) -> None:
+HEADER = (
+    "| setup | condition | side | late | lost | kernel drops | received | tick lateness µs "
+    "p50 / p99 / max | overruns (skipped) | CPU | rejected | SIGTERM → exit |"
+)
+
+
+def print_row(setup: str, condition: str, row: Row) -> None:
+    role, s, cpu, stopped_s = row
     rx = next(p for p in (s["command"], s["reflection"]) if p["direction"] == "rx")
-    lat = s["tick_lateness_us"]
-    print(f"| {setup} | {condition} | {role} | {rx['late']} | {rx['lost']} | {rx['received']} | "
+    lat, over = s["tick_lateness_us"], s["overruns"]
+    stop = "-" if stopped_s is None else f"{stopped_s * 1e3:.0f} ms"
+    print(f"| {setup} | {condition} | {role} | {rx['late']} | {rx['lost']} | "
+          f"{s['socket']['kernel_drops']} | {rx['received']} | "
           f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | "
-          f"{100 * cpu / s['seconds']:.0f} % | {rx['rejected']} |")  # fmt: skip
+          f"{over['count']} ({over['skipped_ticks']}) | {100 * cpu / s['seconds']:.0f} % | "
+          f"{rx['rejected']} | {stop} |")  # fmt: skip
 
 
 class TimedDevice:
@@ -227,13 +247,15 @@ def main() -> None:
     parser.add_argument("--k", type=int, default=10)
     parser.add_argument("--setups", default="loopback,processes")
     parser.add_argument("--conditions", default="idle,hogs,flood")
+    parser.add_argument("--realtime", default="auto", choices=("auto", "on", "off"))
+    parser.add_argument("--spin-us", type=int, default=0)
+    parser.add_argument("--skip-stages", action="store_true", help="no per-tick cost table")
     args = parser.parse_args()
     print(f"# {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"{args.codec} k={args.k}, {args.seconds:g} s per run, load before: "
-          f"{os.getloadavg()[0]:.2f}")  # fmt: skip
-    print("| setup | condition | side | late | lost | received | tick lateness µs p50 / p99 / "
-          "max | CPU | rejected |")  # fmt: skip
-    print("|---|---|---|---:|---:|---:|---|---:|---:|")
+          f"{args.codec} k={args.k}, {args.seconds:g} s per run, --realtime {args.realtime} "
+          f"--spin-us {args.spin_us}, load before: {os.getloadavg()[0]:.2f}")  # fmt: skip
+    print(HEADER)
+    print("|---|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as tmp:
         key = Path(tmp) / "bench.key"
         generate_key_file(key)
@@ -244,13 +266,22 @@ def main() -> None:
                         rows = run_loopback(args, condition)
                     else:
                         rows = run_processes(args, condition, key)
-                for role, summary, cpu in rows:
-                    print_row(setup, condition, role, summary, cpu)
+                for row in rows:
+                    print_row(setup, condition, row)
                 sys.stdout.flush()
-    print("\n# per-tick cost by stage, µs per side (thread CPU time, pure endpoints, 10 s)")
-    for dof in (1, 6):
-        costs = stage_costs(args.codec, args.k, dof, 10_000)
-        print(f"  {dof} DoF: " + ", ".join(f"{name} {us:.1f}" for name, us in costs.items()))
+                if rows:
+                    realtime = rows[0][1].get("realtime", {})
+                    print(f"<!-- {setup} {condition}: realtime {realtime} -->")
+    if args.skip_stages:
+        return
+    print("\n# per-tick cost by stage, µs per side (thread CPU time, pure endpoints, the lowest of")
+    print("# 3 runs of 3 s: this VM's steal time only ever adds)")
+    for codec, k in ((args.codec, args.k), ("ids", args.k), ("raw", 1)):
+        for dof in (1, 6):
+            runs = [stage_costs(codec, k, dof, 3_000) for _ in range(3)]
+            costs = {name: min(run[name] for run in runs) for name in runs[0]}
+            print(f"  {codec} k={k}, {dof} DoF: "
+                  + ", ".join(f"{name} {us:.1f}" for name, us in costs.items()))  # fmt: skip
 
 
 if __name__ == "__main__":

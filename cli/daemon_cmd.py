@@ -27,7 +27,7 @@ from hapnet.aio.tickloop import TickLoop
 from hapnet.config import DaemonConfig, load_config, parse_address
 from hapnet.core.codecs import codec_names
 from hapnet.endpoint import Endpoint, WavePort
-from hapnet.errors import HapnetError
+from hapnet.errors import ConfigError, HapnetError
 from hapnet.health import health
 from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
@@ -89,7 +89,8 @@ def _common(command: F) -> F:
             default=None,
             metavar="US",
             help="Spin the last US µs before each deadline instead of sleeping: removes the "
-            "wake-up latency for that share of a core (docs/timing.md) [0].",
+            "wake-up latency for that share of a core; at most 60 % of the period "
+            "(docs/timing.md) [0].",
         ),
         click.option(
             "--fail-on-late",
@@ -173,6 +174,24 @@ def _open_log(
     click.echo(f"{config.role} logging to {path}", err=True)
 
 
+_ENDPOINT_FIELDS = {"margin_ms": "delay_ms", "b_ns_per_m": "b"}
+"""The endpoint's names of the daemon's fields (the endpoint validates them)."""
+
+
+def _named(exc: HapnetError, overrides: dict[str, Any], config_file: Path | None) -> str:
+    """The error, naming the flag the user typed (``--spin-us 900 is out of range...``), or the
+    config file a value came from."""
+    if not isinstance(exc, ConfigError):
+        return str(exc)
+    field = _ENDPOINT_FIELDS.get(exc.field, exc.field)
+    if overrides.get(field) is not None:
+        flag = "--" + field.replace("_", "-")
+        return f"{flag} {exc.value} is out of range; allowed: {exc.allowed}"
+    if config_file is not None:
+        return f"{config_file}: {exc}"
+    return str(exc)
+
+
 def _daemon(
     role: str,
     config_file: Path | None,
@@ -187,7 +206,7 @@ def _daemon(
             raise click.UsageError("--key-file is required (create one with hapnet keygen)")
         key = load_key_file(config.key_file)
     except HapnetError as exc:
-        raise click.ClickException(str(exc)) from exc
+        raise click.ClickException(_named(exc, overrides, config_file)) from exc
     try:
         addresses = _addresses(config)
     except ResolveError as exc:
@@ -362,7 +381,7 @@ def loopback(
             for role in ("operator", "teleoperator")
         ]
     except HapnetError as exc:
-        raise click.ClickException(str(exc)) from exc
+        raise click.ClickException(_named(exc, overrides, None)) from exc
     logs: list[Path | None] = [None, None]
     if log_dir is not None:
         logs = list(unique_paths([log_dir / f"{c.role}.mcap" for c in configs]))

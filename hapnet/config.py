@@ -20,6 +20,11 @@ from hapnet.errors import ConfigError
 from hapnet.plant.environment import ENVIRONMENTS
 from hapnet.plant.operator import SCENARIOS
 
+SPIN_MAX_FRACTION = 0.6
+"""The most of each period ``spin_us`` may take. The kernel lets real-time threads run 95 % of
+each second (``sched_rt_runtime_us``); measured here, a 950 µs spin at 1 kHz was throttled into
+50 ms stalls (150 ticks skipped in 4 s) and 800 µs still stalled 6.9 ms, where 600 µs did not."""
+
 
 def parse_address(field: str, text: str) -> tuple[str, int]:
     """``HOST:PORT`` (IPv6 as ``[::1]:PORT``) to a tuple."""
@@ -86,9 +91,14 @@ class DaemonConfig:
         cpus = os.cpu_count() or 1
         if self.cpu is not None and not 0 <= self.cpu < cpus:
             raise ConfigError("cpu", self.cpu, f"0 to {cpus - 1} (this machine's CPUs)")
-        period_us = 1e6 / self.fs_hz if self.fs_hz > 0 else 0
-        if not 0 <= self.spin_us < period_us:
-            raise ConfigError("spin_us", self.spin_us, f"0 to {period_us:g} µs (the tick period)")
+        spin_max_us = int(SPIN_MAX_FRACTION * 1e6 / self.fs_hz) if self.fs_hz > 0 else 0
+        if not 0 <= self.spin_us <= spin_max_us:
+            raise ConfigError(
+                "spin_us",
+                self.spin_us,
+                f"0 to {spin_max_us} µs (60 % of the period: a SCHED_FIFO thread busy for more "
+                "than 95 % of a second is throttled by the kernel for the rest of it)",
+            )
         self.endpoint()
 
     def realtime_request(self) -> RealtimeRequest:

@@ -29,6 +29,19 @@ settings.register_profile(
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
+SLOW_DIRECTORIES = ("cli", "deploy", "perceive", "sim")
+"""Real processes and namespaces (cli, deploy) and minutes of simulation (perceive, sim): the
+``slow`` tier. The rest (``-m 'not slow'``, under a minute here) is the inner loop's."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test under a slow directory ``slow``."""
+    root = Path(__file__).parent
+    for item in items:
+        parts = Path(str(item.path)).relative_to(root).parts
+        if parts and parts[0] in SLOW_DIRECTORIES:
+            item.add_marker(pytest.mark.slow)
+
 
 @pytest.fixture
 def key_file(tmp_path: Path) -> Path:

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hapnet.core.histogram import LogHistogram
-from hapnet.endpoint import Endpoint, WavePort
+from hapnet.endpoint import ACCEPTED_STATUSES, Endpoint, WavePort
 from hapnet.errors import HapnetError
 from hapnet.record.sink import McapSink
 from hapnet.record.topics import Recorder
@@ -90,6 +90,8 @@ _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux; Python does not expo
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 _ANCILLARY_BYTES = socket.CMSG_SPACE(4)
 MAX_DATAGRAM_BYTES = 65_535
+HARD_LIMIT = 1024
+"""Datagrams handled in one call at most, accepted or not (a bound on any loop over a socket)."""
 
 
 def _open_socket(listen: Address) -> tuple[socket.socket, int]:
@@ -150,28 +152,42 @@ class Service:
         self.listen = (host, port)
         return self.listen
 
-    def drain(self, budget: int) -> int:
-        """Read and handle up to ``budget`` datagrams waiting on the socket; returns how many."""
+    def drain(self, budget: int, budget_ns: int) -> tuple[int, int]:
+        """Read and handle what waits on the socket until ``budget`` datagrams have been
+        rejected or their handling took ``budget_ns``; returns ``(rejected, their ns)``.
+
+        Only rejected datagrams count against the budget: the peer's authentic traffic is
+        bounded by the protocol (one DATA per ``k`` ticks), so it is never deferred behind a
+        flood's budget, and a flood is bounded whatever it sends. ``HARD_LIMIT`` bounds the rest.
+        """
         sock = self.sock
         if sock is None:
-            return 0
+            return 0, 0
         view = memoryview(self._buffer)
-        for handled in range(budget):
+        rejected = rejected_ns = 0
+        for _ in range(HARD_LIMIT):
+            if rejected >= budget or rejected_ns >= budget_ns:
+                break
             try:
                 size, ancillary, _, addr = sock.recvmsg_into([view], _ANCILLARY_BYTES)
             except (BlockingIOError, InterruptedError):
-                return handled
+                break
             except OSError as exc:  # ICMP port unreachable while the peer is not up yet
                 self.endpoint.socket_error(errno_name(exc))
+                rejected += 1
                 continue
             for level, kind, value in ancillary:
                 if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
                     self.kernel_drops = int.from_bytes(value[:4], sys.byteorder)
-            self.on_datagram(bytes(view[:size]), (str(addr[0]), int(addr[1])))
-        return budget
+            started = time.monotonic_ns()
+            status = self.on_datagram(bytes(view[:size]), (str(addr[0]), int(addr[1])))
+            if status not in ACCEPTED_STATUSES:
+                rejected += 1
+                rejected_ns += time.monotonic_ns() - started
+        return rejected, rejected_ns
 
-    def on_datagram(self, data: bytes, addr: Address) -> None:
-        """A datagram from the socket."""
+    def on_datagram(self, data: bytes, addr: Address) -> str:
+        """A datagram from the socket; returns its receive status."""
         now = time.monotonic_ns()
         status = self.endpoint.receive_datagram(data, now, addr)
         if self.recorder is not None:
@@ -182,6 +198,7 @@ class Service:
         if self.endpoint.failure is not None:  # the endpoint decides; the shell stops
             self.failure = self.endpoint.failure
             self.done = True
+        return status
 
     def _send_all(self) -> None:
         sock = self.sock

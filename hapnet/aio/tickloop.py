@@ -9,8 +9,9 @@ and SIGTERM waited behind it. Here the thread that wakes at the deadline is the 
 
 1. Until the deadline it waits in ``select`` on the sockets, so a datagram is handled when it
    arrives (its receive time is its own, and a handshake is answered at once), up to a receive
-   budget per tick (``RECEIVE_BUDGET``, ``RECEIVE_BUDGET_FRACTION`` of the period). A flood
-   beyond the budget waits in the socket buffer, never in the tick: the tick runs on time. The
+   budget of *rejected* datagrams per tick (``RECEIVE_BUDGET``, ``RECEIVE_BUDGET_FRACTION`` of
+   the period). A flood beyond the budget waits in the socket buffer, never in the tick: the
+   tick runs on time, and the peer's datagrams are never deferred by it. The
    last ``spin_us`` before the deadline may be spent spinning on the clock (``--spin-us``):
    this VM wakes a sleeping thread 50-80 µs late at p50 and 250-400 µs at p99 even in C under
    SCHED_FIFO (docs/timing.md); a spin of 200 µs brought C's p99 to 63 µs.
@@ -42,11 +43,15 @@ from hapnet.core.histogram import LogHistogram
 from hapnet.core.pacing import Pacer
 
 RECEIVE_BUDGET = 256
-"""Datagrams handled per socket per tick at most. Valid traffic is at most one DATA per tick plus
-a few handshakes; at ~5 µs per rejected datagram (bench_load.py), 256 is ~1.3 ms of a flood of
+"""Rejected datagrams handled per socket per tick at most (authentic ones are not counted: they
+are bounded by the protocol). At ~5 µs per rejection (bench_load.py), 256 is a flood of
 256,000/s, and the time budget below stops it sooner."""
 RECEIVE_BUDGET_FRACTION = 0.3
-"""Of each period, the most spent handling datagrams before the tick (the rest is the tick's)."""
+"""Of each period, the most spent on rejected datagrams (the rest is the tick's and the peer's).
+The first version counted every datagram: in one loopback process on this VM, cold-cache raw
+datagrams (~50-100 µs each) used the budget up, the backlog grew to 85 ms of RTT and 1055
+frames were late; counting only rejections gave 0 and 7 late frames in two runs (RTT p99 1.4 and
+3.1 ms)."""
 SWITCH_INTERVAL_S = 2e-4
 """The GIL switch interval while the tick thread runs (Python's default is 5 ms)."""
 GC_EVERY_TICKS = 100
@@ -60,15 +65,18 @@ START_LEAD_NS = 2_000_000
 
 
 class _ReceiveBudget:
-    """What one tick may still spend on receiving: datagrams per socket and time in all."""
+    """What one tick may still spend on rejected datagrams: a count per socket and time in all
+    (the peer's authentic traffic is never counted: :meth:`Service.drain`)."""
 
     __slots__ = ("budget_ns", "by_socket", "counts", "open_sockets", "spent_ns")
 
     def __init__(self, by_socket: dict[socket.socket, Service], budget_ns: int) -> None:
         self.by_socket = by_socket
         self.counts = dict.fromkeys(by_socket, 0)
+        """Datagrams rejected this tick, per socket."""
         self.open_sockets = list(by_socket)
         self.spent_ns = 0
+        """Time spent this tick on rejected datagrams."""
         self.budget_ns = budget_ns
 
     def spent(self) -> bool:
@@ -80,9 +88,11 @@ class _ReceiveBudget:
         for sock in list(ready):
             if self.spent():
                 return
-            started = time.monotonic_ns()
-            self.counts[sock] += self.by_socket[sock].drain(RECEIVE_BUDGET - self.counts[sock])
-            self.spent_ns += time.monotonic_ns() - started
+            rejected, rejected_ns = self.by_socket[sock].drain(
+                RECEIVE_BUDGET - self.counts[sock], self.budget_ns - self.spent_ns
+            )
+            self.counts[sock] += rejected
+            self.spent_ns += rejected_ns
             if self.counts[sock] >= RECEIVE_BUDGET:
                 self.open_sockets.remove(sock)
 

@@ -14,7 +14,7 @@ import pytest
 from hapnet.aio import realtime
 from hapnet.aio.service import Service
 from hapnet.aio.tickloop import RECEIVE_BUDGET, TickLoop, _ReceiveBudget, run_prepared
-from tests.core.pair import make_pair
+from tests.core.pair import make_pair, run_pair
 
 
 def _service(ticks: int | None = None) -> Service:
@@ -30,17 +30,38 @@ def _flood(port: int, count: int, size: int = 60) -> None:
             sender.sendto(os.urandom(size), ("127.0.0.1", port))
 
 
-def test_drain_takes_at_most_its_budget_and_leaves_the_rest_in_the_socket() -> None:
+def test_drain_stops_at_its_budget_of_rejections_and_leaves_the_rest() -> None:
     service = _service()
     try:
         _flood(service.listen[1], 300)
-        assert service.drain(256) == 256
-        assert service.drain(256) == 44
-        assert service.drain(256) == 0
-        assert service.endpoint.statuses["malformed"] + service.endpoint.statuses[
-            "bad_version"
-        ] == 300  # fmt: skip
+        assert service.drain(256, 10**12)[0] == 256
+        assert service.drain(256, 10**12)[0] == 44
+        assert service.drain(256, 10**12) == (0, 0)
+        statuses = service.endpoint.statuses
+        assert statuses["malformed"] + statuses["bad_version"] == 300
         assert service.kernel_drops == 0 and service.rcvbuf_bytes >= 1 << 20
+    finally:
+        service.close()
+
+
+def test_the_peers_datagrams_never_count_against_the_budget() -> None:
+    pair = make_pair("raw", 1)
+    run_pair(pair, 300)  # a session, and the teleoperator's replies to come
+    service = Service(pair.op, pair.hsi, ("127.0.0.1", 0))
+    service.open()
+    try:
+        replies = []
+        for n in range(300, 340):
+            pair.to.tick(n * 1_000_000, pair.robot)
+            replies += [data for data, _ in pair.to.datagrams_to_send()]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+            for data in replies:
+                peer.sendto(data, service.listen)
+        _flood(service.listen[1], 5)
+        received = pair.op.rx.datagrams
+        # A budget of one rejection: every authentic datagram is still handled.
+        assert service.drain(1, 10**12)[0] == 1
+        assert pair.op.rx.datagrams - received == len(replies) == 40
     finally:
         service.close()
 
@@ -52,13 +73,13 @@ def test_the_kernels_drops_on_a_full_buffer_are_read_and_counted() -> None:
         service.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # a tiny buffer
         _flood(service.listen[1], 500, size=500)
         received = 0
-        while (n := service.drain(64)) > 0:
+        while (n := service.drain(64, 10**12)[0]) > 0:
             received += n
         assert 0 < received < 500
         # A datagram carries the socket's drop count when it was queued: the drops show at the
         # next datagram that gets through, and then every one lost is counted.
         _flood(service.listen[1], 1)
-        assert service.drain(64) == 1
+        assert service.drain(64, 10**12)[0] == 1
         assert service.kernel_drops > 0
         assert service.kernel_drops + received + 1 == 501
         socket_summary: Any = service.summary()["socket"]
@@ -79,7 +100,7 @@ def test_the_receive_budget_stops_at_its_count_per_socket() -> None:
         assert budget.open_sockets == [b.sock]  # a is done for this tick
         budget.account()
         assert (a.deferred_ticks, b.deferred_ticks) == (1, 0)
-        assert a.drain(100) == 10  # the rest waited in the socket, none was lost
+        assert a.drain(100, 10**12)[0] == 10  # the rest waited in the socket, none was lost
     finally:
         a.close()
         b.close()
@@ -96,7 +117,8 @@ def test_the_receive_budget_stops_at_its_time(monkeypatch: pytest.MonkeyPatch) -
         budget.drain([a.sock])
         assert budget.spent()
         budget.drain([a.sock])  # nothing more this tick
-        assert budget.counts[a.sock] == 20 and a.drain(10) == 0
+        # One rejection took the whole budget (0.4 ms); the other 19 waited for the next tick.
+        assert budget.counts[a.sock] == 1 and a.drain(100, 10**12)[0] == 19
         budget.account()
         assert a.deferred_ticks == 1
     finally:

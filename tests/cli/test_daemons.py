@@ -194,3 +194,20 @@ def test_example_configs_in_deploy_load() -> None:
     op = load_config(root / "operator.toml", "operator", {})
     to = load_config(root / "teleoperator.toml", "teleoperator", {})
     assert op.peer and to.peer is None and op.codec == to.codec and op.k == to.k
+
+
+def test_a_bad_value_names_the_flag_typed_or_the_config_file(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+    from hapnet.cli.main import main
+
+    runner = CliRunner()
+    result = runner.invoke(main, ["loopback", "--spin-us", "900"])
+    assert result.exit_code == 1
+    assert "--spin-us 900 is out of range; allowed: 0 to 600 µs" in result.output
+    result = runner.invoke(main, ["loopback", "--delay-ms", "-3"])
+    assert "--delay-ms -3.0 is out of range" in result.output  # the endpoint's margin_ms
+    config = tmp_path / "bad.toml"
+    config.write_text("rt_priority = 120\n")
+    result = runner.invoke(main, ["teleoperator", "--config", str(config), "--key-file", "k"])
+    assert f"{config}: rt_priority = 120 is out of range; allowed: 1 to 99" in result.output
+    assert "Traceback" not in result.output
