@@ -101,7 +101,10 @@ def udp_ports(pid: int) -> list[int]:
     """The UDP ports a process has bound (loopback's two sockets)."""
     inodes = set()
     for fd in Path(f"/proc/{pid}/fd").iterdir():
-        target = os.readlink(fd)
+        try:
+            target = os.readlink(fd)
+        except FileNotFoundError:  # closed while we looked (the process is starting)
+            continue
         if target.startswith("socket:["):
             inodes.add(target[8:-1])
     ports = []
