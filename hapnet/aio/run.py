@@ -84,9 +84,11 @@ async def serve(services: list[Service], ticks: TickLoop) -> int:
         if ticks.error is not None:
             _print_internal_error(errors, ticks.error)
         state = ticks.state.as_dict() if ticks.state is not None else {}
+        gc_pause = ticks.gc_pause.percentiles(1e3)
         for service in services:
             service.done = True
             service.realtime = state
+            service.gc_pause_us = gc_pause
             service.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):

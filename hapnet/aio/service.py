@@ -141,6 +141,8 @@ class Service:
     """Ticks whose receive budget ran out (what was left in the socket waited for the next)."""
     realtime: dict[str, object] = field(default_factory=dict)
     """What the tick thread got (:class:`~hapnet.aio.realtime.RealtimeState`), for the summary."""
+    gc_pause_us: dict[str, float | None] = field(default_factory=dict)
+    """The collections the tick thread ran between ticks: duration p50/p99/max."""
     _pending: list[Record] = field(default_factory=list)
     _closed: bool = False
     _buffer: bytearray = field(default_factory=lambda: bytearray(MAX_DATAGRAM_BYTES))
@@ -270,6 +272,7 @@ class Service:
             "deferred_ticks": self.deferred_ticks,
         }
         result["realtime"] = dict(self.realtime)
+        result["gc_pause_us"] = dict(self.gc_pause_us)
         result["events"] = dict(self.event_counts)
         if self.sink is not None:
             result["log"] = self.sink.summary()

@@ -44,8 +44,8 @@ from hapnet.core.pacing import Pacer
 
 RECEIVE_BUDGET = 256
 """Rejected datagrams handled per socket per tick at most (authentic ones are not counted: they
-are bounded by the protocol). At ~5 µs per rejection (bench_load.py), 256 is a flood of
-256,000/s, and the time budget below stops it sooner."""
+are bounded by the protocol). A rejection costs ~5-8 µs in a hot loop and 18-20 µs in the daemon
+(docs/timing.md), so the time budget below usually stops a flood first."""
 RECEIVE_BUDGET_FRACTION = 0.3
 """Of each period, the most spent on rejected datagrams (the rest is the tick's and the peer's).
 The first version counted every datagram: in one loopback process on this VM, cold-cache raw
@@ -154,7 +154,7 @@ class TickLoop:
         realtime.name_thread(b"hapnet-tick")
         try:
             self.state = realtime.apply(self.request)
-        except realtime.RealtimeRefusedError as exc:
+        except BaseException as exc:  # refused in "on" mode, or a bug: start() raises it
             self.error = exc
             self._applied.set()
             return

@@ -210,3 +210,14 @@ def test_a_stall_is_skipped_not_queued_and_the_tick_count_holds() -> None:
     assert overruns["count"] >= 1 and overruns["skipped_ticks"] >= 47
     assert service.lateness.count == 400 - overruns["skipped_ticks"]
     assert service.event_counts["TickOverrun"] == overruns["count"]
+
+
+def test_start_raises_whatever_stopped_the_thread_and_never_hangs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def broken(request: realtime.RealtimeRequest) -> realtime.RealtimeState:
+        raise RuntimeError("no scheduler here")
+
+    monkeypatch.setattr(realtime, "apply", broken)
+    with pytest.raises(RuntimeError, match="no scheduler here"):
+        TickLoop(realtime.RealtimeRequest("auto")).start()
