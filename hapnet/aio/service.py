@@ -214,13 +214,22 @@ class Service:
                 self.endpoint.socket_error(errno_name(exc))
 
     def skip(self, ticks: int, now_ns: int) -> None:
-        """Skip ``ticks`` ticks (the overload policy): the endpoint keeps the sample timeline."""
+        """Skip ``ticks`` ticks (the overload policy): the endpoint keeps the sample timeline.
+        Never past the tick limit: a run of N ticks is N ticks, skipped ones included."""
+        if self.done:
+            return
+        if self.ticks_limit is not None:
+            ticks = min(ticks, self.ticks_limit - self.endpoint.ticks)
         self.endpoint.skip(ticks, now_ns)
         self._send_all()
+        self._drain_events(now_ns)  # the overrun's event, even if no tick follows
+        if self.ticks_limit is not None and self.endpoint.ticks >= self.ticks_limit:
+            self.done = True
 
     def overrun(self, late_ns: int, caught_up: int, skipped: int) -> None:
         """The tick thread woke with more than one tick due (counted by the endpoint)."""
-        self.endpoint.overrun(late_ns, caught_up, skipped)
+        if not self.done:
+            self.endpoint.overrun(late_ns, caught_up, skipped)
 
     def tick(self, deadline_ns: int) -> None:
         """One tick, due at ``deadline_ns``, on the tick thread."""

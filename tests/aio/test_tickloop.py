@@ -221,3 +221,22 @@ def test_start_raises_whatever_stopped_the_thread_and_never_hangs(
     monkeypatch.setattr(realtime, "apply", broken)
     with pytest.raises(RuntimeError, match="no scheduler here"):
         TickLoop(realtime.RealtimeRequest("auto")).start()
+
+
+def test_a_skip_never_runs_past_the_tick_limit() -> None:
+    service = _service(ticks=10)
+    try:
+        for n in range(8):
+            service.tick(n * 1_000_000)
+        service.overrun(5_000_000, 0, 5)
+        service.skip(5, 13_000_000)  # 5 due, 2 left before the limit
+        assert service.endpoint.ticks == 10 and service.done
+        service.overrun(1_000_000, 0, 3)  # after the run: nothing is counted
+        service.skip(3, 14_000_000)
+        service.tick(15_000_000)
+        summary: dict[str, Any] = service.summary()
+        assert summary["ticks"] == 10 and summary["overruns"]["count"] == 1
+        assert summary["overruns"]["skipped_ticks"] == 2
+        assert summary["events"]["TickOverrun"] == 1  # reported though no tick followed
+    finally:
+        service.close()
