@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
 import click
 
 from hapnet import __version__
@@ -32,5 +35,24 @@ for _command in (loopback, operator, teleoperator, keygen, replay, impair, lab):
     main.add_command(_command)
 
 
+FAST_EXIT_COMMANDS = frozenset({"operator", "teleoperator", "loopback"})
+"""Commands whose process ends without the interpreter's teardown: after a daemon's summary
+everything is closed (sockets, the log's writer has finished), and the teardown of numpy,
+cryptography and the rest took ~110 ms here, most of the time from SIGTERM to exit."""
+
+
+def console() -> None:
+    """The ``hapnet`` script: :func:`main`; a daemon's process then exits at once."""
+    try:
+        main()
+    except SystemExit as exc:
+        if FAST_EXIT_COMMANDS.intersection(sys.argv[1:2]):
+            sys.stdout.flush()
+            sys.stderr.flush()
+            code = exc.code
+            os._exit(code if isinstance(code, int) else 0 if code is None else 1)
+        raise
+
+
 if __name__ == "__main__":
-    main()
+    console()
