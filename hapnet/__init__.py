@@ -1,6 +1,6 @@
 """hapnet: passive, compressed haptic telepresence over real networks.
 
-The curated public API (STYLE.md rule 12); deeper imports are internals.
+The curated public API (DESIGN.md §9 rule 12); deeper imports are internals.
 """
 
 from hapnet.core.codecs import (

@@ -1,4 +1,4 @@
-"""One error tree for hapnet (STYLE.md rule 7).
+"""One error tree for hapnet (DESIGN.md §9 rule 7).
 
 Who is at fault decides the class:
 

@@ -1,4 +1,4 @@
-"""The pure core never imports clocks, sockets, randomness or I/O frameworks (STYLE.md rule 13).
+"""The pure core never imports clocks, sockets, randomness or I/O frameworks (DESIGN.md §9 rule 13).
 
 Walks every module of the pure packages with ``ast`` and fails on a forbidden import, so a
 decision that needs a socket or a sleep cannot slip into the core.

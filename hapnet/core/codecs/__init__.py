@@ -1,4 +1,4 @@
-"""The codec registry (STYLE.md rule 10): a new codec is one module and one registration here.
+"""The codec registry (DESIGN.md §9 rule 10): a new codec is one module and one registration here.
 
 >>> from hapnet.core.codecs import get_codec
 >>> get_codec("eds").compression_ratio(10)
