@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from hapnet.core.codecs import codec_names
+from hapnet.core.codecs import codec_names, get_codec
 from hapnet.core.offline import CodecRun, run_codec
 from hapnet.errors import HapnetError
 from hapnet.examples import EXAMPLES, example_signal
@@ -50,9 +50,9 @@ def _format_summary(run: CodecRun) -> str:
     "--k",
     "k",
     type=int,
-    default=10,
-    show_default=True,
-    help="Compression ratio: samples per sent value (1..1000000; raw needs 1).",
+    default=None,
+    help="Samples per sent value for raw, iDS and eDS (1..1000000); what k means for the event "
+    "codecs is in the list of codecs above [10; raw: 1].",
 )
 @click.option(
     "--fs",
@@ -73,7 +73,7 @@ def codec(
     codec_name: str,
     in_path: Path | None,
     out_path: Path | None,
-    k: int,
+    k: int | None,
     fs_hz: float,
     example: str | None,
     as_json: bool,
@@ -90,6 +90,8 @@ def codec(
       hapnet codec eds --k 10 --example sine out.csv
       hapnet codec ids --k 5 wave.npy decoded.npy --json
     """
+    if k is None:
+        k = get_codec(codec_name).default_k
     if example is not None:
         if out_path is not None:
             raise click.UsageError("with --example give only OUT, not IN and OUT")
@@ -112,3 +114,10 @@ def codec(
         click.echo(json.dumps(run.summary()))
     else:
         click.echo(_format_summary(run))
+
+
+codec.help = (
+    (codec.help or "")
+    + "\n\n\b\nCodecs:\n"
+    + "\n".join(f"  {name:<7} {get_codec(name).summary}" for name in codec_names())
+)

@@ -10,7 +10,7 @@ from typing import Any
 
 import click
 
-from hapnet.core.codecs import codec_names
+from hapnet.core.codecs import codec_names, get_codec
 from hapnet.errors import HapnetError
 from hapnet.plant.environment import ENVIRONMENTS
 from hapnet.plant.operator import SCENARIOS
@@ -88,7 +88,7 @@ def _plot(run: SimRun, path: Path) -> None:
 
 @click.command()
 @click.option("--codec", type=click.Choice(codec_names()), default="eds", show_default=True)
-@click.option("--k", type=int, default=10, show_default=True, help="Compression ratio (raw: 1).")
+@click.option("--k", type=int, default=None, help="Compression ratio [10; raw: 1].")
 @click.option(
     "--env",
     type=click.Choice(list(ENVIRONMENTS)),
@@ -144,7 +144,7 @@ def _plot(run: SimRun, path: Path) -> None:
 )
 def simulate(
     codec: str,
-    k: int,
+    k: int | None,
     env: str,
     scenario: str,
     delay_ms: float,
@@ -164,6 +164,8 @@ def simulate(
     against the raw (CR 1:1) run of the same scenario, which is run alongside.
     """
     try:
+        if k is None:
+            k = get_codec(codec).default_k
         base = SimConfig(
             codec=codec,
             k=k,

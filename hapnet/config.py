@@ -7,6 +7,7 @@ allowed range. ``deploy/operator.toml`` and ``deploy/teleoperator.toml`` are exa
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import tomllib
@@ -15,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from hapnet.aio.realtime import DEFAULT_PRIORITY, MODES, RealtimeRequest
+from hapnet.core.codecs import get_codec
 from hapnet.endpoint import EndpointConfig
 from hapnet.errors import ConfigError
 from hapnet.plant.environment import ENVIRONMENTS
@@ -153,4 +155,8 @@ def load_config(path: str | Path | None, role: str, overrides: dict[str, Any]) -
                 raise ConfigError(name, value, kind)
             values[name] = value
     values.update({k: v for k, v in overrides.items() if v is not None})
+    if "k" not in values and isinstance(values.get("codec"), str):
+        # The codec's own default (raw takes only k = 1); an unknown codec is refused below.
+        with contextlib.suppress(ConfigError):
+            values["k"] = get_codec(values["codec"]).default_k
     return DaemonConfig(**values)

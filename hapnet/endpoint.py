@@ -6,7 +6,10 @@ The shell drives it::
     wave_in = endpoint.tick(now_ns, device)         # once per tick, on the tick's deadline
     for data, addr in endpoint.datagrams_to_send(): sock.sendto(data, addr)
     while (event := endpoint.next_event()) is not None: log(event)
-    endpoint.get_timer()                            # the next deadline (tick, watchdog, hello)
+    endpoint.skip(ticks, now_ns)                    # ticks the overload policy skipped
+
+Its only timer is the tick: the watchdog and the operator's HELLO schedule are checked inside
+every tick, so the shell needs no other deadline (``get_timer`` had no caller and is gone).
 
 Inside a tick: the session layer sends a HELLO if one is due (operator); the watchdog is checked;
 the jitter buffer plays this tick's incoming wave through the decoder's ledger; the device (a
@@ -501,18 +504,6 @@ class Endpoint:
     def next_event(self) -> events.Event | None:
         """The oldest unread event, or None."""
         return self._events.popleft() if self._events else None
-
-    def get_timer(self) -> int | None:
-        """The next deadline: the next tick, the watchdog or a HELLO, whichever comes first."""
-        if self.t0_ns is None:
-            return None
-        deadlines = [self.t0_ns + self.ticks * self.config.tick_ns]
-        if self._last_valid_ns is not None and not self.safe:
-            deadlines.append(self._last_valid_ns + round(self.config.watchdog_ms * 1e6) + 1)
-        hello = self.session.next_timer_ns()
-        if hello is not None:
-            deadlines.append(hello)
-        return min(deadlines)
 
     @property
     def lost(self) -> int:

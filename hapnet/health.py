@@ -28,6 +28,7 @@ class Health:
     overruns: int = 0
     """Wake-ups with more than one tick due (the overload policy caught up or skipped)."""
     skipped_ticks: int = 0
+    caught_up_ticks: int = 0
     realtime_refused: str = ""
     """What real-time scheduling asked for and did not get (``--realtime auto``)."""
 
@@ -55,8 +56,9 @@ class Health:
             lines.append(f"{role}: ticks ran late ({timing}), but no frame was late")
         if self.overruns:
             lines.append(
-                f"{role}: the loop woke more than a period late {self.overruns} time(s) and "
-                f"skipped {self.skipped_ticks} tick(s) (the device held; the timeline kept)"
+                f"{role}: the loop woke more than a period late {self.overruns} time(s): "
+                f"{self.caught_up_ticks} tick(s) caught up, {self.skipped_ticks} skipped (the "
+                "device held; the timeline kept)"
             )
         if self.realtime_refused:
             lines.append(f"{role}: ran without real-time scheduling: {self.realtime_refused}")
@@ -81,5 +83,6 @@ def health(summary: Mapping[str, Any]) -> Health:
         lateness.get("max"),
         int(overruns.get("count", 0)),
         int(overruns.get("skipped_ticks", 0)),
+        int(overruns.get("caught_up_ticks", 0)),
         str(realtime.get("refused", "")),
     )

@@ -285,15 +285,6 @@ class Session:
             self._move("poll")
         self._send_hello(now_ns)
 
-    def next_timer_ns(self) -> int | None:
-        """When :meth:`poll` next has something to do (None: nothing scheduled)."""
-        if self.role is not Role.INITIATOR or self.state is State.REFUSED:
-            return None
-        if self.state is State.ESTABLISHED and self.current is not None:
-            silent_at = self.current.last_rx_ns + self.silence_ns + 1
-            return max(silent_at, self._next_hello_ns or 0)
-        return self._next_hello_ns
-
     def _send_hello(self, now_ns: int) -> None:
         hello_id = int.from_bytes(self.entropy(4), "big")
         payload = HandshakePayload(self.role_name, self.params, now_ns + self.wall_offset_ns)

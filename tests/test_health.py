@@ -46,8 +46,8 @@ def test_overruns_and_refused_real_time_each_get_a_line() -> None:
     verdict = health(s)
     assert verdict.fell_behind
     assert verdict.headlines("operator") == [
-        "operator: the loop woke more than a period late 3 time(s) and skipped 40 tick(s) "
-        "(the device held; the timeline kept)",
+        "operator: the loop woke more than a period late 3 time(s): 1 tick(s) caught up, 40 "
+        "skipped (the device held; the timeline kept)",
         "operator: ran without real-time scheduling: SCHED_FIFO: not permitted",
     ]
 

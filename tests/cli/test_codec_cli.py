@@ -115,3 +115,16 @@ def test_installed_console_script_runs() -> None:
     assert exe is not None, "the hapnet console script is installed"
     done = subprocess.run([exe, "codec", "--help"], capture_output=True, text=True, check=True)
     assert "IN and OUT are CSV" in done.stdout
+
+
+def test_help_lists_every_codec_and_raw_needs_no_k(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+    from hapnet.cli.main import main
+
+    from hapnet.core.codecs import codec_names
+
+    runner = CliRunner()
+    text = runner.invoke(main, ["codec", "--help"]).output
+    assert all(f"  {name} " in text for name in codec_names())
+    result = runner.invoke(main, ["codec", "raw", "--example", "sine", str(tmp_path / "o.csv")])
+    assert result.exit_code == 0, result.output

@@ -77,7 +77,9 @@ def _builder(cls: type[Encoder]) -> Callable[[int, tuple[int, ...], float], Enco
     return lambda k, channels, ts_s: cls(k, channels, ts_s)
 
 
-register_codec(CodecSpec("raw", "every sample sent (CR 1:1)", _builder(RawEncoder), wire_id=0))
+register_codec(
+    CodecSpec("raw", "every sample sent (CR 1:1)", _builder(RawEncoder), wire_id=0, default_k=1)
+)
 register_codec(
     CodecSpec(
         "ids",

@@ -413,6 +413,8 @@ class CodecSpec:
     """Whether ``k`` bounds the rate; False for the deadband, which guarantees only 1:1."""
     decoder_factory: Callable[[int, tuple[int, ...], float, HoldPolicy], Decoder] | None = None
     """Builds the decoder when ``reconstruct`` depends on ``k`` (edslin's horizon)."""
+    default_k: int = 10
+    """The ``k`` a command uses when none is given (raw: 1, the only one it takes)."""
 
     def compression_ratio(self, k: int) -> float:
         """The CR the codec guarantees: eq. (12)/(16), ``CR = k / dim(p)`` (for the event codecs
