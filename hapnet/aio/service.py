@@ -34,9 +34,9 @@ from pathlib import Path
 from hapnet.core.histogram import LogHistogram
 from hapnet.endpoint import ACCEPTED_STATUSES, Endpoint, WavePort
 from hapnet.errors import HapnetError
+from hapnet.record.records import Record
 from hapnet.record.sink import McapSink
 from hapnet.record.topics import Recorder
-from hapnet.record.writer import Record
 
 Address = tuple[str, int]
 

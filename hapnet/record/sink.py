@@ -25,7 +25,8 @@ import sys
 from collections import deque
 from pathlib import Path
 
-from hapnet.record.writer import Record, pack_frame
+from hapnet.record.records import Record
+from hapnet.record.writer import pack_frame
 
 _PIPE_BYTES = 1 << 20
 _F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)

@@ -35,7 +35,7 @@ import numpy as np
 from hapnet.core import events
 from hapnet.core.energy import FloatArray
 from hapnet.endpoint import RECEIVE_STATUSES, Endpoint, WavePort
-from hapnet.record.writer import Record
+from hapnet.record.records import Record
 from hapnet.wire import UDP_IP_HEADER_BYTES, MessageType
 
 Message = dict[str, Any]

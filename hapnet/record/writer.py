@@ -28,6 +28,7 @@ from typing import IO, Any
 import msgpack
 from mcap.writer import CompressionType, Writer
 
+from hapnet.record.records import Record
 from hapnet.record.schema import (
     MESSAGE_ENCODING,
     PROFILE,
@@ -41,8 +42,6 @@ FLUSH_INTERVAL_S = 1.0
 CHUNK_SIZE = 4 << 20
 """A chunk also closes at this many uncompressed bytes (about 4 s of a 1-DoF raw log)."""
 _LENGTH = struct.Struct("<I")
-
-Record = tuple[str, int, dict[str, Any]]
 
 
 def pack_frame(records: list[Record]) -> bytes:

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hapnet.endpoint import Endpoint
+from hapnet.record.records import Record
 from hapnet.record.topics import Recorder
-from hapnet.record.writer import Record
 from hapnet.sim.link import Link
 from tests.core.pair import MS, OP_ADDR, TO_ADDR, Pair
 

@@ -13,8 +13,9 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from hapnet.record.reader import LogError, read_log
+from hapnet.record.records import Record
 from hapnet.record.sink import McapSink, unique_paths
-from hapnet.record.writer import LogWriter, Record, pack_frame, unpack_frames
+from hapnet.record.writer import LogWriter, pack_frame, unpack_frames
 
 CONFIG: Record = (
     "/hapnet/config",
