@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 from types import FrameType
 
 import click
 
 from hapnet.aio.impair import Relay
+from hapnet.aio.service import ResolveError, resolve
 from hapnet.config import parse_address
 from hapnet.errors import HapnetError
 from hapnet.sim.link import LinkConfig
@@ -126,14 +128,17 @@ def impair(
     learns the relay's address from the first datagram. Prints both directions' counters at exit.
     """
     try:
+        source = parse_address("forward-from", forward_from)
+        family = socket.AF_INET6 if ":" in source[0] else socket.AF_INET
+        # Resolved once, here: a name that does not resolve is a usage error naming the flag.
+        _, target = resolve("--forward", *parse_address("forward", forward), family=family)
+    except ResolveError as exc:
+        raise click.UsageError(str(exc)) from exc
+    except HapnetError as exc:
+        raise click.ClickException(str(exc)) from exc
+    try:
         config = link_config(**link)  # type: ignore[arg-type]
-        relay = Relay(
-            parse_address("listen", listen),
-            parse_address("forward", forward),
-            config,
-            seed,
-            parse_address("forward-from", forward_from),
-        )
+        relay = Relay(parse_address("listen", listen), target, config, seed, source)
     except HapnetError as exc:
         raise click.ClickException(str(exc)) from exc
     except OSError as exc:

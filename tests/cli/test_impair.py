@@ -28,6 +28,8 @@ def _echo_server() -> tuple[socket.socket, list[int], threading.Event]:
                 data, addr = server.recvfrom(2048)
             except TimeoutError:
                 continue
+            except OSError:  # the test closed the socket first: the helper's run is over
+                return
             seen.append(int.from_bytes(data[:4], "big"))
             server.sendto(data, addr)
 
@@ -125,3 +127,25 @@ def test_bad_options_name_the_field(args: list[str], message: str) -> None:
         timeout=20,
     )
     assert done.returncode != 0 and message in done.stderr
+
+
+def test_a_forward_name_that_does_not_resolve_is_a_usage_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import socket as socket_module
+
+    from click.testing import CliRunner
+    from hapnet.cli.main import main
+
+    real = socket_module.getaddrinfo
+
+    def no_such_name(host: str, *args: object, **kwargs: object) -> object:
+        if host == "teleoperator.example":  # never asked of a real resolver
+            raise socket_module.gaierror(socket_module.EAI_NONAME, "Name or service not known")
+        return real(host, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(socket_module, "getaddrinfo", no_such_name)
+    args = ["impair", "--listen", "127.0.0.1:0", "--forward", "teleoperator.example:47100"]
+    result = CliRunner().invoke(main, [*args, "--seconds", "0.1"])
+    assert result.exit_code == 2
+    assert "--forward teleoperator.example:47100: cannot resolve" in result.output
