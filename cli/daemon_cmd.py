@@ -233,7 +233,7 @@ def _daemon(
         summary, errors = run(main)
     finally:
         if ticks is not None:
-            ticks.stop()
+            ticks.close()
         service.close()  # after an error at start (after a run it was closed already)
     click.echo(json.dumps(summary) if as_json else format_summaries({role: summary}))
     _exit_verdict({role: (service, summary)}, errors, fail_on_late)
@@ -410,7 +410,7 @@ def loopback(
         summaries, errors = run(main)
     finally:
         if ticks is not None:
-            ticks.stop()
+            ticks.close()
         for service in services:
             service.close()
     click.echo(json.dumps(summaries) if as_json else format_summaries(summaries))

@@ -197,7 +197,7 @@ class Endpoint:
         self.caught_up_ticks = 0
         """Ticks run late, back to back, to catch up."""
         self.skipped_ticks = 0
-        """Ticks skipped: the device did not step; the outgoing wave was held for them."""
+        """Ticks skipped: the device did not step; a zero wave (no energy) was sent for them."""
         self.socket_errors: Counter[str] = Counter()
         """Send and receive errors the shell met, by errno name (the shell reports them)."""
         self.tx_min_margin_j = np.zeros(channels)
@@ -432,16 +432,18 @@ class Endpoint:
         """Skip ``ticks`` ticks the loop had no time for (the overload policy,
         :mod:`hapnet.core.pacing`), keeping the sample timeline on both paths.
 
-        Outgoing: the last wave is held for the skipped samples, as a zero-order hold on a lost
-        sample would, and encoded (its energy counted in ``E_in`` as any sample's), so the
-        peer's frames stay on their sample times and its jitter buffer sees no drift. The frames
-        this completes are sent now. Incoming: the next tick plays its own sample; the decoder
-        seeks past the skipped ones. The device does not step (its time pauses for them).
+        Outgoing: a zero wave is encoded for the skipped samples, so the peer's frames stay on
+        their sample times and its jitter buffer sees no drift. Zero, not the last wave held:
+        the device produced nothing for these samples, and a held wave would claim
+        ``n·Ts·u²`` of input energy that no port supplied (the first version did); a zero wave
+        carries none, so the channel stays passive against what the device really put in. The
+        frames this completes are sent now. Incoming: the next tick plays its own sample; the
+        decoder seeks past the skipped ones. The device does not step (its time pauses).
         """
         if ticks <= 0:
             return
         self._start_clock(now_ns)
-        held = np.broadcast_to(self.last_wave_out, (ticks, self.config.dof))
+        held = np.zeros((ticks, self.config.dof))
         sent_before = self.last_sent
         self.last_sent = self._sent_while_skipping
         for emission in self.encoder.push(held):

@@ -58,7 +58,7 @@ class Health:
             lines.append(
                 f"{role}: the loop woke more than a period late {self.overruns} time(s): "
                 f"{self.caught_up_ticks} tick(s) caught up, {self.skipped_ticks} skipped (the "
-                "device held; the timeline kept)"
+                "device paused, a zero wave sent; the timeline kept)"
             )
         if self.realtime_refused:
             lines.append(f"{role}: ran without real-time scheduling: {self.realtime_refused}")

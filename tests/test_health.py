@@ -47,7 +47,7 @@ def test_overruns_and_refused_real_time_each_get_a_line() -> None:
     assert verdict.fell_behind
     assert verdict.headlines("operator") == [
         "operator: the loop woke more than a period late 3 time(s): 1 tick(s) caught up, 40 "
-        "skipped (the device held; the timeline kept)",
+        "skipped (the device paused, a zero wave sent; the timeline kept)",
         "operator: ran without real-time scheduling: SCHED_FIFO: not permitted",
     ]
 

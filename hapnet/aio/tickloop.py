@@ -148,6 +148,13 @@ class TickLoop:
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
 
+    def close(self) -> None:
+        """:meth:`stop`, and undo the process-wide part of real time (locked memory), also when
+        the run never began (an error between :meth:`start` and :meth:`run`)."""
+        self.stop()
+        if self.state is not None:
+            realtime.release(self.state)
+
     # --- the thread ---------------------------------------------------------------------------
 
     def _main(self) -> None:

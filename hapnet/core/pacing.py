@@ -12,7 +12,7 @@ RTT p99 7.5 s, and SIGTERM waited behind the queue. The policy here is never a q
   ``max_behind`` periods behind.
 
 Either way the sample timeline is kept: a skipped tick still advances the tick counter (the
-endpoint's :meth:`~hapnet.endpoint.Endpoint.skip` keeps the outgoing samples on time), because a
+endpoint's :meth:`~hapnet.endpoint.Endpoint.skip` sends a zero wave, no energy, for it), because a
 daemon that merely ran fewer ticks would look to its peer like a clock running slow, a drift its
 jitter buffer would take seconds to slip away. Each plan that catches up or skips is an overrun,
 counted and reported by the endpoint as a ``TickOverrun`` event.

@@ -89,15 +89,14 @@ def encoder_input(log: LogData) -> FloatArray:
     """The wave this side's encoder took at every tick, indexed by tick.
 
     A tick the overload policy skipped (:mod:`hapnet.core.pacing`) has no ``/hapnet/signals``
-    message; the endpoint held the last wave for it (``Endpoint.skip``), and so does this."""
+    message; the endpoint encoded a zero wave for it (``Endpoint.skip``), and so does this."""
     values = log.signals.array("wave_out")
     if values.ndim != 2 or values.shape[0] == 0:
         raise ConfigError("recode", log.path, "a log with /hapnet/signals messages")
     ticks = log.signals.array("tick").astype(np.int64)
-    index = np.full(int(ticks[-1]) + 1, -1, dtype=np.int64)
-    index[ticks] = np.arange(ticks.size)  # the message of each logged tick...
-    index = np.maximum.accumulate(index)  # ...held over the skipped ticks after it
-    return np.where((index >= 0)[:, np.newaxis], values[np.maximum(index, 0)], 0.0)
+    x = np.zeros((int(ticks[-1]) + 1, values.shape[1]))
+    x[ticks] = values
+    return x
 
 
 def recode(log: LogData, codec: str, k: int) -> dict[str, Any]:

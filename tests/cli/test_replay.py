@@ -88,7 +88,7 @@ def test_energies_recomputed_from_signals_match_the_energy_topic(
     _, log_dir = loopback_logs
     for role in ("operator", "teleoperator"):
         log = read_log(log_dir / f"{role}.mcap")
-        # The encoder took a held wave at each tick the overload policy skipped (none logged);
+        # The encoder took a zero wave at each tick the overload policy skipped (none logged);
         # the decoder played nothing at them.
         ticks = log.energy.array("tick", np.int64)
         enc_in = accumulate_energy(np.zeros(1), encoder_input(log), 1e-3)[ticks]

@@ -425,7 +425,11 @@ def _stall_operator(pair: Pair, start: int, ticks: int, skip: bool) -> None:
         pair.op.receive_datagram(data, now, TO_ADDR)
     if skip:
         pair.op.overrun(ticks * MS, 0, ticks)
+        energy_before = pair.op.encoder.energy_in_j.copy()
         pair.op.skip(ticks, now)
+        # A zero wave: the skip claims no input energy the device did not supply.
+        np.testing.assert_array_equal(pair.op.encoder.energy_in_j, energy_before)
+        assert pair.op.ticks == start + ticks
         for data, _ in pair.op.datagrams_to_send():
             pair.to_link.send(now, data, len(data) + 28)
 
