@@ -18,7 +18,6 @@ import contextlib
 import ctypes
 import errno
 import os
-import resource
 import sys
 from dataclasses import dataclass, field
 
@@ -126,6 +125,8 @@ def _fifo(priority: int) -> str | None:
 
 
 def _memlock_limit_bytes() -> int:
+    import resource  # POSIX only: imported here so the CLI still loads where it is missing
+
     soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
     return -1 if soft == resource.RLIM_INFINITY else int(soft)
 
