@@ -72,12 +72,19 @@ class _ReceiveBudget:
 
     def __init__(self, by_socket: dict[socket.socket, Service], budget_ns: int) -> None:
         self.by_socket = by_socket
+        self.budget_ns = budget_ns
         self.counts = dict.fromkeys(by_socket, 0)
         """Datagrams rejected this tick, per socket."""
         self.open_sockets = list(by_socket)
         self.spent_ns = 0
         """Time spent this tick on rejected datagrams."""
-        self.budget_ns = budget_ns
+
+    def reset(self) -> None:
+        """A fresh budget for the next tick (one object for the run: nothing allocated a tick)."""
+        for sock in self.counts:
+            self.counts[sock] = 0
+        self.open_sockets[:] = self.by_socket
+        self.spent_ns = 0
 
     def spent(self) -> bool:
         """The time budget is used up."""
@@ -186,11 +193,12 @@ class TickLoop:
         for service in services:
             service.endpoint.start_clock(t0)
         by_socket = {s.sock: s for s in services if s.sock is not None}
-        budget_ns = round(period * RECEIVE_BUDGET_FRACTION)
+        budget = _ReceiveBudget(by_socket, round(period * RECEIVE_BUDGET_FRACTION))
         finished = False
         while not self._stop.is_set():
             deadline = pacer.next_deadline_ns
-            self._receive_until(deadline, _ReceiveBudget(by_socket, budget_ns))
+            budget.reset()
+            self._receive_until(deadline, budget)
             now = time.monotonic_ns()
             plan = pacer.plan(now)
             for service in services:

@@ -100,6 +100,8 @@ def test_the_receive_budget_stops_at_its_count_per_socket() -> None:
         assert budget.open_sockets == [b.sock]  # a is done for this tick
         budget.account()
         assert (a.deferred_ticks, b.deferred_ticks) == (1, 0)
+        budget.reset()  # the next tick: both open again, nothing counted
+        assert budget.open_sockets == [a.sock, b.sock] and budget.counts[a.sock] == 0
         assert a.drain(100, 10**12)[0] == 10  # the rest waited in the socket, none was lost
     finally:
         a.close()

@@ -136,3 +136,48 @@ def test_a_forward_slip_keeps_the_newest_skipped_event_frame() -> None:
     decoder.receive(event_frame(3, 2.0, 1.0))
     decoder.seek(6)
     assert decoder.play(1).values[0, 0] == 2.0 + 1.0 * 3
+
+
+@pytest.mark.parametrize("codec", ["raw", "ids", "eds"])
+@pytest.mark.parametrize("policy", [HoldPolicy.HOLD, HoldPolicy.ZERO])
+@settings(max_examples=80)
+@given(data=st.data())
+def test_one_sample_at_a_time_plays_what_a_run_plays(
+    codec: str, policy: HoldPolicy, data: st.DataObject
+) -> None:
+    """The one-sample fast path (the daemons' tick) against the run path, under loss, holds and
+    a ledger that must scale samples down (claims below what the values would spend)."""
+    k = 1 if codec == "raw" else data.draw(st.integers(1, 8))
+    frames = data.draw(st.integers(1, 30))
+    values = data.draw(st.lists(st.floats(-30, 30), min_size=frames, max_size=frames))
+    claims = data.draw(st.lists(st.floats(0, 0.5), min_size=frames, max_size=frames))
+    lost = data.draw(st.lists(st.booleans(), min_size=frames, max_size=frames))
+    cuts = data.draw(st.lists(st.integers(2, 9), min_size=1, max_size=20))
+
+    def decoder() -> object:
+        d = get_codec(codec).make_decoder(k, (2,), 1e-3, policy)
+        energy = 0.0
+        for j in range(frames):
+            energy += claims[j]
+            if not lost[j]:
+                value = np.array([[values[j], -values[j]]])
+                d.receive(Frame(j * k, value, np.full(2, energy), np.zeros(2, np.uint8)))
+        return d
+
+    one, run = decoder(), decoder()
+    total = frames * k
+    singles = [one.play(1) for _ in range(total)]  # type: ignore[attr-defined]
+    runs, done = [], 0
+    for size in cuts * (total // 2 + 1):
+        if done >= total:
+            break
+        size = min(size, total - done)
+        runs.append(run.play(size))  # type: ignore[attr-defined]
+        done += size
+    for field in ("values", "enforced", "held"):
+        a = np.concatenate([getattr(r, field) for r in singles])
+        b = np.concatenate([getattr(r, field) for r in runs])
+        assert np.array_equal(a, b), field
+    assert np.array_equal(one.ledger.debit_j, run.ledger.debit_j)  # type: ignore[attr-defined]
+    assert one.stats == run.stats  # type: ignore[attr-defined]
+    assert (one.ledger.credit_j - one.ledger.debit_j >= 0).all()  # type: ignore[attr-defined]

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from hapnet.errors import ConfigError
-from hapnet.plant import ENVIRONMENTS, HsiArm, Teleoperator, TeleoperatorParams, make_intent
+from hapnet.plant import (
+    ENVIRONMENTS,
+    HsiArm,
+    Teleoperator,
+    TeleoperatorParams,
+    environment,
+    make_intent,
+)
 from hapnet.plant.device import port_passivity_margin
 from hapnet.plant.environment import Environment, custom
 from hapnet.plant.operator import ArmParams
@@ -100,3 +107,31 @@ def test_intent_is_seeded_and_scenarios_differ() -> None:
 def test_bad_plant_parameters_name_the_field(build: object, field: str) -> None:
     with pytest.raises(ConfigError, match=rf"^{field} = "):
         build()  # type: ignore[operator]
+
+
+@pytest.mark.parametrize("env_name", ["free", "soft", "medium", "rigid"])
+@pytest.mark.parametrize("dof", [1, 6])
+def test_the_scalar_to_step_is_the_numpy_step_to_the_bit(
+    env_name: str, dof: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A daemon's few channels step in Python floats (``SCALAR_CHANNELS``); the simulator's arrays
+    in numpy. Both are the same operations in the same order: every output equal, bit for bit,
+    through contact, release and the safe state."""
+    from hapnet.plant import device
+
+    env = environment(env_name)
+    scalar = Teleoperator(40.0, 1e-3, env, (dof,))
+    vector = Teleoperator(40.0, 1e-3, env, (dof,))
+    rng = np.random.default_rng(dof)
+    waves = rng.normal(0.0, 3.0, (3000, dof)) + np.linspace(0.0, 8.0, 3000)[:, np.newaxis]
+    paths = ((scalar, device.SCALAR_CHANNELS), (vector, 0))  # the limit read once, here
+    assert paths[0][1] >= dof
+    for n, wave in enumerate(waves):
+        outputs = []
+        for plant, limit in paths:
+            monkeypatch.setattr(device, "SCALAR_CHANNELS", limit)
+            outputs.append(plant.safe_step() if n % 97 == 0 else plant.step(wave))
+        assert np.array_equal(outputs[0], outputs[1]), n
+        for name in ("position_m", "velocity_m_per_s", "force_n", "command_position_m"):
+            assert np.array_equal(getattr(scalar, name), getattr(vector, name)), (n, name)
+    assert (scalar.force_n > 0).any() or env_name == "free"  # contact was reached

@@ -165,3 +165,15 @@ def test_logged_ledger_is_never_negative(
 def test_every_event_has_a_reason(event: events.Event) -> None:
     reason = describe(event)
     assert reason and reason != type(event).__name__
+
+
+def test_the_encoder_input_has_a_zero_wave_at_each_skipped_tick() -> None:
+    from hapnet.record.reader import LogData
+    from hapnet.record.recode import encoder_input
+
+    log = LogData("skips.mcap", 0)
+    for tick, wave in ((0, 1.0), (1, 2.0), (5, 3.0), (6, -1.0)):  # ticks 2-4 were skipped
+        log.signals.add(tick, {"tick": tick, "wave_out": [wave, -wave]}, ("tick", "wave_out"))
+    x = encoder_input(log)
+    expected = [[1, -1], [2, -2], [0, 0], [0, 0], [0, 0], [3, -3], [-1, 1]]
+    np.testing.assert_array_equal(x, np.array(expected, dtype=float))
