@@ -26,7 +26,8 @@ from hapnet.aio.service import (
 )
 from hapnet.aio.tickloop import TickLoop
 from hapnet.config import DaemonConfig, load_config, parse_address
-from hapnet.core.codecs import codec_names
+from hapnet.core.codecs import codec_names, get_codec
+from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
 from hapnet.devices.port import OperatorPort, TeleoperatorPort
 from hapnet.devices.registry import open_device
 from hapnet.devices.sim import SimulatedHand, SimulatedRobot
@@ -35,8 +36,8 @@ from hapnet.errors import HapnetError
 from hapnet.health import health
 from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
-from hapnet.plant.environment import ENVIRONMENTS
-from hapnet.plant.operator import SCENARIOS
+from hapnet.plant.environment import ENVIRONMENTS, Environment
+from hapnet.plant.operator import SCENARIOS, Intent
 from hapnet.record.sink import unique_paths
 from hapnet.results import to_json
 from hapnet.summary import DaemonSummary, LoopbackSummary
@@ -175,6 +176,8 @@ def _device(config: DaemonConfig) -> WavePort:
     ts = 1.0 / config.fs_hz
     operator = config.role == "operator"
     intent = make_intent(config.scenario, env.wall_m, config.dof, config.seed)
+    if get_codec(config.codec).model_mediated:
+        return _mm_device(config, env, intent)
     if config.device == "sim":
         if operator:
             return HsiArm(config.b, ts, intent)
@@ -189,6 +192,25 @@ def _device(config: DaemonConfig) -> WavePort:
         device = open_device(config.device, config.dof, ts)
     port = OperatorPort if operator else TeleoperatorPort
     return port(device, config.b, config.dof, config.port_limits(), time.monotonic_ns)
+
+
+def _mm_device(config: DaemonConfig, env: Environment, intent: Intent) -> WavePort:
+    """The model-mediated link's side (DESIGN.md §10): the operator renders the received model,
+    the teleoperator follows and estimates, both through the device protocol (``sim`` and
+    ``sim-measured`` are the same here: a rendered model is always measured, then actuated)."""
+    ts = 1.0 / config.fs_hz
+    operator = config.role == "operator"
+    device: Any
+    if config.device in ("sim", "sim-measured"):
+        device = (
+            SimulatedHand(config.b, ts, intent)
+            if operator
+            else SimulatedRobot(config.b, ts, env, config.dof)
+        )
+    else:
+        device = open_device(config.device, config.dof, ts)
+    port = MmOperatorPort if operator else MmTeleoperatorPort
+    return port(device, config.dof, ts, config.port_limits(), time.monotonic_ns)
 
 
 def _addresses(config: DaemonConfig) -> tuple[tuple[str, int], tuple[str, int] | None]:

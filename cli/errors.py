@@ -28,6 +28,8 @@ FIELD_FLAGS = {
     "noise_scale": "--noise-scale",
     "observer.vibration_margin_db": "--vibration-margin-db",
     "vibration_margin_db": "--vibration-margin-db",
+    "levels_cr": "--levels",
+    "levels_text": "--levels",
 }
 """Fields whose flag is not ``--`` plus the field's name with dashes."""
 

@@ -15,6 +15,7 @@ from hapnet.core.codecs import codec_names, get_codec
 from hapnet.errors import ConfigError, HapnetError
 from hapnet.perceive.experiment import (
     CALIBRATION_ANCHOR,
+    LEVELS_CR,
     PAPER_SIGMA,
     PAPER_THRESHOLD,
     ConditionResult,
@@ -118,6 +119,23 @@ def _conditions(codec: str | None, env: str | None) -> list[tuple[str, str]]:
     return [(c, e) for c in codecs for e in envs]
 
 
+MM_LEVELS_CR = (1, 4, 10, 18, 40, 70, 100)
+"""mm's default levels: its byte budget goes well past the paper's 20 (the goals are 18 and
+40), and a threshold beyond the grid is only an extrapolation."""
+
+
+def _levels(text: str | None, codec: str | None) -> tuple[int, ...]:
+    """``--levels`` as typed, or the default for ``codec``."""
+    if text is None:
+        return MM_LEVELS_CR if codec == "mm" else LEVELS_CR
+    try:
+        return tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise ConfigError(
+            "levels", text, "3 or more increasing integers from 1 to 1000, comma-separated"
+        ) from None
+
+
 @click.command()
 @click.option(
     "--codec",
@@ -202,6 +220,14 @@ def _conditions(codec: str | None, env: str | None) -> list[tuple[str, str]]:
     default=None,
     help="Processes to run stimuli in [the machine's CPUs]; results do not depend on it.",
 )
+@click.option(
+    "--levels",
+    "levels_text",
+    default=None,
+    metavar="K,K,...",
+    help="The CR levels tested, 3 or more increasing integers from 1 to 1000 [1,2,4,7,10,15,20, "
+    "the paper's; for mm 1,4,10,18,40,70,100, since its thresholds lie beyond 20].",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
 @click.option(
     "--plot",
@@ -225,6 +251,7 @@ def perceive(
     loss_both_ways: bool,
     do_calibrate: bool,
     jobs: int | None,
+    levels_text: str | None,
     as_json: bool,
     plot: Path | None,
 ) -> None:
@@ -251,6 +278,7 @@ def perceive(
             wave_filter_hz=wave_filter_hz,
             press_rate_hz=press_rate_hz,
             phases=phases,
+            levels_cr=_levels(levels_text, codec),
         )
         params = ObserverParams(
             noise_scale=noise_scale,

@@ -41,10 +41,11 @@ import numpy as np
 from hapnet import limits
 from hapnet.core import events
 from hapnet.core.codecs import Frame, HoldPolicy, ReceiveOutcome, get_codec
-from hapnet.core.codecs.base import DecoderStats
+from hapnet.core.codecs.base import Decoder, DecoderStats, Encoder, check_ratio
 from hapnet.core.energy import FloatArray
 from hapnet.core.histogram import LogHistogram
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
+from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
 from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.errors import ConfigError
@@ -59,7 +60,7 @@ from hapnet.session import (
 )
 from hapnet.status import RECEIVE_STATUSES, ReceiveStatus
 from hapnet.summary import DaemonSummary, Overruns, RxPath, SessionSummary, TxPath
-from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkParams
+from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkParams, mm_budget
 
 ROLES = ("operator", "teleoperator")
 _STORED_STATUS = {
@@ -144,7 +145,10 @@ class EndpointConfig:
             raise ConfigError("role", self.role, "operator or teleoperator")
         limits.DOF.check("dof", self.dof)
         # Building an encoder validates k for this codec (raw needs k = 1).
-        get_codec(self.codec).make_encoder(self.k, (self.dof,), 1e-3)
+        if get_codec(self.codec).model_mediated:
+            check_ratio(self.k)
+        else:
+            get_codec(self.codec).make_encoder(self.k, (self.dof,), 1e-3)
         check_impedance(self.b_n_s_per_m)
         limits.FS_HZ.check("fs_hz", self.fs_hz)
         limits.TIME_MS.check("margin_ms", self.margin_ms)
@@ -236,6 +240,8 @@ class Endpoint:
         self._peer_echo_at_ns = 0
         self._sent: list[tuple[Datagram, bytes]] = []
         """DATA datagrams sealed since the last tick began (a skip's frames, then the tick's)."""
+        self._last_out: FloatArray = np.zeros(self.tx_shape())
+        """The last outgoing sample (mm's skipped ticks repeat it; see :meth:`skip`)."""
         self._new_session_state()
 
     @property
@@ -278,17 +284,33 @@ class Endpoint:
         """A fresh encoder: the outgoing path of a new session starts at E_in = 0, so each
         session's channel is passive on its own (its peer's decoder starts afresh with it)."""
         c = self.config
-        self.encoder = self.spec.make_encoder(c.k, (c.dof,), self.ts_s)
+        self.encoder: Encoder | MmEncoder
+        if self.spec.model_mediated:
+            path = self.tx_path
+            budget = mm_budget(mm_width(path), c.dof, c.k)
+            self.encoder = make_encoder(path, budget, (c.dof,), self.ts_s)
+        else:
+            self.encoder = self.spec.make_encoder(c.k, (c.dof,), self.ts_s)
 
     def _new_receive_state(self) -> None:
         """Fresh jitter buffer, decoder and ledger: no claim of one session is credited to
         another (called when the first DATA of a new session arrives)."""
         c = self.config
-        decoder = self.spec.make_decoder(c.k, (c.dof,), self.ts_s, c.policy)
+        decoder: Decoder | MmDecoder
+        if self.spec.model_mediated:
+            path = self.rx_path
+            decoder = MmDecoder(mm_width(path), (c.dof,), self.ts_s, command=path == "command")
+        else:
+            decoder = self.spec.make_decoder(c.k, (c.dof,), self.ts_s, c.policy)
         self.jitter = JitterBuffer(
-            decoder, c.tick_ns, round(c.margin_ms * 1e6), warmup_ns=round(c.warmup_ms * 1e6)
+            decoder,  # type: ignore[arg-type]  # an MmDecoder has the interface it drives
+            c.tick_ns,
+            round(c.margin_ms * 1e6),
+            warmup_ns=round(c.warmup_ms * 1e6),
         )
-        self.wave_filter = WaveFilter(c.wave_filter_hz, self.ts_s, (c.dof,))
+        # The wave filter is for waves: an mm path carries positions and models.
+        cutoff = 0.0 if self.spec.model_mediated else c.wave_filter_hz
+        self.wave_filter = WaveFilter(cutoff, self.ts_s, (c.dof,))
         if self.t0_ns is not None:
             self.jitter.start_clock(self.t0_ns)
         self._seq_low: int | None = None
@@ -296,6 +318,27 @@ class Endpoint:
         self._session_received = 0
         self._peer_echo_ns = 0
         self.peer_energy_j = np.zeros((c.dof,))
+
+    def tx_shape(self) -> tuple[int, ...]:
+        """One sent sample: ``(dof,)`` waves, or ``(width, dof)`` on an mm path."""
+        dof = self.config.dof
+        return (mm_width(self.tx_path), dof) if self.spec.model_mediated else (dof,)
+
+    @property
+    def tx_path(self) -> str:
+        """``command`` (the operator's) or ``reflection`` (the teleoperator's)."""
+        return "command" if self.config.role == "operator" else "reflection"
+
+    @property
+    def rx_path(self) -> str:
+        """The path this side receives."""
+        return "reflection" if self.config.role == "operator" else "command"
+
+    @property
+    def rx_shape(self) -> tuple[int, ...]:
+        """One received sample: ``(dof,)`` waves, or ``(width, dof)`` on an mm path."""
+        dof = self.config.dof
+        return (mm_width(self.rx_path), dof) if self.spec.model_mediated else (dof,)
 
     def _reject(self, status: ReceiveStatus, detail: str) -> Receipt:
         self.statuses[status] += 1
@@ -321,6 +364,11 @@ class Endpoint:
         shape = (datagram.codec, datagram.k, datagram.frame.energy_in_j.shape[0])
         if shape != (self.spec.wire_id, c.k, c.dof):  # the handshake agreed: a peer's bug
             detail = f"frame of codec {datagram.codec} k {datagram.k}"
+            return self._reject(ReceiveStatus.MALFORMED, detail)
+        width = datagram.frame.values.shape[0]
+        if self.spec.model_mediated and width != self.rx_shape[0]:
+            # An mm frame of the other path's width (a reflected command, or a peer's bug).
+            detail = f"mm frame of {width} values per DoF on the {self.rx_path} path"
             return self._reject(ReceiveStatus.MALFORMED, detail)
         return self._accept(datagram, len(data), now_ns)
 
@@ -414,7 +462,7 @@ class Endpoint:
         self.poll(now_ns)
         self._watchdog(now_ns)
         before = self.jitter.offset_ticks
-        played, result = incoming_wave(self.jitter, self.ticks, (self.config.dof,))
+        played, result = incoming_wave(self.jitter, self.ticks, self.rx_shape)
         wave_in = self.wave_filter(played)
         if before is None and self.jitter.offset_ticks is not None:
             self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
@@ -432,6 +480,7 @@ class Endpoint:
             ledger = self.jitter.decoder.ledger
             np.minimum(self.rx_min_margin_j, ledger.available_j, out=self.rx_min_margin_j)
         wave_out = device.safe_step() if self.safe else device.step(wave_in)
+        self._last_out = wave_out
         for emission in self.encoder.push(np.asarray(wave_out)[np.newaxis]):
             self._send(emission.frame, now_ns)
         margin = self.encoder.energy_in_j - self.encoder.energy_out_j
@@ -458,6 +507,12 @@ class Endpoint:
             return
         self._start_clock(now_ns)
         held = np.zeros((ticks, self.config.dof))
+        if self.spec.model_mediated:
+            # Information, not energy: the last position (the robot holds there) or model.
+            last = np.asarray(self._last_out, dtype=np.float64)
+            if self.tx_path == "command":
+                last = np.stack([last[0], np.zeros(self.config.dof)])
+            held = np.broadcast_to(last, (ticks, *last.shape)).copy()
         for emission in self.encoder.push(held):
             self._send(emission.frame, now_ns)  # the next tick reports these with its own
         self.ticks += ticks

@@ -46,6 +46,7 @@ PURE_MODULES = [
     "summary.py",
     "devices/port.py",
     "devices/sim.py",
+    "devices/mm.py",
 ]
 """The session layer, the endpoint, the health verdict and the recorder: sans-I/O, driven by
 ``now`` and bytes; the shell passes entropy in."""

@@ -24,6 +24,13 @@ class SimulatedHand:
     def __init__(self, b_n_s_per_m: float, period_s: float, intent: Intent) -> None:
         self.plant = HsiArm(b_n_s_per_m, period_s, intent)
 
+    @classmethod
+    def of(cls, plant: HsiArm) -> SimulatedHand:
+        """This adapter over an existing plant (a configured arm, or a batch of them)."""
+        hand = cls.__new__(cls)
+        hand.plant = plant
+        return hand
+
     def measure(self) -> tuple[FloatArray, FloatArray]:
         """Position and velocity now (after the last tick)."""
         return self.plant.position_m.copy(), self.plant.velocity_m_per_s.copy()
@@ -39,6 +46,13 @@ class SimulatedRobot:
 
     def __init__(self, b_n_s_per_m: float, period_s: float, env: Environment, dof: int) -> None:
         self.plant = Teleoperator(b_n_s_per_m, period_s, env, (dof,))
+
+    @classmethod
+    def of(cls, plant: Teleoperator) -> SimulatedRobot:
+        """This adapter over an existing plant (a configured servo, or a batch of them)."""
+        robot = cls.__new__(cls)
+        robot.plant = plant
+        return robot
 
     def measure(self) -> tuple[FloatArray, FloatArray]:
         """Position now, and the contact force of the last tick."""

@@ -10,10 +10,12 @@ capped at ``MAX_BATCH`` channels to bound the traces' memory (~90 MB at 2 s).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from hapnet.core.codecs import get_codec
 from hapnet.core.energy import FloatArray
 from hapnet.core.receive import WAVE_FILTER_HZ
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M
@@ -22,7 +24,7 @@ from hapnet.perceive.cues import stimulus_cues
 from hapnet.plant.device import HsiArm, Teleoperator
 from hapnet.plant.environment import Environment
 from hapnet.plant.operator import ArmParams, Intent
-from hapnet.sim.loop import PEAK_FORCE_N, WORKSPACE_M, SimConfig, SimPath, run_loop
+from hapnet.sim.loop import PEAK_FORCE_N, WORKSPACE_M, SimConfig, SimPath, mm_ports, run_loop
 
 STIMULUS_S = 2.0
 MAX_BATCH = 360
@@ -92,16 +94,24 @@ def _slice(batch: Explorations, start: int, stop: int) -> Explorations:
 
 def _run(config: SimConfig, batch: Explorations, seed: int) -> Cues:
     channels = (batch.channels,)
-    hsi = HsiArm(config.b_n_s_per_m, config.ts_s, batch.intent, batch.arm)
-    to = Teleoperator(config.b_n_s_per_m, config.ts_s, config.environment, channels)
-    # Each channel is one trial: an event codec runs one codec per trial (a bank).
+    hsi: Any = HsiArm(config.b_n_s_per_m, config.ts_s, batch.intent, batch.arm)
+    to: Any = Teleoperator(config.b_n_s_per_m, config.ts_s, config.environment, channels)
+    if get_codec(config.codec).model_mediated:
+        hsi, to = mm_ports(config, hsi, to, batch.channels)
+    # Each channel is one trial: an event codec runs one codec per trial (a bank), and mm one
+    # byte bucket per trial.
     command = SimPath(config, seed=2 * seed + 1, channels=channels, sized=False, independent=True)
     reflection = SimPath(
-        config, seed=2 * seed + 2, channels=channels, sized=False, independent=True
+        config,
+        seed=2 * seed + 2,
+        channels=channels,
+        sized=False,
+        independent=True,
+        path="reflection",
     )
     t = run_loop(config, hsi, to, command, reflection)
     margins = np.concatenate(
-        [t.command_in_j - t.command_out_j, t.reflection_in_j - t.reflection_out_j]
+        [t.command_in_j - t.command_out_j, t.reflection_in_j - t.reflection_out_j, t.tank_j]
     )
     positions = np.concatenate([t.hsi_position_m, t.to_position_m])
     forces = np.concatenate([t.hsi_force_n, t.to_force_n])

@@ -116,6 +116,31 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "tick_lateness_ns": _doc(_INT, "how late this tick ran against its deadline"),
         },
     ),
+    "/hapnet/mm": _object(
+        "hapnet.ModelMediated",
+        {
+            "tick": _INT,
+            "tank_j": _doc(
+                _NUMS,
+                "operator: the renderer's energy tank (its passivity observer, >= 0), J, per "
+                "DoF; teleoperator: empty",
+            ),
+            "balance_j": _doc(
+                _NUMS,
+                "this side's energy balance, J, per DoF: operator, energy the hand put into the "
+                "rendered model (T·Σf·v, uncapped); teleoperator, energy the robot put into the "
+                "environment (T·Σf·v, measured)",
+            ),
+            "model": _doc(
+                _NUMS,
+                "the model this side renders (operator) or estimates (teleoperator): wall m, "
+                "stiffness N/m, damping N·s/m, each per DoF",
+            ),
+            "rendered_stiffness_n_per_m": _doc(
+                _NUMS, "operator: the stiffness rendered, the bound applied; teleoperator: empty"
+            ),
+        },
+    ),
     "/hapnet/stats": _object(
         "hapnet.Stats",
         {

@@ -225,6 +225,26 @@ class Recorder:
                 },
             )
         )
+        balance = getattr(device, "balance_j", None)
+        if balance is not None:  # the model-mediated link's sides (hapnet.devices.mm)
+            operator = ep.config.role == "operator"
+            records.append(
+                (
+                    "/hapnet/mm",
+                    at,
+                    {
+                        "tick": tick,
+                        "tank_j": _floats(device.tank_j) if operator else [],  # type: ignore[attr-defined]
+                        "balance_j": _floats(balance),
+                        "model": _floats(device.model),  # type: ignore[attr-defined]
+                        "rendered_stiffness_n_per_m": (
+                            _floats(device.rendered_stiffness_n_per_m)  # type: ignore[attr-defined]
+                            if operator
+                            else []
+                        ),
+                    },
+                )
+            )
         self._lateness_ns.append(lateness_ns)
         ticks_per_second = max(1, round(ep.config.fs_hz))
         if ep.ticks % ticks_per_second == 0:

@@ -23,15 +23,17 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from hapnet.core.codecs import get_codec
 from hapnet.core.energy import FloatArray
 from hapnet.core.receive import WAVE_FILTER_HZ
 from hapnet.endpoint import Endpoint, EndpointConfig, TickResult
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
 from hapnet.sim.link import Link, LinkConfig
-from hapnet.sim.loop import PathReport, SimConfig, SimRun, Traces, path_report
+from hapnet.sim.loop import MM_TRACES, PathReport, SimConfig, SimRun, Traces, mm_ports, path_report
 from hapnet.wire import UDP_IP_HEADER_BYTES
 
 KEY = bytes(range(32))
@@ -54,8 +56,9 @@ class Pair:
 
     op: Endpoint
     to: Endpoint
-    hsi: HsiArm
-    robot: Teleoperator
+    hsi: Any
+    """The operator's device: the HSI as a wave port, or mm's operator side."""
+    robot: Any
     to_link: Link[bytes]
     """operator → teleoperator (command path)"""
     op_link: Link[bytes]
@@ -96,11 +99,17 @@ def pair_for(config: SimConfig) -> Pair:
     link = config.link()
     # One tick of transport on top of the network's own delay, as in the fast simulator.
     transport = dataclasses.replace(link, delay_ns=link.delay_ns + round(config.ts_s * 1e9))
+    hsi: Any = HsiArm(config.b_n_s_per_m, config.ts_s, intent, config.arm)
+    robot: Any = Teleoperator(
+        config.b_n_s_per_m, config.ts_s, env, (config.dof,), config.teleoperator
+    )
+    if get_codec(config.codec).model_mediated:
+        hsi, robot = mm_ports(config, hsi, robot, config.dof)
     return Pair(
         Endpoint(endpoint_config(config, "operator"), KEY, entropy(2 * config.seed), TO_ADDR),
         Endpoint(endpoint_config(config, "teleoperator"), KEY, entropy(2 * config.seed + 1)),
-        HsiArm(config.b_n_s_per_m, config.ts_s, intent, config.arm),
-        Teleoperator(config.b_n_s_per_m, config.ts_s, env, (config.dof,), config.teleoperator),
+        hsi,
+        robot,
         Link(transport, seed=config.seed * 2 + 1),
         Link(transport, seed=config.seed * 2 + 2),
     )
@@ -217,6 +226,9 @@ def simulate_faithful(config: SimConfig) -> SimRun:
     tick_ns = round(config.ts_s * 1e9)
     shape = (ticks, config.dof)
     rec = {name: np.empty(shape) for name in Traces.__dataclass_fields__}
+    for name in MM_TRACES:
+        rec[name] = np.zeros(shape)
+    mm = get_codec(config.codec).model_mediated
     sent: dict[str, list[int]] = {"op": [], "to": []}
     handshake(pair)
 
@@ -229,8 +241,15 @@ def simulate_faithful(config: SimConfig) -> SimRun:
         rec["to_force_n"][n] = p.robot.force_n
         rec["to_command_m_per_s"][n] = p.robot.command_m_per_s
         assert p.op_last is not None and p.to_last is not None
-        rec["g_l"][n], rec["h_r"][n] = p.op_last.wave_out, p.to_last.wave_out
-        rec["g_r"][n], rec["h_l"][n] = p.to_last.wave_in, p.op_last.wave_in
+        if mm:  # positions and walls for the waves (as the fast simulator records them)
+            rec["g_l"][n], rec["h_r"][n] = p.op_last.wave_out[0], p.to_last.wave_out[0]
+            rec["g_r"][n], rec["h_l"][n] = p.to_last.wave_in[0], p.op_last.wave_in[0]
+            rec["tank_j"][n] = p.hsi.tank_j
+            rec["estimated_stiffness_n_per_m"][n] = p.to_last.wave_out[1]
+            rec["rendered_stiffness_n_per_m"][n] = p.hsi.rendered_stiffness_n_per_m
+        else:
+            rec["g_l"][n], rec["h_r"][n] = p.op_last.wave_out, p.to_last.wave_out
+            rec["g_r"][n], rec["h_l"][n] = p.to_last.wave_in, p.op_last.wave_in
         rec["command_in_j"][n] = p.op.tx_energy_in_j
         rec["command_out_j"][n] = p.to.rx_energy_out_j
         rec["reflection_in_j"][n] = p.to.tx_energy_in_j

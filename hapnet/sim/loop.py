@@ -39,8 +39,10 @@ from hapnet.core.codecs.bank import BankDecoder, bank_of
 from hapnet.core.codecs.base import Decoder, DecoderStats, Encoder
 from hapnet.core.energy import FloatArray
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
+from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
 from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
+from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
 from hapnet.devices.port import OperatorPort, PortLimits, TeleoperatorPort
 from hapnet.devices.sim import SimulatedHand, SimulatedRobot
 from hapnet.errors import ConfigError
@@ -48,7 +50,7 @@ from hapnet.plant.device import HsiArm, Teleoperator, TeleoperatorParams
 from hapnet.plant.environment import Environment, environment
 from hapnet.plant.operator import ArmParams, make_intent
 from hapnet.sim.link import Link, LinkConfig, LinkStats
-from hapnet.wire import datagram_bytes
+from hapnet.wire import datagram_bytes, mm_budget
 
 # The rig's limits (paper §V-A): leaving them means the loop is not stable in practice.
 WORKSPACE_M = 0.31
@@ -166,20 +168,29 @@ class SimPath:
         channels: tuple[int, ...] | None = None,
         sized: bool = True,
         independent: bool = False,
+        path: str = "command",
     ) -> None:
         spec = get_codec(config.codec)
         channels = (config.dof,) if channels is None else channels
         self.sized = sized
         self.spec = spec
-        self.bank = independent and spec.event
+        self.bank = independent and spec.event and not spec.model_mediated
+        self.independent = independent
+        self.path = path
         self.channels = channels
         self._config = config
         self.encoder = self._encoder()
-        self.decoder: Decoder | BankDecoder = (
-            bank_of(spec.name, config.k, channels, config.ts_s, config.policy)[1]
-            if self.bank
-            else spec.make_decoder(config.k, channels, config.ts_s, config.policy)
-        )
+        self.sample_shape: tuple[int, ...] = channels
+        """The shape of one played sample: ``channels``, or ``(width, *channels)`` for mm."""
+        self.decoder: Decoder | BankDecoder | MmDecoder
+        if spec.model_mediated:
+            width = mm_width(path)
+            self.sample_shape = (width, *channels)
+            self.decoder = MmDecoder(width, channels, config.ts_s, command=path == "command")
+        elif self.bank:
+            self.decoder = bank_of(spec.name, config.k, channels, config.ts_s, config.policy)[1]
+        else:
+            self.decoder = spec.make_decoder(config.k, channels, config.ts_s, config.policy)
         tick_ns = round(config.ts_s * 1e9)
         link = config.link()
         # One tick of transport on top of the network's own delay (see the module docstring).
@@ -194,7 +205,9 @@ class SimPath:
         self.jitter.start_clock(0)
         self.watchdog = Watchdog(round(config.watchdog_ms * 1e6))
         """The receiving side's safe state."""
-        self.wave_filter = WaveFilter(config.wave_filter_hz, config.ts_s, channels)
+        # The wave filter is for waves: an mm path carries positions and models.
+        cutoff = 0.0 if spec.model_mediated else config.wave_filter_hz
+        self.wave_filter = WaveFilter(cutoff, config.ts_s, channels)
         self.sending = True
         """Whether the sending side has a session (the teleoperator's starts with the first
         command frame it receives)."""
@@ -214,7 +227,7 @@ class SimPath:
             self.watchdog.feed(now_ns)
             self.jitter.receive(frame, now_ns, tick)
         self.watchdog.check(now_ns)
-        values, _ = incoming_wave(self.jitter, tick, self.channels)
+        values, _ = incoming_wave(self.jitter, tick, self.sample_shape)
         return self.wave_filter(values)
 
     @property
@@ -222,8 +235,17 @@ class SimPath:
         """Whether the receiving side's device is in its safe state."""
         return self.watchdog.safe
 
-    def _encoder(self) -> Encoder:
+    def _encoder(self) -> Encoder | MmEncoder:
         c = self._config
+        if self.spec.model_mediated:
+            dof = 1 if self.independent else self.channels[0]
+            return make_encoder(
+                self.path,
+                mm_budget(mm_width(self.path), dof, c.k),
+                self.channels,
+                c.ts_s,
+                self.independent,
+            )
         if self.bank:
             return bank_of(self.spec.name, c.k, self.channels, c.ts_s, c.policy)[0]
         return self.spec.make_encoder(c.k, self.channels, c.ts_s)
@@ -279,6 +301,19 @@ class Traces:
     """Cumulative energy of ``g_r`` (the command decoder's output)."""
     reflection_in_j: FloatArray
     reflection_out_j: FloatArray
+    tank_j: FloatArray
+    """mm: the operator's energy tank (its passivity observer, ≥ 0); 0 for wave codecs."""
+    estimated_stiffness_n_per_m: FloatArray
+    """mm: the teleoperator's estimate ``K̂`` (0: no wall known); 0 for wave codecs."""
+    rendered_stiffness_n_per_m: FloatArray
+    """mm: the stiffness the operator renders, ``K_r`` (its received ``K̂`` under the rendering
+    bound); 0 for wave codecs."""
+    zoh_work_j: FloatArray
+    """mm: the energy the rendered force exchanged with the hand under zero-order hold,
+    ``Σ f[n]·(x[n+1] − x[n])`` (positive: absorbed); 0 for wave codecs."""
+
+
+MM_TRACES = ("tank_j", "estimated_stiffness_n_per_m", "rendered_stiffness_n_per_m", "zoh_work_j")
 
 
 @dataclass(frozen=True, slots=True)
@@ -300,10 +335,15 @@ class PathReport:
     playout_offset_ticks: int
     peak_frames_100ms: int = 0
     """The most frames sent in any 100 ms window: what a capped link must carry at worst."""
+    raw_bytes: float = 0.0
+    """mm: the bytes raw would have sent for these samples (its CR is in bytes); 0 otherwise."""
 
     @property
     def cr(self) -> float:
-        """Measured compression ratio: samples over values sent."""
+        """Measured compression ratio: samples over values sent (mm: raw's bytes over the bytes
+        sent, headers included)."""
+        if self.raw_bytes:
+            return self.raw_bytes / self.bytes_sent if self.bytes_sent else math.inf
         sent = self.frames * self.values_per_frame
         return self.samples / sent if sent else math.inf
 
@@ -335,8 +375,10 @@ class SimRun:
 
     @property
     def passive(self) -> bool:
-        """Energy margins ≥ 0 at every tick on both paths."""
-        return min(self.command.min_margin_j + self.reflection.min_margin_j) >= 0.0
+        """Energy margins ≥ 0 at every tick on both paths (mm: the operator's tank ≥ 0 at every
+        tick; no power variables cross its network)."""
+        margins = min(self.command.min_margin_j + self.reflection.min_margin_j) >= 0.0
+        return margins and float(self.traces.tank_j.min(initial=0.0)) >= 0.0
 
 
 def path_report(
@@ -375,7 +417,7 @@ def path_report(
 
 def _report(path: SimPath, e_in: FloatArray, e_out: FloatArray, seconds: float) -> PathReport:
     stats = path.decoder.stats
-    return path_report(
+    report = path_report(
         (path.frames_sent, path.encoder.samples_in, path.spec.values_per_frame),
         path.link_stats,
         (stats, stats.frames_late, path.offset_ticks),
@@ -384,6 +426,11 @@ def _report(path: SimPath, e_in: FloatArray, e_out: FloatArray, seconds: float) 
         path.encoder.ts_s,
         seconds,
     )
+    if path.spec.model_mediated and path.sized:
+        budget = mm_budget(mm_width(path.path), path.channels[0], path.encoder.k)
+        raw = float(sum(budget.raw_bytes(n) for n in range(path.encoder.samples_in)))
+        report = dataclasses.replace(report, raw_bytes=raw)
+    return report
 
 
 def most_in_window(steps: list[int], window: int) -> int:
@@ -406,20 +453,35 @@ def simulate(config: SimConfig) -> SimRun:
     b, ts = config.b_n_s_per_m, config.ts_s
     hsi: Any = HsiArm(b, ts, intent, config.arm)
     to: Any = Teleoperator(b, ts, env, (config.dof,), config.teleoperator)
-    if config.device == "sim-measured":
+    spec = get_codec(config.codec)
+    if spec.model_mediated:
+        hsi, to = mm_ports(config, hsi, to, config.dof)
+    elif config.device == "sim-measured":
         hand, robot = SimulatedHand(b, ts, intent), SimulatedRobot(b, ts, env, config.dof)
         hand.plant, robot.plant = hsi, to  # the configured arm and servo
         no_clock = _virtual_clock  # a simulated measure() is never late
         hsi = OperatorPort(hand, b, config.dof, PortLimits(max_force_n=PEAK_FORCE_N), no_clock)
         to = TeleoperatorPort(robot, b, config.dof, PortLimits(max_force_n=PEAK_FORCE_N), no_clock)
     command = SimPath(config, seed=config.seed * 2 + 1)
-    reflection = SimPath(config, seed=config.seed * 2 + 2)
+    reflection = SimPath(config, seed=config.seed * 2 + 2, path="reflection")
     traces = run_loop(config, hsi, to, command, reflection)
     return SimRun(
         config,
         traces,
         _report(command, traces.command_in_j, traces.command_out_j, config.seconds),
         _report(reflection, traces.reflection_in_j, traces.reflection_out_j, config.seconds),
+    )
+
+
+def mm_ports(
+    config: SimConfig, hsi: HsiArm, to: Teleoperator, dof: int
+) -> tuple[MmOperatorPort, MmTeleoperatorPort]:
+    """The simulated plants ``hsi`` and ``to`` (any channel count ``dof``) as the model-mediated
+    link's two sides: measured, then actuated, through the device protocol's adapters."""
+    limits = PortLimits(max_force_n=PEAK_FORCE_N)
+    return (
+        MmOperatorPort(SimulatedHand.of(hsi), dof, config.ts_s, limits, _virtual_clock),
+        MmTeleoperatorPort(SimulatedRobot.of(to), dof, config.ts_s, limits, _virtual_clock),
     )
 
 
@@ -430,18 +492,22 @@ def connect(command: SimPath, reflection: SimPath) -> None:
     reflection.sending = False
 
 
-def run_loop(
-    config: SimConfig, hsi: HsiArm, to: Teleoperator, command: SimPath, reflection: SimPath
-) -> Traces:
+def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection: SimPath) -> Traces:
     """Step both plants and both paths for ``config.seconds``; the traces of every channel.
 
     The plants and paths may have any channel shape (``(dof,)``, or one channel per trial), as
-    long as all four agree.
+    long as all four agree. ``hsi`` and ``to`` are wave ports (:class:`HsiArm`,
+    :class:`Teleoperator`, the device adapters) or, for mm, its two sides
+    (:func:`mm_ports`).
     """
     ticks = round(config.seconds * config.fs_hz)
     channels = command.encoder.channels
     tick_ns = round(config.ts_s * 1e9)
     rec = {f.name: np.empty((ticks, *channels)) for f in dataclasses.fields(Traces)}
+    mm = command.spec.model_mediated
+    for name in MM_TRACES:
+        rec[name] = np.zeros((ticks, *channels))
+    zoh = np.zeros(channels)
     connect(command, reflection)
     session_tick: int | None = None
     for n in range(ticks):
@@ -452,10 +518,20 @@ def run_loop(
             session_tick = n + config.session_lag_ticks
         if not reflection.sending and session_tick is not None and n >= session_tick:
             reflection.start_sending()
+        if mm:
+            x_before, force = hsi.position_m, hsi.force_n
         g_l = hsi.safe_step() if reflection.safe else hsi.step(h_l)
         h_r = to.safe_step() if command.safe else to.step(g_r)
         command.send(now_ns, g_l)
         reflection.send(now_ns, h_r)
+        if mm:
+            # The work of last tick's held force over the motion it saw (measured this tick).
+            zoh = zoh + force * (hsi.position_m - x_before) if n else zoh
+            rec["zoh_work_j"][n] = zoh
+            rec["tank_j"][n] = hsi.tank_j
+            rec["estimated_stiffness_n_per_m"][n] = h_r[1]
+            rec["rendered_stiffness_n_per_m"][n] = hsi.renderer.rendered_stiffness_n_per_m
+            g_l, g_r, h_r, h_l = g_l[0], g_r[0], h_r[0], h_l[0]
         rec["hsi_position_m"][n] = hsi.position_m
         rec["hsi_velocity_m_per_s"][n] = hsi.velocity_m_per_s
         rec["hsi_force_n"][n] = hsi.force_n

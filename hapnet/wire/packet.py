@@ -19,6 +19,7 @@ floats, non-negative energies and aligned frames. Anything else raises
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import hmac
 import math
@@ -31,9 +32,10 @@ import numpy as np
 from cryptography.exceptions import InvalidTag
 from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
 
-from hapnet.core.codecs import FrameMode, codec_by_wire_id
+from hapnet.core.codecs import FrameMode, codec_by_wire_id, get_codec
 from hapnet.core.codecs.base import Frame
 from hapnet.core.energy import FloatArray
+from hapnet.core.mm.budget import Budget
 from hapnet.errors import WireError
 from hapnet.wire.noise import AEAD_TAG_BYTES, DH_BYTES, nonce
 
@@ -370,7 +372,10 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     dof = _int(fields[3], "dof", 1, MAX_DOF)
     if first_sample % spec.frame_k(k):
         raise WireError(f"first_sample {first_sample} not aligned to k = {k}")
-    values = _floats(fields[4], "values", spec.values_per_frame * dof)
+    values = _floats(
+        fields[4], "values", _widths(spec.frame_widths or (spec.values_per_frame,), dof)
+    )
+    width = values.shape[0] // dof
     energy = _floats(fields[5], "energy_in_j", dof)
     if np.any(energy < 0):
         raise WireError("energy_in_j: negative")
@@ -383,7 +388,7 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     send_ns = _int(fields[7], "send_ns", 0, _U63)
     echo_ns = _int(fields[8], "echo_ns", 0, _U63)
     hold_ns = _int(fields[9], "hold_ns", 0, _U63)
-    frame = Frame(first_sample, values.reshape(spec.values_per_frame, dof), energy, modes)
+    frame = Frame(first_sample, values.reshape(width, dof), energy, modes)
     return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns)
 
 
@@ -419,10 +424,44 @@ def _float(value: object, name: str) -> float:
     return value
 
 
-def _floats(value: object, name: str, count: int) -> FloatArray:
-    if type(value) is not bytes or len(value) != 8 * count:
-        raise WireError(f"{name}: expected {8 * count} bytes of float64")
+def _widths(widths: tuple[int, ...], dof: int) -> tuple[int, ...]:
+    return tuple(w * dof for w in widths)
+
+
+def _floats(value: object, name: str, count: int | tuple[int, ...]) -> FloatArray:
+    counts = (count,) if isinstance(count, int) else count
+    if type(value) is not bytes or len(value) not in {8 * c for c in counts}:
+        expected = " or ".join(str(8 * c) for c in counts)
+        raise WireError(f"{name}: expected {expected} bytes of float64")
     array = np.frombuffer(value, dtype="<f8").astype(np.float64)
     if not np.all(np.isfinite(array)):
         raise WireError(f"{name}: non-finite value")
     return array
+
+
+def mm_budget(width: int, dof: int, k: int) -> Budget:
+    """The byte budget of an ``mm`` path carrying ``width`` values per DoF (DESIGN.md §10):
+    raw's datagram for each sample, divided by ``k``, against this path's own datagram, both
+    sized as :func:`datagram_bytes` sizes them."""
+    raw = get_codec("raw").wire_id
+    mm = get_codec("mm").wire_id
+    raw_frame = Frame(0, np.zeros((1, dof)), np.zeros(dof), np.zeros(dof, dtype=np.uint8))
+    mm_frame = Frame(0, np.zeros((width, dof)), np.zeros(dof), np.zeros(dof, dtype=np.uint8))
+
+    sizes: dict[tuple[bool, int], int] = {}  # per msgpack width of the sample: 5 at most
+
+    def sized(frame: Frame, codec: int, ratio: int, sample: int) -> int:
+        key = (codec == raw, _msgpack_uint_width(sample))
+        size = sizes.get(key)
+        if size is None:
+            size = datagram_bytes(dataclasses.replace(frame, first_sample=sample), codec, ratio)
+            sizes[key] = size
+        return size
+
+    def raw_bytes(sample: int) -> int:
+        return sized(raw_frame, raw, 1, sample)
+
+    def path_bytes(sample: int) -> int:
+        return sized(mm_frame, mm, k, sample)
+
+    return Budget(k, raw_bytes, path_bytes)

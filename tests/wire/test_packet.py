@@ -62,6 +62,13 @@ GOLDEN_DATA_EDSLIN = bytes.fromhex(
     "02031234abcd00000000000000076b188143232c6a8962364e33fc682fe12633e5a08b69b6c1a29a33e7e7e9d7"
     "e82fe9971c04e7fc5bf91841a8f9853129d2956653dceb41dca3b674"
 )
+# An mm model frame (codec 6, reflection path): byte budget k = 18, the wall at 19.5 mm, K̂ 250
+# N/m, B̂ 5 N·s/m (three values per DoF), from sample 23, E_in 0 (no power variables), mode MODEL;
+# otherwise as above.
+GOLDEN_DATA_MM = bytes.fromhex(
+    "02031234abcd00000000000000076b18825a232c62a2e52097fd0b1b2f9a329da241b1824905aa9a33e7e7fd97"
+    "d8182d9619cae7f319b9dc40e09ae47558946727f77c0b2b4a5b81d27619af7ecf7ffd8f"
+)
 # The handshake of PROTOCOL.md: PSK 00 01 … 1f, hello id 0x0badcafe, eDS k = 10, 1 DoF, b = 40,
 # 1 kHz; initiator ephemeral seed 20 20 … 20, responder's 40 40 … 40; timestamps 1.7e18 ns and
 # 1 ms later.
@@ -106,6 +113,25 @@ def test_golden_bytes_data_event_codec() -> None:
     decoded = open_data(GOLDEN_DATA_EDSLIN, peek(GOLDEN_DATA_EDSLIN), CIPHER)
     assert decoded.k == 11 and decoded.frame.first_sample == 23
     assert decoded.frame.values.tolist() == [[0.5], [-0.01]]
+
+
+def test_golden_bytes_data_model_mediated() -> None:
+    values = np.array([[0.0195], [250.0], [5.0]])
+    frame = Frame(23, values, np.array([0.0]), np.array([8], dtype=np.uint8))
+    datagram = Datagram(0x1234ABCD, 7, 6, 18, frame, 1_000_000, 0, 0)
+    assert seal(datagram, CIPHER) == GOLDEN_DATA_MM
+    decoded = open_data(GOLDEN_DATA_MM, peek(GOLDEN_DATA_MM), CIPHER)
+    assert (
+        decoded.codec == 6 and decoded.k == 18 and decoded.frame.values.tolist() == values.tolist()
+    )
+    assert decoded.frame.modes.tolist() == [8]
+
+
+def test_an_mm_frame_of_another_width_is_malformed() -> None:
+    frame = Frame(23, np.zeros((4, 1)), np.zeros(1), np.array([8], dtype=np.uint8))
+    data = seal(Datagram(1, 1, 6, 18, frame, 1, 0, 0), CIPHER)
+    with pytest.raises(WireError, match="expected 16 or 24 bytes"):
+        open_data(data, peek(data), CIPHER)
 
 
 def test_golden_bytes_handshake() -> None:
@@ -159,7 +185,7 @@ floats = st.floats(-1e100, 1e100, allow_nan=False)
 @settings(max_examples=300)
 @given(
     dof=st.integers(1, 8),
-    codec=st.sampled_from([(0, 1), (1, 1), (2, 1), (3, 1), (4, 1), (5, 2)]),
+    codec=st.sampled_from([(0, 1), (1, 1), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2), (6, 3)]),
     k=st.integers(1, 500),
     index=st.integers(0, 10**9),
     seq=st.integers(0, 2**63 - 1),
@@ -179,11 +205,11 @@ def test_round_trip(
     k = 1 if wire_id == 0 else k
     rows = [data.draw(st.lists(floats, min_size=dof, max_size=dof)) for _ in range(per_frame)]
     values = np.array(rows)
-    # Event codecs (3-5) start frames at any sample; the others at multiples of k.
+    # Event codecs (3-6) start frames at any sample; the others at multiples of k.
     first = index if wire_id >= 3 else index * k
     energy = np.array(data.draw(st.lists(st.floats(0, 1e100), min_size=dof, max_size=dof)))
     modes = np.array(
-        data.draw(st.lists(st.integers(0, 6), min_size=dof, max_size=dof)), dtype=np.uint8
+        data.draw(st.lists(st.integers(0, 10), min_size=dof, max_size=dof)), dtype=np.uint8
     )
     times = data.draw(st.lists(st.integers(0, 2**63 - 1), min_size=3, max_size=3))
     original = Datagram(session, seq, wire_id, k, Frame(first, values, energy, modes), *times)
@@ -291,7 +317,7 @@ def test_the_nonsense_strategy_reaches_every_field_check() -> None:
         (lambda f: f.__setitem__(0, 21), "not aligned"),
         (lambda f: f.__setitem__(4, np.array([np.nan]).tobytes()), "non-finite"),
         (lambda f: f.__setitem__(5, np.array([-1.0]).tobytes()), "negative"),
-        (lambda f: f.__setitem__(6, b"\x09"), "unknown mode"),
+        (lambda f: f.__setitem__(6, b"\x0b"), "unknown mode"),
         (lambda f: f.__setitem__(1, 99), "codec 99"),
         (lambda f: f.__setitem__(7, True), "send_ns"),
         (lambda f: f.__setitem__(4, b"\x00" * 16), "values"),

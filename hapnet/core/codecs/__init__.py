@@ -131,3 +131,28 @@ register_codec(
         decoder_factory=linear_decoder,
     )
 )
+
+
+def _closed_loop_only(k: int, channels: tuple[int, ...], ts_s: float) -> Encoder:
+    raise ConfigError(
+        "codec",
+        "mm",
+        "a wave codec: mm is a closed-loop link mode (it sends a model the teleoperator "
+        "estimates, not a signal), so it runs in simulate, perceive and the daemons only",
+        problem="does not apply here",
+    )
+
+
+register_codec(
+    CodecSpec(
+        "mm",
+        "model-mediated: position one way, an estimated contact model back, byte budget raw/k",
+        _closed_loop_only,
+        values_per_frame=3,
+        modes=(FrameMode.STATE, FrameMode.MODEL, FrameMode.REFRESH),
+        wire_id=6,
+        event=True,
+        frame_widths=(2, 3),
+        model_mediated=True,
+    )
+)

@@ -51,6 +51,14 @@ class FrameMode(IntEnum):
     """edsev/edslin: sent early, the signal left the extrapolation (or the ledger cut it)."""
     HORIZON = 6
     """edsev/edslin: sent at the end of the longest horizon."""
+    STATE = 7
+    """mm command path: the operator's position and velocity, to be extrapolated."""
+    MODEL = 8
+    """mm reflection path: a model that changed by a perceptible step."""
+    REFRESH = 9
+    """mm reflection path: the model last sent, again (a lost update is repaired in time)."""
+    KEEP = 10
+    """mm: nothing new for this channel; the receiver keeps what it has (independent runs)."""
 
 
 class HoldPolicy(IntEnum):
@@ -415,10 +423,18 @@ class CodecSpec:
     """Builds the decoder when ``reconstruct`` depends on ``k`` (edslin's horizon)."""
     default_k: int = 10
     """The ``k`` a command uses when none is given (raw: 1, the only one it takes)."""
+    frame_widths: tuple[int, ...] = ()
+    """Values per channel a frame may carry, when more than one (``mm``: 2 on the command
+    path, 3 on the reflection path); empty: ``values_per_frame`` only."""
+    model_mediated: bool = False
+    """The paths carry a model and a position, not wave variables (:mod:`hapnet.core.mm`):
+    built per path by ``hapnet.core.mm.codec.make_path``, not by ``make_encoder``."""
 
     def compression_ratio(self, k: int) -> float:
         """The CR the codec guarantees: eq. (12)/(16), ``CR = k / dim(p)`` (for the event codecs
         a long-run bound); 1 for the deadband."""
+        if self.model_mediated:  # k is the byte budget: raw's bytes / k on each path
+            return float(check_ratio(k))
         return (check_ratio(k) if self.budgeted else 1) / self.values_per_frame
 
     def frame_k(self, k: int) -> int:

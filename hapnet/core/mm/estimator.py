@@ -1,0 +1,153 @@
+"""The teleoperator's estimate of the environment it touches (DESIGN.md §10).
+
+The contact model is a unilateral spring-damper (Kelvin-Voigt): ``f = K·(x − x_w) + B·v`` while
+``f > 0``, nothing otherwise. Written as ``f = θ₀·(x − x_ref) + θ₁ + θ₂·v`` it is linear in
+``θ``, and recursive least squares with exponential forgetting estimates it on contact data, one
+estimator per channel (Haddadi & Hashtrudi-Zaad 2012, *Real-time identification of Hunt-Crossley
+dynamic models of contact environments*, IEEE T-RO 28(3), whose linear Kelvin-Voigt case this
+is): ``K̂ = θ₀``, ``x̂_w = x_ref − θ₁/θ₀``, ``B̂ = θ₂``. ``x_ref`` is the position at the contact's
+onset, which keeps the regression well conditioned (penetrations are millimetres, not metres).
+
+Between contacts the last wall is kept: the operator meets it again at once, without the
+network's delay, which is what model mediation buys. Free space where the wall was (no contact force
+where the model predicts the threshold force of :data:`CONTACT_FORCE_N` at
+:data:`WALL_CLEAR_M` less depth) clears it (``K̂ = 0``:
+no wall), so a wall that moved away is not felt where it no longer is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from hapnet.core.energy import FloatArray
+
+CONTACT_FORCE_N = 0.5
+"""Contact is a measured force above 0.5 N: the contact threshold of hapnet's transparency
+metrics (``hapnet.sim.metrics.CONTACT_THRESHOLD_N``), above a force sensor's noise."""
+FORGETTING = 0.99
+"""RLS forgetting factor per contact sample: a memory of ``1/(1 − λ)`` = 100 ms, about one
+loading phase of a press at the 1-3 Hz people explore stiffness with (docs/perceive.md), so a
+changed environment is tracked within a press."""
+PRIOR_STIFFNESS_N_PER_M = 1000.0
+"""The stiffness assumed at a first contact before any data (between the soft, 77 N/m, and the
+plate, 1e5 N/m, presets, on a log scale nearer the springs); later contacts start from the last
+estimate."""
+MIN_STIFFNESS_N_PER_M = 10.0
+MAX_STIFFNESS_N_PER_M = 1e6
+MAX_DAMPING_N_S_PER_M = 5000.0
+"""Bounds on the estimates: an unexcited regression can drift, and the model sent must stay
+physical (the plate preset is 1e5 N/m at 1,000 N·s/m)."""
+WALL_RANGE_M = 0.05
+"""A published wall lies within 50 mm of where the contact force first exceeded the threshold:
+the soft preset (13 mm/N) reaches 0.5 N 6.5 mm in, and no preset is softer."""
+MIN_CONTACT_SAMPLES = 3
+"""Contact samples before a new contact's estimate is published (3 ms at 1 kHz)."""
+WALL_CLEAR_M = 1e-3
+"""Free space this far beyond the estimated wall clears it: above the 0.5 mm wall step that
+counts as a perceptible change (:mod:`hapnet.core.mm.codec`), so a correction is not mistaken
+for a moved wall."""
+_P0 = np.diag([1e10, 1e2, 1e6])
+"""Initial covariance: about (1e5 N/m)², (10 N)², (1e3 N·s/m)², the scales of θ₀, θ₁, θ₂."""
+_TRACE_MAX = float(np.trace(_P0))
+"""The covariance's trace is kept at most its initial one: without excitation (a hand holding
+still in contact), forgetting would otherwise wind it up until one noisy sample threw the
+estimate off (the usual RLS remedy of a bounded trace)."""
+
+BoolArray = npt.NDArray[np.bool_]
+
+MODEL_WIDTH = 3
+"""Values per channel of a model sample: ``(x̂_w, K̂, B̂)``."""
+WALL, STIFFNESS, DAMPING = range(MODEL_WIDTH)
+
+
+class ContactEstimator:
+    """RLS of ``(x̂_w, K̂, B̂)`` per channel; ``step`` takes one measured tick."""
+
+    def __init__(self, channels: tuple[int, ...]) -> None:
+        self.channels = channels
+        shape = channels
+        self.theta: FloatArray = np.zeros((*shape, 3))
+        self.p: FloatArray = np.broadcast_to(_P0, (*shape, 3, 3)).copy()
+        self.x_ref: FloatArray = np.zeros(shape)
+        self.touching = np.zeros(shape, dtype=np.bool_)
+        self.contact_samples = np.zeros(shape, dtype=np.int64)
+        self.model: FloatArray = np.zeros((MODEL_WIDTH, *shape))
+        """The published model ``(x̂_w, K̂, B̂)``; ``K̂ = 0``: no wall known."""
+        self.onsets = np.zeros(shape, dtype=np.int64)
+        """Contacts begun, per channel."""
+        self.rejected = np.zeros(shape, dtype=np.int64)
+        """Contact ticks whose estimate was not physical, so not published."""
+
+    def step(
+        self, position_m: FloatArray, velocity_m_per_s: FloatArray, force_n: FloatArray
+    ) -> FloatArray:
+        """One tick of measurements; returns the model to publish, shape ``(3, *channels)``."""
+        x = np.asarray(position_m, dtype=np.float64)
+        v = np.asarray(velocity_m_per_s, dtype=np.float64)
+        f = np.asarray(force_n, dtype=np.float64)
+        touching = f > CONTACT_FORCE_N
+        onset = touching & ~self.touching
+        if onset.any():
+            self._start(onset, x, f)
+        if touching.any():
+            self._update(touching, x, v, f)
+        self.contact_samples = np.where(touching, self.contact_samples + 1, 0)
+        self.touching = touching
+        ready = touching & (self.contact_samples >= MIN_CONTACT_SAMPLES)
+        if ready.any():
+            self._publish(ready)
+        self._clear_if_gone(touching, x, v)
+        return self.model
+
+    def _start(self, onset: BoolArray, x: FloatArray, f: FloatArray) -> None:
+        known = self.model[STIFFNESS] > 0
+        prior = np.where(known, self.model[STIFFNESS], PRIOR_STIFFNESS_N_PER_M)
+        self.x_ref = np.where(onset, x, self.x_ref)
+        start = np.stack([prior, f, np.where(known, self.model[DAMPING], 0.0)], axis=-1)
+        self.theta = np.where(onset[..., np.newaxis], start, self.theta)
+        self.p = np.where(onset[..., np.newaxis, np.newaxis], _P0, self.p)
+        self.onsets += onset
+
+    def _update(self, touching: BoolArray, x: FloatArray, v: FloatArray, f: FloatArray) -> None:
+        phi = np.stack([x - self.x_ref, np.ones_like(x), v], axis=-1)
+        p_phi = np.einsum("...ij,...j->...i", self.p, phi)
+        gain = p_phi / (FORGETTING + np.einsum("...i,...i->...", phi, p_phi))[..., np.newaxis]
+        error = f - np.einsum("...i,...i->...", phi, self.theta)
+        theta = self.theta + gain * error[..., np.newaxis]
+        p = (self.p - np.einsum("...i,...j->...ij", gain, p_phi)) / FORGETTING
+        trace = np.trace(p, axis1=-2, axis2=-1)
+        p = p * np.minimum(1.0, _TRACE_MAX / trace)[..., np.newaxis, np.newaxis]
+        mask = touching[..., np.newaxis]
+        self.theta = np.where(mask, theta, self.theta)
+        self.p = np.where(mask[..., np.newaxis], p, self.p)
+
+    def _publish(self, ready: BoolArray) -> None:
+        """Publish the estimate where it is physical: a stiffness within bounds and a wall
+        within :data:`WALL_RANGE_M` of the contact's onset. An impact's first samples, where the
+        plate's damping force dwarfs its spring force, can throw the regression out of that for
+        a few ticks; the last physical model stands meanwhile."""
+        raw_stiffness = self.theta[..., 0]
+        stiffness = np.clip(raw_stiffness, MIN_STIFFNESS_N_PER_M, MAX_STIFFNESS_N_PER_M)
+        wall = self.x_ref - self.theta[..., 1] / stiffness
+        damping = np.clip(self.theta[..., 2], 0.0, MAX_DAMPING_N_S_PER_M)
+        physical = (
+            (raw_stiffness >= MIN_STIFFNESS_N_PER_M)
+            & (raw_stiffness <= MAX_STIFFNESS_N_PER_M)
+            & (np.abs(wall - self.x_ref) <= WALL_RANGE_M)
+        )
+        self.rejected += ready & ~physical
+        ready = ready & physical
+        for row, value in ((WALL, wall), (STIFFNESS, stiffness), (DAMPING, damping)):
+            self.model[row] = np.where(ready, value, self.model[row])
+
+    def _clear_if_gone(self, touching: BoolArray, x: FloatArray, v: FloatArray) -> None:
+        """No contact force where the model predicts more than the threshold's force plus that
+        of :data:`WALL_CLEAR_M` more depth: the wall is not where the model has it."""
+        stiffness = self.model[STIFFNESS]
+        known = stiffness > 0
+        predicted = stiffness * (x - self.model[WALL]) + self.model[DAMPING] * v
+        gone = known & ~touching & (predicted > CONTACT_FORCE_N + stiffness * WALL_CLEAR_M)
+        if gone.any():
+            self.model[STIFFNESS] = np.where(gone, 0.0, self.model[STIFFNESS])
+            self.model[DAMPING] = np.where(gone, 0.0, self.model[DAMPING])

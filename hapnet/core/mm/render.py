@@ -1,0 +1,166 @@
+"""The operator's local rendering of the received model (DESIGN.md §10).
+
+At every tick the measured HSI position ``x`` and velocity ``v`` give the force of the unilateral
+spring-damper the teleoperator last described: ``f = K_r·(x − x̂_w) + B_r·v`` while the hand is
+beyond the wall and ``f > 0``, else 0. Two things keep the one-port the hand touches passive,
+whatever model arrives and whenever:
+
+1. **What the device can render.** Stiffness: Colgate & Schenkel 1997 (*Passivity of a class of
+   sampled-data systems*): a virtual spring ``K`` sampled at ``T`` with zero-order hold is
+   passive when the device's own damping ``b > K·T/2``, so ``K_r = min(K̂, 2·b/T)`` with the
+   declared ``b`` (:data:`DEVICE_DAMPING_N_S_PER_M`). Damping: their bound's ``|B|`` term is for a
+   velocity differenced from positions; hapnet's devices report a measured velocity, and a
+   damper on it is limited instead by the moving mass (explicit Euler on ``m`` needs
+   ``B·T/m < 2``; ``B_r ≤ m/(2T)`` keeps a factor 4 from that, with the declared
+   :data:`DEVICE_MASS_KG`), and a capped stiffness keeps the contact's damping ratio
+   (``B_r = B̂·√(K_r/K̂)``). This bound is hapnet's, not the literature's: the tank below is what
+   guarantees the observed passivity either way.
+2. **An energy tank** (Hannaford & Ryu 2002, *Time-domain passivity control of haptic
+   interfaces*, IEEE T-RA 18(1)): the passivity observer ``E(n) = T·Σ f[i]·v[i]`` is the energy the
+   rendered model has absorbed from the hand so far. Before a force is applied, the controller
+   checks ``E + T·f·v ≥ 0``; if the model would return more than it was given (a stiffer model
+   or a moved wall arriving while the hand is pressed in, or the sampled spring's own surplus), the
+   force is reduced to what the tank can pay, exactly as the time-domain passivity controller's
+   variable damper does. So ``E(n) ≥ 0`` at every tick by construction: an update made in contact
+   is paid from the tank, and no update, loss, reordering or delay of the network can make the
+   operator's side active. The tank is capped (:data:`TANK_MAX_J`).
+
+**A surface that was missed closes gently.** A model that arrives while the hand is already
+past its wall (the first contact, before the teleoperator's estimate reached the operator; at
+40:1 that is tens of millimetres) would otherwise strike with ``K·depth`` at once: passive (the
+hand is moving in, the tank gains) but a blow, up to the force limit. The rendered surface
+therefore starts at the hand and closes on the model's wall at :data:`SURFACE_RAMP_M_PER_S`,
+following the hand out if it withdraws; a wall that moves out is taken at once (less force).
+
+The observer pairs the force with the velocity it was computed from, as Hannaford and Ryu's
+does; the energy a zero-order hold exchanges over the tick, ``f[n]·(x[n+1] − x[n])``, differs
+from it by the sampled wall's ``½K·Δx²`` surplus, which bound 1 leaves to the device's damping.
+The simulator reports both (``docs/results.md``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hapnet.core.energy import FloatArray
+from hapnet.core.mm.estimator import DAMPING, STIFFNESS, WALL
+
+DEVICE_DAMPING_N_S_PER_M = 5.0
+"""The damping the stiffness bound counts on: the least a grasping hand brings (5 N·s/m, the
+least arm damping of hapnet's simulated cohort, from Kuchenbecker et al. 2003; docs/perceive.md),
+the HSI's own friction being compensated to 0. It allows at most 2·5/T = 10 kN/m at 1 kHz, near
+raw's displayed plate stiffness (9.2 kN/m, docs/results.md) by coincidence, not by matching."""
+DEVICE_MASS_KG = 2.5
+"""The moving mass the damping bound counts on: the HSI carriage alone (the paper's rig; the
+hand's mass only adds to it), so at most 1,250 N·s/m at 1 kHz: the plate's 1,000 N·s/m fits."""
+TANK_MAX_J = 1.0
+"""The most energy the tank holds: above the 0.65 J a 10 N press stores in the softest
+environment (13 mm/N), so a normal press gets all its stored energy back, while what the damper
+dissipated over a long session cannot be returned later in one burst (Franken et al. 2011 bound
+their tank for the same reason)."""
+SURFACE_RAMP_M_PER_S = 0.05
+"""How fast a missed surface closes on the model's wall: the force rises at most ``K·0.05 m/s``
+(500 N/s on the 10 kN/m plate, 12.5 N/s on the medium spring), about the speed hapnet's
+simulated hands approach a surface at (a 0.5-1.5 Hz press 10-40 mm deep peaks at 0.03-0.2 m/s),
+so the missed contact is felt as an ordinary one."""
+_SHRINK = 1.0 - 1e-12
+"""The controller's force is shrunk by one part in 10¹², so that rounding can never take the
+tank below zero."""
+
+
+@dataclass(frozen=True, slots=True)
+class RenderLimits:
+    """What the rendering may display."""
+
+    ts_s: float
+    device_damping_n_s_per_m: float = DEVICE_DAMPING_N_S_PER_M
+    max_force_n: float = 40.0
+    device_mass_kg: float = DEVICE_MASS_KG
+
+    def stiffness(self, estimate: FloatArray) -> FloatArray:
+        """``K_r = min(K̂, 2·b/T)`` (bound 1)."""
+        return np.minimum(estimate, 2.0 * self.device_damping_n_s_per_m / self.ts_s)
+
+    def damping(
+        self, estimate: FloatArray, stiffness: FloatArray, rendered: FloatArray
+    ) -> FloatArray:
+        """``B_r = min(B̂·√(K_r/K̂), m/(2T))``: a contact whose stiffness is capped keeps its
+        damping ratio (the plate's critical damping at 1e5 N/m is 1,000 N·s/m; at the 10 kN/m
+        rendered it is 316, not a 1,000 N·s/m blow at every touch), within bound 1."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(stiffness > 0, np.sqrt(rendered / stiffness), 0.0)
+        return np.minimum(estimate * ratio, 0.5 * self.device_mass_kg / self.ts_s)
+
+
+@dataclass(slots=True)
+class Rendered:
+    """What one tick rendered, per channel."""
+
+    force_n: FloatArray
+    model_force_n: FloatArray
+    """The force the model asked for, before the tank's controller."""
+    tank_j: FloatArray
+
+
+class ModelRenderer:
+    """The rendered model and its tank, per channel."""
+
+    def __init__(self, limits: RenderLimits, channels: tuple[int, ...]) -> None:
+        self.limits = limits
+        self.tank_j: FloatArray = np.zeros(channels)
+        """The passivity observer: energy absorbed from the hand, minus what was returned."""
+        self.controlled_ticks = 0
+        """Ticks on which the controller reduced a force (the tank paid all it had)."""
+        self.dissipated_j: FloatArray = np.zeros(channels)
+        """Energy the controller took out (what the model asked to return beyond the tank)."""
+        self.capped_j: FloatArray = np.zeros(channels)
+        """Energy above :data:`TANK_MAX_J` the tank did not keep."""
+        self.rendered_stiffness_n_per_m: FloatArray = np.zeros(channels)
+        """``K_r`` of the last tick (bound 1 applied)."""
+        self.observed_j: FloatArray = np.zeros(channels)
+        """``T·Σ f·v``: the energy the hand put into the rendered model, uncapped (the tank is
+        this, less what the cap let go)."""
+        self.surface_m: FloatArray = np.full(channels, np.inf)
+        """The rendered surface (``inf``: none), closing on the model's wall."""
+
+    def model_force(self, model: FloatArray, x: FloatArray, v: FloatArray) -> FloatArray:
+        """The unilateral spring-damper's force, bound 1 applied, clipped to the force limit."""
+        stiffness = self.limits.stiffness(model[STIFFNESS])
+        damping = self.limits.damping(model[DAMPING], model[STIFFNESS], stiffness)
+        self.rendered_stiffness_n_per_m = stiffness
+        wall = model[WALL]
+        closing = np.minimum(self.surface_m - SURFACE_RAMP_M_PER_S * self.limits.ts_s, x)
+        self.surface_m = np.where(stiffness > 0, np.maximum(wall, closing), np.inf)
+        depth = x - np.where(np.isinf(self.surface_m), x, self.surface_m)
+        force = np.where(
+            (stiffness > 0) & (depth > 0), np.maximum(0.0, stiffness * depth + damping * v), 0.0
+        )
+        limit = self.limits.max_force_n
+        clipped: FloatArray = np.clip(force, -limit, limit)
+        return clipped
+
+    def step(self, model: FloatArray, x: FloatArray, v: FloatArray) -> Rendered:
+        """The force to display this tick for ``model`` at the measured ``x``, ``v``."""
+        wanted = self.model_force(model, x, v)
+        ts = self.limits.ts_s
+        power = wanted * v
+        short = self.tank_j + ts * power < 0.0
+        if short.any():
+            # Pay what the tank holds, no more: E + T·f·v = 0 (the variable damper of TDPA).
+            with np.errstate(divide="ignore", invalid="ignore"):
+                paid = -self.tank_j / (ts * v) * _SHRINK
+            force = np.where(short, paid, wanted)
+            self.controlled_ticks += 1
+            self.dissipated_j += np.where(short, ts * (force - wanted) * v, 0.0)
+        else:
+            force = wanted
+        tank = self.tank_j + ts * force * v
+        if np.any(tank < 0.0):  # rounding at the edge of float range: display nothing instead
+            force = np.where(tank < 0.0, 0.0, force)
+            tank = self.tank_j + ts * force * v
+        self.observed_j = self.observed_j + ts * force * v
+        self.capped_j += np.maximum(0.0, tank - TANK_MAX_J)
+        self.tank_j = np.minimum(tank, TANK_MAX_J)
+        return Rendered(force, wanted, self.tank_j.copy())

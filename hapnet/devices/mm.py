@@ -1,0 +1,185 @@
+"""The two sides of the model-mediated link over the device protocol (DESIGN.md §10; pure).
+
+The operator renders the model it last received, locally, at every tick; the teleoperator
+follows the operator's position and estimates the environment it touches. Both are the device
+protocol's adapters (:mod:`hapnet.devices.port`: measured, then actuated; the same limits,
+faults and safe state), so a real haptic interface and a real robot plug in as they do for the
+wave codecs, and the simulated plants run behind :mod:`hapnet.devices.sim`'s adapters.
+
+* :class:`MmOperatorPort` ``step(model) -> (x, v)``: measure, render ``model``
+  (:class:`~hapnet.core.mm.render.ModelRenderer`, tank and all), actuate that force, send the
+  position and velocity. Safe: no force, and it sends the position it had when it went safe with
+  zero velocity, so the robot holds there.
+* :class:`MmTeleoperatorPort` ``step(command) -> model``: measure, estimate
+  (:class:`~hapnet.core.mm.estimator.ContactEstimator`), and track the commanded position through
+  a first-order set-point filter (:data:`SETPOINT_TAU_S`) whose rate is the velocity command the
+  robot's servo follows: with the simulated robot's PI velocity servo that is a PD position servo
+  (``K_p``, ``K_v``) to the filtered set-point. Safe: the robot holds; the estimate goes on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from hapnet.core.energy import FloatArray
+from hapnet.core.mm.estimator import ContactEstimator
+from hapnet.core.mm.render import ModelRenderer, RenderLimits
+from hapnet.devices.port import PortLimits, _Port
+
+SETPOINT_TAU_S = 0.01
+"""Time constant of the teleoperator's set-point filter. A command frame corrects the
+extrapolation by a step (up to about a millimetre at 40:1 on a 1 Hz press); filtered over 10 ms
+the correction is a 0.1 m/s velocity command, not a one-tick spike the servo would turn into a
+force impulse on the environment. It adds 10 ms of lag to the robot, which the operator does not
+feel: the operator feels the model."""
+
+
+class MmOperatorPort(_Port):
+    """A haptic interface rendering the received model."""
+
+    def __init__(
+        self,
+        device: Any,
+        dof: int,
+        ts_s: float,
+        limits: PortLimits,
+        clock_ns: Callable[[], int],
+        device_damping_n_s_per_m: float | None = None,
+    ) -> None:
+        super().__init__(device, 1.0, dof, limits, clock_ns)
+        render = RenderLimits(ts_s, max_force_n=limits.max_force_n)
+        if device_damping_n_s_per_m is not None:
+            render = RenderLimits(ts_s, device_damping_n_s_per_m, limits.max_force_n)
+        self.renderer = ModelRenderer(render, (dof,))
+        self.model: FloatArray = np.zeros((3, dof))
+        """The model rendered last tick."""
+        self._held: FloatArray | None = None
+
+    @property
+    def tank_j(self) -> FloatArray:
+        """The renderer's energy tank (the passivity observer)."""
+        return self.renderer.tank_j
+
+    @property
+    def balance_j(self) -> FloatArray:
+        """Energy the hand has put into the rendered model, ``T·Σ f·v`` (uncapped)."""
+        return self.renderer.observed_j
+
+    @property
+    def rendered_stiffness_n_per_m(self) -> FloatArray:
+        """The stiffness rendered last tick (the bound applied)."""
+        return self.renderer.rendered_stiffness_n_per_m
+
+    def step(self, model: FloatArray) -> FloatArray:
+        """One tick with the received ``model``: measure, render, send ``(x, v)``."""
+        measured = self._measure()
+        limit = self.limits.max_velocity_m_per_s
+        if measured is not None and np.any(np.abs(measured[1]) > limit):
+            self._fault("out_of_range", f"velocity {measured[1].tolist()} m/s beyond ±{limit:g}")
+            measured = None
+        if not self._coupled(measured):
+            return self._hold()
+        assert measured is not None
+        self.position_m, self.velocity_m_per_s = measured
+        self.model = model
+        rendered = self.renderer.step(model, self.position_m, self.velocity_m_per_s)
+        if np.any(np.abs(rendered.model_force_n) >= self.limits.max_force_n):
+            self.clipped_ticks += 1
+        self.force_n = rendered.force_n
+        self._actuate(self.force_n)
+        self._held = None
+        return np.stack([self.position_m, self.velocity_m_per_s])
+
+    def safe_step(self) -> FloatArray:
+        """The watchdog's safe state: measure (for the log), no force, the robot told to hold."""
+        measured = self._measure()
+        if measured is not None:
+            self.position_m, self.velocity_m_per_s = measured
+        return self._hold()
+
+    def _hold(self) -> FloatArray:
+        self.force_n = np.zeros(self.dof)
+        self._actuate(self.force_n)
+        if self._held is None:
+            self._held = self.position_m.copy()
+        return np.stack([self._held, np.zeros(self.dof)])
+
+
+class MmTeleoperatorPort(_Port):
+    """A velocity-commanded robot following the operator's position and estimating its
+    environment."""
+
+    def __init__(
+        self,
+        device: Any,
+        dof: int,
+        ts_s: float,
+        limits: PortLimits,
+        clock_ns: Callable[[], int],
+    ) -> None:
+        super().__init__(device, 1.0, dof, limits, clock_ns)
+        self.ts_s = ts_s
+        self.estimator = ContactEstimator((dof,))
+        self._alpha = 1.0 - float(np.exp(-ts_s / SETPOINT_TAU_S))
+        self._setpoint: FloatArray | None = None
+        self._previous: FloatArray | None = None
+        self.measured_velocity_m_per_s = np.zeros(dof)
+        """The robot's velocity from its measured positions (the estimator's regressor)."""
+        self.balance_j = np.zeros(dof)
+        """Energy the robot has put into the environment, ``T·Σ f·v`` from its measurements."""
+
+    @property
+    def command_m_per_s(self) -> FloatArray:
+        """The velocity command of the last tick (what ``actuate`` got)."""
+        return self.velocity_m_per_s
+
+    @property
+    def model(self) -> FloatArray:
+        """The model published last tick."""
+        return self.estimator.model
+
+    def _observe(self) -> tuple[FloatArray, FloatArray] | None:
+        measured = self._measure()
+        limit = self.limits.max_contact_force_n
+        if measured is not None and np.any(np.abs(measured[1]) > limit):
+            self._fault("out_of_range", f"force {measured[1].tolist()} N beyond ±{limit:g}")
+            return None
+        if measured is None:
+            return None
+        x, f = measured
+        previous = x if self._previous is None else self._previous
+        self.measured_velocity_m_per_s = (x - previous) / self.ts_s
+        self._previous = x
+        self.position_m, self.force_n = x, f
+        self.balance_j = self.balance_j + self.ts_s * f * self.measured_velocity_m_per_s
+        if self._setpoint is None:
+            self._setpoint = x.copy()
+        self.estimator.step(x, self.measured_velocity_m_per_s, f)
+        return measured
+
+    def step(self, command: FloatArray) -> FloatArray:
+        """One tick with the received ``command`` ``(x, v)``: measure, estimate, track."""
+        measured = self._observe()
+        if not self._coupled(measured):
+            return self._hold()
+        assert self._setpoint is not None
+        target = self._setpoint + self._alpha * (command[0] - self._setpoint)
+        wanted = (target - self._setpoint) / self.ts_s
+        velocity = self._clip(wanted, self.limits.max_velocity_m_per_s)
+        self._setpoint = self._setpoint + velocity * self.ts_s
+        self.velocity_m_per_s = velocity
+        self._actuate(velocity)
+        return self.estimator.model.copy()
+
+    def safe_step(self) -> FloatArray:
+        """The watchdog's safe state: measure and estimate, command zero velocity (hold)."""
+        self._observe()
+        return self._hold()
+
+    def _hold(self) -> FloatArray:
+        self.velocity_m_per_s = np.zeros(self.dof)
+        self._actuate(self.velocity_m_per_s)
+        return self.estimator.model.copy()

@@ -1,0 +1,102 @@
+"""The model-mediated link between two real daemons over loopback UDP, and in their logs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from hapnet.wire import mm_budget
+from tests.cli.test_daemons import EXE, free_port
+from tests.results import load_result
+
+pytestmark = pytest.mark.slow
+
+
+def _tx(summary: dict) -> dict:  # type: ignore[type-arg]
+    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+
+
+def _rx(summary: dict) -> dict:  # type: ignore[type-arg]
+    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+
+
+def test_two_daemons_link_by_model_within_the_byte_budget(key_file: Path) -> None:
+    a, b = free_port(), free_port()
+    common = ["--key-file", str(key_file), "--seconds", "3", "--codec", "mm", "--k", "18", "--json"]
+    to = subprocess.Popen(
+        [
+            EXE,
+            "teleoperator",
+            "--listen",
+            f"127.0.0.1:{a}",
+            "--peer",
+            f"127.0.0.1:{b}",
+            "--env",
+            "medium",
+            *common,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    op = subprocess.Popen(
+        [EXE, "operator", "--listen", f"127.0.0.1:{b}", "--peer", f"127.0.0.1:{a}", *common],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    out_op, err_op = op.communicate(timeout=60)
+    out_to, err_to = to.communicate(timeout=60)
+    assert op.returncode == 0, err_op
+    assert to.returncode == 0, err_to
+    sides = {"operator": load_result(out_op), "teleoperator": load_result(out_to)}
+    widths = {"operator": 2, "teleoperator": 3}
+    for role, summary in sides.items():
+        assert summary["session"]["state"] == "established"
+        assert _rx(summary)["rejected"] == 0 and _rx(summary)["received"] > 0
+        budget = mm_budget(widths[role], 1, 18)
+        allowed_bits = 8 * sum(budget.rate_bytes(n) for n in range(summary["ticks"]))
+        assert _tx(summary)["bitrate_bps"] * 3.0 <= allowed_bits * 1.0001
+    # The command path sends as often as its budget allows: about raw's 1,000/s ÷ 18 ÷ 121/113.
+    assert 100 <= _tx(sides["operator"])["sent"] <= 3000 / 18
+
+
+def test_the_log_holds_the_tank_and_each_sides_balance(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [
+            EXE,
+            "loopback",
+            "--codec",
+            "mm",
+            "--k",
+            "18",
+            "--seconds",
+            "3",
+            "--env",
+            "medium",
+            "--log-dir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 0, result.stderr
+    for name, operator in (("operator.mcap", True), ("teleoperator.mcap", False)):
+        with (tmp_path / name).open("rb") as handle:
+            messages = [
+                json.loads(m.data)
+                for _, _, m in make_reader(handle).iter_messages(topics=["/hapnet/mm"])
+            ]
+        assert len(messages) > 1000
+        if operator:
+            tanks = np.array([m["tank_j"] for m in messages])
+            assert tanks.min() >= 0.0
+        else:
+            assert all(m["tank_j"] == [] for m in messages)
+        assert all(len(m["model"]) == 3 and len(m["balance_j"]) == 1 for m in messages)
