@@ -36,8 +36,8 @@ from hapnet.errors import HapnetError
 from hapnet.health import health
 from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
-from hapnet.plant.environment import ENVIRONMENTS, Environment
-from hapnet.plant.operator import SCENARIOS, Intent
+from hapnet.plant.environment import ENVIRONMENTS
+from hapnet.plant.operator import SCENARIOS
 from hapnet.record.sink import unique_paths
 from hapnet.results import to_json
 from hapnet.summary import DaemonSummary, LoopbackSummary
@@ -171,35 +171,18 @@ def _common(command: F) -> F:
 
 
 def _device(config: DaemonConfig) -> WavePort:
-    """The side's device: the simulated plant, or a measured device behind its port adapter."""
+    """The side's device: the simulated plant, or a measured device behind its port adapter
+    (for mm, behind that link's sides, DESIGN.md §10: ``sim`` and ``sim-measured`` are the same
+    there, since a rendered model is always measured, then actuated)."""
     env = environment(config.env)
     ts = 1.0 / config.fs_hz
     operator = config.role == "operator"
     intent = make_intent(config.scenario, env.wall_m, config.dof, config.seed)
-    if get_codec(config.codec).model_mediated:
-        return _mm_device(config, env, intent)
-    if config.device == "sim":
+    mm = get_codec(config.codec).model_mediated
+    if config.device == "sim" and not mm:
         if operator:
             return HsiArm(config.b, ts, intent)
         return Teleoperator(config.b, ts, env, (config.dof,))
-    if config.device == "sim-measured":
-        device: Any = (
-            SimulatedHand(config.b, ts, intent)
-            if operator
-            else SimulatedRobot(config.b, ts, env, config.dof)
-        )
-    else:
-        device = open_device(config.device, config.dof, ts)
-    port = OperatorPort if operator else TeleoperatorPort
-    return port(device, config.b, config.dof, config.port_limits(), time.monotonic_ns)
-
-
-def _mm_device(config: DaemonConfig, env: Environment, intent: Intent) -> WavePort:
-    """The model-mediated link's side (DESIGN.md §10): the operator renders the received model,
-    the teleoperator follows and estimates, both through the device protocol (``sim`` and
-    ``sim-measured`` are the same here: a rendered model is always measured, then actuated)."""
-    ts = 1.0 / config.fs_hz
-    operator = config.role == "operator"
     device: Any
     if config.device in ("sim", "sim-measured"):
         device = (
@@ -209,8 +192,11 @@ def _mm_device(config: DaemonConfig, env: Environment, intent: Intent) -> WavePo
         )
     else:
         device = open_device(config.device, config.dof, ts)
-    port = MmOperatorPort if operator else MmTeleoperatorPort
-    return port(device, config.dof, ts, config.port_limits(), time.monotonic_ns)
+    if mm:
+        side = MmOperatorPort if operator else MmTeleoperatorPort
+        return side(device, config.dof, ts, config.port_limits(), time.monotonic_ns)
+    port = OperatorPort if operator else TeleoperatorPort
+    return port(device, config.b, config.dof, config.port_limits(), time.monotonic_ns)
 
 
 def _addresses(config: DaemonConfig) -> tuple[tuple[str, int], tuple[str, int] | None]:
