@@ -28,6 +28,8 @@ from typing import Any
 from hapnet.aio.service import CLOCK_OFFSET_NS, Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, RECEIVE_BUDGET_FRACTION
 from hapnet.config import DaemonConfig, parse_address
+from hapnet.core.codecs import get_codec
+from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
 from hapnet.devices.port import OperatorPort, TeleoperatorPort
 from hapnet.endpoint import Endpoint, TickResult, WavePort
 from hapnet.record.sink import unique_paths
@@ -62,6 +64,9 @@ class Link:
         if callable(getattr(self.device, "step", None)):
             return self.device  # type: ignore[no-any-return]
         c = self.config
+        if get_codec(c.codec).model_mediated:  # mm's sides over the same device protocol
+            side = MmOperatorPort if c.role == "operator" else MmTeleoperatorPort
+            return side(self.device, c.dof, 1.0 / c.fs_hz, c.port_limits(), time.monotonic_ns)
         port = OperatorPort if c.role == "operator" else TeleoperatorPort
         return port(self.device, c.b, c.dof, c.port_limits(), time.monotonic_ns)
 
