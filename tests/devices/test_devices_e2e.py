@@ -27,7 +27,7 @@ pytestmark = pytest.mark.slow
 
 DEVICES = dedent(
     '''
-    """Written by the test: a hand that presses 25 mm and a robot against a spring at 10 mm."""
+    """Written by the test: a hand that presses 40 mm and a robot against a spring at 10 mm."""
     import math
     import numpy as np
 
@@ -37,7 +37,7 @@ DEVICES = dedent(
         def measure(self):
             return self.x.copy(), self.v.copy()
         def actuate(self, force):
-            target = 0.0125 * (1 - math.cos(math.pi * self.t))
+            target = 0.02 * (1 - math.cos(math.pi * self.t))
             self.v = self.v + self.dt * (300 * (target - self.x) - 20 * self.v - force) / 1.5
             self.x = self.x + self.dt * self.v
             self.t += self.dt
@@ -101,7 +101,10 @@ def test_a_device_module_drives_both_daemons_over_udp(devices: Path) -> None:
         # Start the operator once the teleoperator is up (its log file is open), not after a
         # guess: on a busy machine the teleoperator took long enough to start that the session
         # began after the hand's press (CI: the robot reached 10.25 mm, 0.08 N). The hand then
-        # presses three times in 6 s (at 1, 3 and 5 s), so a late handshake still meets one.
+        # presses three times in 6 s (at 1, 3 and 5 s), so a late handshake still meets one,
+        # 30 mm into the spring (9 N undisturbed): CI saw 0.86 N from a 15 mm press while a
+        # SCHED_FIFO loopback ran beside the suite, its device late and safe for 100 ms at a
+        # time; the press is deeper so that such a run still presses, not the bound lower.
         deadline = time.monotonic() + 30
         while not (devices / "to.mcap").exists():
             assert to.poll() is None and time.monotonic() < deadline, (

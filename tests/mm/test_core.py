@@ -14,7 +14,7 @@ from hapnet.core.mm.estimator import (
     CONTACT_FORCE_N,
     ContactEstimator,
 )
-from hapnet.core.mm.render import SURFACE_RAMP_M_PER_S, ModelRenderer, RenderLimits
+from hapnet.core.mm.render import ModelRenderer, RenderLimits
 from hapnet.wire import mm_budget
 
 TS = 1e-3
@@ -95,39 +95,59 @@ def test_the_tank_is_never_negative_whatever_the_models(
         assert observed >= -1e-12
 
 
-def test_an_update_in_contact_is_paid_from_the_tank_not_by_the_hand() -> None:
-    """Held 5 mm into a soft wall, the model turns ten times stiffer while the hand withdraws:
-    the renderer returns only the energy the press stored, then the controller damps."""
+def test_a_stiffer_model_in_contact_keeps_the_force_and_returns_no_more_than_stored() -> None:
+    """Held 5 mm into a soft wall, the model turns ten times stiffer: the force does not step,
+    and withdrawing returns no more energy than the press stored."""
     renderer = ModelRenderer(RenderLimits(TS), (1,))
     soft = np.array([[0.0], [100.0], [0.0]])
     stiff = np.array([[0.0], [1000.0], [0.0]])
+    renderer.step(soft, np.array([-0.001]), np.zeros(1))  # the surface is the wall
     for n in range(50):  # press in at 0.1 m/s to 5 mm: stores ½·100·0.005² J
-        renderer.step(soft, np.array([0.0001 * (n + 1)]), np.array([0.1]))
+        held = renderer.step(soft, np.array([0.0001 * (n + 1)]), np.array([0.1]))
     stored = float(renderer.tank_j[0])
     assert stored == pytest.approx(0.5 * 100 * 0.005**2, rel=0.05)
+    switched = renderer.step(stiff, np.array([0.005]), np.zeros(1))
+    assert switched.force_n[0] == pytest.approx(held.force_n[0])
     returned = 0.0
-    for n in range(50):  # withdraw against the stiffer model
-        x = 0.005 - 0.0001 * n
-        out = renderer.step(stiff, np.array([x]), np.array([-0.1]))
-        returned -= TS * float(out.force_n[0]) * -0.1
-    assert returned <= stored + 1e-12
-    assert renderer.controlled_ticks > 0 and renderer.tank_j[0] >= 0
+    for n in range(60):  # withdraw against the stiffer model, past the wall
+        out = renderer.step(stiff, np.array([0.005 - 0.0001 * n]), np.array([-0.1]))
+        returned += TS * float(out.force_n[0]) * 0.1
+    assert returned <= stored + 1e-12 and renderer.tank_j[0] >= 0
 
 
-def test_a_missed_surface_closes_on_the_hand_gently() -> None:
-    """The model arrives with the hand 30 mm past its wall: no blow, the force rises at most
-    K·ramp per second, and the surface follows the hand out."""
+def test_a_missed_surface_is_met_where_the_hand_is() -> None:
+    """The model arrives with the hand 30 mm past its wall: no blow, and no force while the hand
+    holds still (the surface does no work on it); pressing on meets the surface where the hand
+    was, and withdrawing draws the surface out to the model's wall."""
     renderer = ModelRenderer(RenderLimits(TS, max_force_n=312.0), (1,))
     plate = np.array([[0.02], [1e5], [0.0]])
-    forces = [
-        float(renderer.step(plate, np.array([0.05]), np.zeros(1)).force_n[0]) for _ in range(100)
+    still = [
+        float(renderer.step(plate, np.array([0.05]), np.zeros(1)).force_n[0]) for _ in range(50)
     ]
+    assert still == [0.0] * 50
     stiffness = float(renderer.rendered_stiffness_n_per_m[0])
-    assert forces[0] == 0.0
-    assert np.all(np.diff(forces) <= stiffness * SURFACE_RAMP_M_PER_S * TS * (1 + 1e-9))
-    assert forces[-1] == pytest.approx(stiffness * SURFACE_RAMP_M_PER_S * TS * 99, rel=1e-6)
-    out = renderer.step(plate, np.array([0.03]), np.zeros(1))  # withdrawn past the surface
-    assert out.force_n[0] == 0.0 and renderer.surface_m[0] == pytest.approx(0.03)
+    pressed = renderer.step(plate, np.array([0.0501]), np.array([0.1]))
+    assert pressed.force_n[0] == pytest.approx(stiffness * 0.0001)
+    for x in np.linspace(0.05, 0.019, 40):  # withdraw past the wall
+        assert renderer.step(plate, np.array([x]), np.array([-0.5])).force_n[0] == 0.0
+    assert renderer.surface_m[0] == pytest.approx(0.02)
+    back = renderer.step(plate, np.array([0.021]), np.array([0.1]))
+    assert back.force_n[0] == pytest.approx(stiffness * 0.001, rel=0.01)
+
+
+def test_a_wall_moved_during_a_press_waits_for_its_end() -> None:
+    """A press on a wall at 20 mm; mid-press the model's wall moves out to 21 mm: the surface
+    under the hand does not move (no force step), and the new wall is met on the next press."""
+    renderer = ModelRenderer(RenderLimits(TS), (1,))
+    first = np.array([[0.020], [250.0], [0.0]])
+    moved = np.array([[0.021], [250.0], [0.0]])
+    renderer.step(first, np.array([0.019]), np.zeros(1))  # approach: the surface is the wall
+    before = renderer.step(first, np.array([0.025]), np.zeros(1)).force_n[0]
+    during = renderer.step(moved, np.array([0.025]), np.zeros(1)).force_n[0]
+    assert before == during == pytest.approx(250.0 * 0.005)
+    renderer.step(moved, np.array([0.019]), np.zeros(1))  # released
+    after = renderer.step(moved, np.array([0.025]), np.zeros(1)).force_n[0]
+    assert after == pytest.approx(250.0 * 0.004)
 
 
 def test_the_stiffness_rendered_is_bounded_by_the_device() -> None:

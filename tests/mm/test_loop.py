@@ -63,7 +63,7 @@ def test_no_delay_loss_or_reordering_makes_either_side_active(
     assert run.stable and run.passive
     assert run.traces.tank_j.min() >= 0.0
     # (The energy exchanged under zero-order hold, which the observer approximates, is reported,
-    # not bounded: it dips to about -1 mJ here, the sampled surplus of docs/mm.md.)
+    # not bounded: it dips to -0.3 to -0.5 mJ here, the sampled surplus of docs/mm.md.)
     if jitter_ms:
         assert run.reflection.lost + run.command.lost > 0  # the network did act
 

@@ -89,7 +89,7 @@ class ContactEstimator:
         touching = f > CONTACT_FORCE_N
         onset = touching & ~self.touching
         if onset.any():
-            self._start(onset, x, f)
+            self._start(onset, x, v, f)
         if touching.any():
             self._update(touching, x, v, f)
         self.contact_samples = np.where(touching, self.contact_samples + 1, 0)
@@ -100,11 +100,14 @@ class ContactEstimator:
         self._clear_if_gone(touching, x, v)
         return self.model
 
-    def _start(self, onset: BoolArray, x: FloatArray, f: FloatArray) -> None:
+    def _start(self, onset: BoolArray, x: FloatArray, v: FloatArray, f: FloatArray) -> None:
         known = self.model[STIFFNESS] > 0
         prior = np.where(known, self.model[STIFFNESS], PRIOR_STIFFNESS_N_PER_M)
         self.x_ref = np.where(onset, x, self.x_ref)
-        start = np.stack([prior, f, np.where(known, self.model[DAMPING], 0.0)], axis=-1)
+        damping = np.where(known, self.model[DAMPING], 0.0)
+        # The force at onset is spring and damper: a plate struck at 0.3 m/s gives B·v of
+        # hundreds of newtons at micrometres of depth, so only its spring part is θ₁'s prior.
+        start = np.stack([prior, f - damping * v, damping], axis=-1)
         self.theta = np.where(onset[..., np.newaxis], start, self.theta)
         self.p = np.where(onset[..., np.newaxis, np.newaxis], _P0, self.p)
         self.onsets += onset

@@ -25,12 +25,25 @@ whatever model arrives and whenever:
    is paid from the tank, and no update, loss, reordering or delay of the network can make the
    operator's side active. The tank is capped (:data:`TANK_MAX_J`).
 
-**A surface that was missed closes gently.** A model that arrives while the hand is already
-past its wall (the first contact, before the teleoperator's estimate reached the operator; at
-40:1 that is tens of millimetres) would otherwise strike with ``K·depth`` at once: passive (the
-hand is moving in, the tank gains) but a blow, up to the force limit. The rendered surface
-therefore starts at the hand and closes on the model's wall at :data:`SURFACE_RAMP_M_PER_S`,
-following the hand out if it withdraws; a wall that moves out is taken at once (less force).
+**Updates in contact keep the force continuous; a missed surface is met where the hand is.**
+The wall a press met is the one rendered until the hand leaves the surface; a newer one takes
+over then, so no update moves the surface into a pressing hand. A stiffer model under a pressing
+hand takes over at once at the force it had (the surface comes up to where the new spring gives
+that force: the stored energy falls, ``½F²/K``), and a softer one at once (less force).
+
+A model that arrives while the hand is already past its wall (the first contact, before the
+teleoperator's estimate reached the operator; at 40:1 that is tens of millimetres) would
+otherwise strike with ``K·depth`` at once: its surface starts at the hand and follows it out as
+it withdraws, until it reaches the model's wall. The surface never moves into the hand, so it
+does no work on it. Three earlier rules failed; docs/findings.md has their numbers:
+
+- closing the surface on the hand at 50 mm/s stored spring energy no one had put in, which the
+  tank then refused to return, so the force chattered (0.58 µm at the handle, p90 of a rigid
+  batch);
+- taking outward moves at once and deferring inward ones ratcheted the plate's noisy wall
+  outward (rigid force error 9-16 N);
+- blending a stiffer model in over 50 ms under a hand 35-60 mm deep drove the force to the
+  312 N clip.
 
 The observer pairs the force with the velocity it was computed from, as Hannaford and Ryu's
 does; the energy a zero-order hold exchanges over the tick, ``f[n]·(x[n+1] − x[n])``, differs
@@ -60,11 +73,11 @@ TANK_MAX_J = 1.0
 environment (13 mm/N), so a normal press gets all its stored energy back, while what the damper
 dissipated over a long session cannot be returned later in one burst (Franken et al. 2011 bound
 their tank for the same reason)."""
-SURFACE_RAMP_M_PER_S = 0.05
-"""How fast a missed surface closes on the model's wall: the force rises at most ``K·0.05 m/s``
-(500 N/s on the 10 kN/m plate, 12.5 N/s on the medium spring), about the speed hapnet's
-simulated hands approach a surface at (a 0.5-1.5 Hz press 10-40 mm deep peaks at 0.03-0.2 m/s),
-so the missed contact is felt as an ordinary one."""
+DAMPING_DEPTH_M = 1e-3
+"""The rendered damping grows from 0 at the surface to its full value 1 mm in (Hunt & Crossley
+1975, *Coefficient of restitution interpreted as damping in vibroimpact*: contact damping in
+proportion to depth, so the force is continuous at impact; hapnet keeps Kelvin-Voigt beyond
+1 mm, where the estimate's B̂ was fitted)."""
 _SHRINK = 1.0 - 1e-12
 """The controller's force is shrunk by one part in 10¹², so that rounding can never take the
 tank below zero."""
@@ -122,18 +135,38 @@ class ModelRenderer:
         self.observed_j: FloatArray = np.zeros(channels)
         """``T·Σ f·v``: the energy the hand put into the rendered model, uncapped (the tank is
         this, less what the cap let go)."""
+        self.model: FloatArray = np.zeros((3, *channels))
+        """The model rendered: the received one, except that while the hand presses the
+        surface the wall it met is kept to the press's end."""
         self.surface_m: FloatArray = np.full(channels, np.inf)
-        """The rendered surface (``inf``: none), closing on the model's wall."""
+        """The rendered surface (``inf``: none): the model's wall, or the hand's position while
+        the hand is past that wall and has not withdrawn to it."""
 
     def model_force(self, model: FloatArray, x: FloatArray, v: FloatArray) -> FloatArray:
         """The unilateral spring-damper's force, bound 1 applied, clipped to the force limit."""
+        touching = np.isfinite(self.surface_m) & (x > self.surface_m)
+        # While the hand presses the surface, a new wall waits until it leaves it.
+        model = model.copy()
+        model[WALL] = np.where(touching, self.model[WALL], model[WALL])
+        before = self.rendered_stiffness_n_per_m
         stiffness = self.limits.stiffness(model[STIFFNESS])
+        # A stiffer spring under a pressing hand keeps the force it had: the surface comes up
+        # to where the new spring gives it (and then follows the hand out to the wall).
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            level = x - before * (x - self.surface_m) / stiffness
+        stiffer = touching & (stiffness > before)
+        held = np.where(stiffer, np.maximum(self.surface_m, level), self.surface_m)
+        self.model = model
         damping = self.limits.damping(model[DAMPING], model[STIFFNESS], stiffness)
         self.rendered_stiffness_n_per_m = stiffness
-        wall = model[WALL]
-        closing = np.minimum(self.surface_m - SURFACE_RAMP_M_PER_S * self.limits.ts_s, x)
-        self.surface_m = np.where(stiffness > 0, np.maximum(wall, closing), np.inf)
+        free = np.maximum(model[WALL], np.minimum(self.surface_m, x))
+        surface = np.where(touching, held, free)
+        self.surface_m = np.where(stiffness > 0, surface, np.inf)
         depth = x - np.where(np.isinf(self.surface_m), x, self.surface_m)
+        # Damping that vanishes at zero depth (Hunt & Crossley 1975): a Kelvin-Voigt damper
+        # strikes a hand arriving at 0.2 m/s with B·v at once (147 N on the plate's 316 N·s/m
+        # in a perceive trial), a blow no contact of real bodies has.
+        damping = damping * np.clip(depth / DAMPING_DEPTH_M, 0.0, 1.0)
         force = np.where(
             (stiffness > 0) & (depth > 0), np.maximum(0.0, stiffness * depth + damping * v), 0.0
         )
