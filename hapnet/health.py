@@ -31,6 +31,8 @@ class Health:
     caught_up_ticks: int = 0
     realtime_refused: str = ""
     """What real-time scheduling asked for and did not get (``--realtime auto``)."""
+    model_mediated: bool = False
+    """The link is mm: a skipped tick repeats the last sample sent, not a zero wave."""
 
     @property
     def fell_behind(self) -> bool:
@@ -55,10 +57,11 @@ class Health:
         elif self.fell_behind and not self.overruns:
             lines.append(f"{role}: ticks ran late ({timing}), but no frame was late")
         if self.overruns:
+            sent = "the last sample" if self.model_mediated else "a zero wave"
             lines.append(
                 f"{role}: the loop woke more than a period late {self.overruns} time(s): "
                 f"{self.caught_up_ticks} tick(s) caught up, {self.skipped_ticks} skipped (the "
-                "device paused, a zero wave sent; the timeline kept)"
+                f"device paused, {sent} sent; the timeline kept)"
             )
         if self.realtime_refused:
             lines.append(f"{role}: ran without real-time scheduling: {self.realtime_refused}")
@@ -85,4 +88,5 @@ def health(summary: Mapping[str, Any]) -> Health:
         int(overruns.get("skipped_ticks", 0)),
         int(overruns.get("caught_up_ticks", 0)),
         str(realtime.get("refused", "")),
+        summary.get("codec") == "mm",
     )

@@ -50,6 +50,8 @@ def test_overruns_and_refused_real_time_each_get_a_line() -> None:
         "skipped (the device paused, a zero wave sent; the timeline kept)",
         "operator: ran without real-time scheduling: SCHED_FIFO: not permitted",
     ]
+    s["codec"] = "mm"  # mm repeats the last position or model for a skipped tick
+    assert "skipped (the device paused, the last sample sent;" in health(s).headlines("operator")[0]
 
 
 def test_fail_on_late_refuses_a_negative_count() -> None:

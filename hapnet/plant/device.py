@@ -278,7 +278,10 @@ class Teleoperator:
         :class:`hapnet.devices.port.TeleoperatorPort`): the command does not depend on this
         tick's force, so there is no implicit gain; ``x_c`` integrates the command."""
         command = np.asarray(command_m_per_s, dtype=np.float64)
-        self._integrate(command, 1.0, command)
+        if command.ndim == 1 and command.shape[0] <= SCALAR_CHANNELS:
+            self._integrate_scalar(command.tolist(), 1.0, "follow")
+        else:
+            self._integrate(command, 1.0, command)
         self.command_m_per_s = command.copy()
 
     def _advance(self, g_r: FloatArray, coupled: bool) -> None:
@@ -336,24 +339,32 @@ class Teleoperator:
         b = self.b_n_s_per_m
         root = math.sqrt(2.0 * b)
         p = self.params
+        k_eff = p.velocity_gain_n_s_per_m + p.position_gain_n_per_m * (self.ts_s / p.substeps)
+        gain = 1.0 + k_eff / b if coupled else 1.0
+        references = [root * g / b for g in g_r.tolist()]
+        self._integrate_scalar(references, gain, "wave" if coupled else "hold")
+
+    def _integrate_scalar(self, references: list[float], gain: float, track: str) -> None:
+        """:meth:`_integrate` in Python floats: ``track`` ``wave`` integrates ``x_c`` by
+        ``a − f/b``, ``hold`` holds it, ``follow`` integrates it by the reference itself."""
+        b = self.b_n_s_per_m
+        p = self.params
         h = self.ts_s / p.substeps
         k_v, k_p = p.velocity_gain_n_s_per_m, p.position_gain_n_per_m
         k_eff = k_v + k_p * h
-        gain = 1.0 + k_eff / b if coupled else 1.0
         k_e, b_e, wall = self.env.stiffness_n_per_m, self.env.damping_n_s_per_m, self.env.wall_m
         m_over_h = p.mass_kg / h
         free_den = m_over_h + k_eff
         contact_c = k_e * h + b_e
         contact_den = free_den + gain * contact_c
         positions, velocities, commands, forces = [], [], [], []
-        for g, x, v, x_c in zip(
-            g_r.tolist(),
+        for a, x, v, x_c in zip(
+            references,
             self.position_m.tolist(),
             self.velocity_m_per_s.tolist(),
             self.command_position_m.tolist(),
             strict=True,
         ):
-            a = root * g / b
             total = 0.0
             for _ in range(p.substeps):
                 known = m_over_h * v + k_v * a
@@ -372,8 +383,10 @@ class Teleoperator:
                 else:
                     v = v_free
                 x = x + h * v
-                if coupled:
+                if track == "wave":
                     x_c = x_c + h * (a - force / b)
+                elif track == "follow":
+                    x_c = x_c + h * a
             positions.append(x)
             velocities.append(v)
             commands.append(x_c)

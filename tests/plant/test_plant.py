@@ -116,7 +116,7 @@ def test_the_scalar_to_step_is_the_numpy_step_to_the_bit(
 ) -> None:
     """A daemon's few channels step in Python floats (``SCALAR_CHANNELS``); the simulator's arrays
     in numpy. Both are the same operations in the same order: every output equal, bit for bit,
-    through contact, release and the safe state."""
+    through contact, release, the safe state and the explicit ``follow`` step."""
     from hapnet.plant import device
 
     env = environment(env_name)
@@ -130,7 +130,11 @@ def test_the_scalar_to_step_is_the_numpy_step_to_the_bit(
         outputs = []
         for plant, limit in paths:
             monkeypatch.setattr(device, "SCALAR_CHANNELS", limit)
-            outputs.append(plant.safe_step() if n % 97 == 0 else plant.step(wave))
+            if n % 5 == 3:  # a measured robot's explicit step (mm, sim-measured)
+                plant.follow(wave / 40.0)
+                outputs.append(plant.force_n)
+            else:
+                outputs.append(plant.safe_step() if n % 97 == 0 else plant.step(wave))
         assert np.array_equal(outputs[0], outputs[1]), n
         for name in ("position_m", "velocity_m_per_s", "force_n", "command_position_m"):
             assert np.array_equal(getattr(scalar, name), getattr(vector, name)), (n, name)

@@ -164,8 +164,8 @@ class ModelRenderer:
         self.surface_m = np.where(stiffness > 0, surface, np.inf)
         depth = x - np.where(np.isinf(self.surface_m), x, self.surface_m)
         # Damping that vanishes at zero depth (Hunt & Crossley 1975): a Kelvin-Voigt damper
-        # strikes a hand arriving at 0.2 m/s with B·v at once (147 N on the plate's 316 N·s/m
-        # in a perceive trial), a blow no contact of real bodies has.
+        # strikes a hand arriving at 0.24 m/s with B·v at once (147 N at 0.3 mm depth, nearly
+        # all of it damping, in one perceive trial), a blow no contact of real bodies has.
         damping = damping * np.clip(depth / DAMPING_DEPTH_M, 0.0, 1.0)
         force = np.where(
             (stiffness > 0) & (depth > 0), np.maximum(0.0, stiffness * depth + damping * v), 0.0
