@@ -221,6 +221,16 @@ def _levels(text: str | None, codec: str | None) -> tuple[int, ...]:
     help="Processes to run stimuli in [the machine's CPUs]; results do not depend on it.",
 )
 @click.option(
+    "--mm-added-compliance-mm-per-n",
+    "mm_added_compliance_mm_per_n",
+    type=float,
+    default=0.0,
+    show_default=True,
+    metavar="C",
+    help="mm only: render the model in series with C mm/N, to match the raw standard's "
+    "displayed compliance (0: the model as estimated; docs/mm.md measures both).",
+)
+@click.option(
     "--levels",
     "levels_text",
     default=None,
@@ -251,6 +261,7 @@ def perceive(
     loss_both_ways: bool,
     do_calibrate: bool,
     jobs: int | None,
+    mm_added_compliance_mm_per_n: float,
     levels_text: str | None,
     as_json: bool,
     plot: Path | None,
@@ -279,6 +290,7 @@ def perceive(
             press_rate_hz=press_rate_hz,
             phases=phases,
             levels_cr=_levels(levels_text, codec),
+            mm_added_compliance_mm_per_n=mm_added_compliance_mm_per_n,
         )
         params = ObserverParams(
             noise_scale=noise_scale,

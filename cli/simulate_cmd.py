@@ -165,6 +165,16 @@ def _plot(run: SimRun, path: Path) -> None:
     "plants behind the device protocol, measured then actuated like hardware (docs/devices.md).",
 )
 @click.option(
+    "--mm-added-compliance-mm-per-n",
+    "mm_added_compliance_mm_per_n",
+    type=float,
+    default=0.0,
+    show_default=True,
+    metavar="C",
+    help="mm only: render the model in series with C mm/N, to match the raw standard's "
+    "displayed compliance (0: the model as estimated).",
+)
+@click.option(
     "--faithful",
     is_flag=True,
     help="Run two real endpoints (handshake, AEAD, wire) instead of the fast path, which runs "
@@ -194,6 +204,7 @@ def simulate(
     do_sweep: bool,
     wave_filter_hz: float,
     device: str,
+    mm_added_compliance_mm_per_n: float,
     faithful: bool,
     as_json: bool,
     plot: Path | None,
@@ -222,6 +233,7 @@ def simulate(
             loss=loss,
             device=device,
             wave_filter_hz=wave_filter_hz,
+            mm_added_compliance_mm_per_n=mm_added_compliance_mm_per_n,
         )
         if do_sweep:
             _run_sweep(base, as_json, faithful)

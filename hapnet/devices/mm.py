@@ -19,6 +19,7 @@ wave codecs, and the simulated plants run behind :mod:`hapnet.devices.sim`'s ada
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -48,11 +49,16 @@ class MmOperatorPort(_Port):
         limits: PortLimits,
         clock_ns: Callable[[], int],
         device_damping_n_s_per_m: float | None = None,
+        added_compliance_m_per_n: float = 0.0,
     ) -> None:
         super().__init__(device, 1.0, dof, limits, clock_ns)
-        render = RenderLimits(ts_s, max_force_n=limits.max_force_n)
+        render = RenderLimits(
+            ts_s,
+            max_force_n=limits.max_force_n,
+            added_compliance_m_per_n=added_compliance_m_per_n,
+        )
         if device_damping_n_s_per_m is not None:
-            render = RenderLimits(ts_s, device_damping_n_s_per_m, limits.max_force_n)
+            render = dataclasses.replace(render, device_damping_n_s_per_m=device_damping_n_s_per_m)
         self.renderer = ModelRenderer(render, (dof,))
         self.model: FloatArray = np.zeros((3, dof))
         """The model rendered last tick."""

@@ -101,6 +101,8 @@ class ExperimentConfig:
     """The rig's passive wave filter (:class:`hapnet.perceive.stimuli.Rig`); 0: none."""
     press_rate_hz: tuple[float, float] = RATE_HZ
     """The range participants' typical press rates are drawn from (:mod:`..cohort`)."""
+    mm_added_compliance_mm_per_n: float = 0.0
+    """The rig's added compliance for mm (:class:`hapnet.perceive.stimuli.Rig`); 0: none."""
     phases: int = 4
     """Frame phases between the two paths that a level's trials are spread over (trial ``t``
     gets phase ``t mod phases``, the teleoperator's session lagging ``⌊phase·k/phases⌋``
@@ -127,6 +129,9 @@ class ExperimentConfig:
         low, high = self.press_rate_hz
         if not (math.isfinite(low) and math.isfinite(high) and 0.05 <= low <= high <= 10.0):
             raise ConfigError("press_rate_hz", self.press_rate_hz, "0.05 <= low <= high <= 10 Hz")
+        added = self.mm_added_compliance_mm_per_n
+        if not (math.isfinite(added) and 0.0 <= added <= 100.0):
+            raise ConfigError("mm_added_compliance_mm_per_n", added, "0 to 100 mm/N")
         if not 1 <= self.phases <= 100:
             raise ConfigError("phases", self.phases, "an integer from 1 to 100")
 
@@ -138,7 +143,12 @@ class ExperimentConfig:
     @property
     def rig(self) -> Rig:
         """The rig the stimuli run through."""
-        return Rig(self.b_n_s_per_m, self.wave_filter_hz, self.delay_ms)
+        return Rig(
+            self.b_n_s_per_m,
+            self.wave_filter_hz,
+            self.delay_ms,
+            self.mm_added_compliance_mm_per_n,
+        )
 
     def lags(self, codec: str, k: int) -> tuple[int, ...]:
         """The session lags, one per phase, for ``codec`` at ``k``: none to spread for raw,

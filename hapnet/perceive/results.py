@@ -25,6 +25,9 @@ class PerceiveConfig:
     wave_filter_hz: Annotated[float, "the rig's passive wave filter (0: none)"]
     press_rate_hz: Annotated[tuple[float, float], "range of the participants' press rates"]
     phases: Annotated[int, "frame phases between the paths the trials are spread over"]
+    mm_added_compliance_mm_per_n: Annotated[
+        float, "mm only: compliance rendered in series with the model to match raw (0: none)"
+    ]
 
     @staticmethod
     def of(config: ExperimentConfig) -> PerceiveConfig:
@@ -40,6 +43,7 @@ class PerceiveConfig:
             config.wave_filter_hz,
             config.press_rate_hz,
             config.phases,
+            config.mm_added_compliance_mm_per_n,
         )
 
 
@@ -161,7 +165,7 @@ class Check:
 class PerceiveResult:
     """``hapnet perceive``: detection thresholds of codecs by a model observer."""
 
-    SCHEMA: ClassVar[str] = "hapnet.perceive/2"
+    SCHEMA: ClassVar[str] = "hapnet.perceive/3"
 
     config: PerceiveConfig
     observer: ObserverResult
@@ -183,7 +187,7 @@ class Anchor:
 class CalibrationResult:
     """``hapnet perceive --calibrate``: the noise scale that puts the anchor on its target."""
 
-    SCHEMA: ClassVar[str] = "hapnet.perceive-calibration/2"
+    SCHEMA: ClassVar[str] = "hapnet.perceive-calibration/3"
 
     noise_scale: float
     anchor: Anchor

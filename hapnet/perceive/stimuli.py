@@ -148,6 +148,9 @@ class Rig:
     0: none."""
     delay_ms: float = 0.0
     """One-way network delay per path."""
+    mm_added_compliance_mm_per_n: float = 0.0
+    """mm only: a compliance rendered in series with the model to match the raw standard
+    (:class:`~hapnet.core.mm.render.RenderLimits`); 0: none, the model as estimated."""
 
 
 def present(
@@ -169,6 +172,7 @@ def present(
         b_n_s_per_m=rig.b_n_s_per_m,
         wave_filter_hz=rig.wave_filter_hz,
         delay_ms=rig.delay_ms,
+        mm_added_compliance_mm_per_n=rig.mm_added_compliance_mm_per_n,
         seed=seed,
         session_lag_ticks=session_lag_ticks,
     )

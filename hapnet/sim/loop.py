@@ -91,6 +91,9 @@ class SimConfig:
     """``sim``: the plants as wave ports, the HSI solved implicitly with the wave; ``sim-measured``:
     the same plants behind the device protocol's adapters, measured then actuated as real
     hardware is (:mod:`hapnet.devices`)."""
+    mm_added_compliance_mm_per_n: float = 0.0
+    """mm only: a compliance the operator renders in series with the model, to match the raw
+    standard's displayed compliance when the user asks for it (:class:`RenderLimits`); 0: none."""
     session_lag_ticks: int = 0
     """Ticks from the teleoperator's first command frame to the start of its session, and so of
     its encoder (0: at once, as the daemons do on a link whose delay is whole frames). It sets
@@ -111,6 +114,9 @@ class SimConfig:
         WaveFilter(self.wave_filter_hz, self.ts_s, (1,))  # validates the cut-off
         if self.device not in ("sim", "sim-measured"):
             raise ConfigError("device", self.device, "one of sim, sim-measured")
+        added = self.mm_added_compliance_mm_per_n
+        if not (math.isfinite(added) and 0.0 <= added <= 100.0):
+            raise ConfigError("mm_added_compliance_mm_per_n", added, "0 to 100 mm/N")
         lag = self.session_lag_ticks
         if isinstance(lag, bool) or not isinstance(lag, int) or not 0 <= lag <= 1_000_000:
             raise ConfigError("session_lag_ticks", lag, "an integer from 0 to 1000000")
@@ -479,8 +485,12 @@ def mm_ports(
     """The simulated plants ``hsi`` and ``to`` (any channel count ``dof``) as the model-mediated
     link's two sides: measured, then actuated, through the device protocol's adapters."""
     limits = PortLimits(max_force_n=PEAK_FORCE_N)
+    added = config.mm_added_compliance_mm_per_n * 1e-3
+    hand = SimulatedHand.of(hsi)
     return (
-        MmOperatorPort(SimulatedHand.of(hsi), dof, config.ts_s, limits, _virtual_clock),
+        MmOperatorPort(
+            hand, dof, config.ts_s, limits, _virtual_clock, added_compliance_m_per_n=added
+        ),
         MmTeleoperatorPort(SimulatedRobot.of(to), dof, config.ts_s, limits, _virtual_clock),
     )
 

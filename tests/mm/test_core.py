@@ -135,6 +135,15 @@ def test_a_missed_surface_is_met_where_the_hand_is() -> None:
     assert back.force_n[0] == pytest.approx(stiffness * 0.001, rel=0.01)
 
 
+def test_an_added_compliance_is_rendered_in_series() -> None:
+    """--mm-added-compliance-mm-per-n: 1/K_r = 1/min(K̂, bound) + C, so a 4 mm/N spring with
+    0.7 mm/N added renders 4.7 mm/N; none added leaves the bound alone."""
+    matched = RenderLimits(TS, added_compliance_m_per_n=0.7e-3)
+    assert 1e3 / matched.stiffness(np.array([250.0]))[0] == pytest.approx(4.7)
+    assert matched.stiffness(np.array([0.0]))[0] == 0.0  # no wall stays no wall
+    assert RenderLimits(TS).stiffness(np.array([250.0]))[0] == 250.0
+
+
 def test_a_wall_moved_during_a_press_waits_for_its_end() -> None:
     """A press on a wall at 20 mm; mid-press the model's wall moves out to 21 mm: the surface
     under the hand does not move (no force step), and the new wall is met on the next press."""

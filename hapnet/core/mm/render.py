@@ -91,10 +91,21 @@ class RenderLimits:
     device_damping_n_s_per_m: float = DEVICE_DAMPING_N_S_PER_M
     max_force_n: float = 40.0
     device_mass_kg: float = DEVICE_MASS_KG
+    added_compliance_m_per_n: float = 0.0
+    """A declared compliance rendered in series with the model (0: none), to match what the
+    wave link's raw standard displays: only when the user says so (``hapnet perceive``/
+    ``simulate --mm-added-compliance-mm-per-n``), and docs/mm.md measures it both ways."""
 
     def stiffness(self, estimate: FloatArray) -> FloatArray:
-        """``K_r = min(K̂, 2·b/T)`` (bound 1)."""
-        return np.minimum(estimate, 2.0 * self.device_damping_n_s_per_m / self.ts_s)
+        """``K_r = min(K̂, 2·b/T)`` (bound 1), in series with the added compliance."""
+        bounded = np.minimum(estimate, 2.0 * self.device_damping_n_s_per_m / self.ts_s)
+        if self.added_compliance_m_per_n == 0.0:
+            return bounded
+        with np.errstate(divide="ignore"):
+            series: FloatArray = np.where(
+                bounded > 0, 1.0 / (1.0 / bounded + self.added_compliance_m_per_n), 0.0
+            )
+        return series
 
     def damping(
         self, estimate: FloatArray, stiffness: FloatArray, rendered: FloatArray
