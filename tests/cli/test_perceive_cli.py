@@ -78,3 +78,22 @@ def test_the_paper_is_not_checked_at_another_delay() -> None:
     assert result.exit_code == 0, result.output
     assert "delay 20 ms" in result.output and "not checked at this delay" in result.output
     assert "the paper's findings in this model" not in result.output
+
+
+def test_mm_runs_on_its_own_levels_and_records_the_match() -> None:
+    """mm's CR levels go past the paper's 20 by default; --levels overrides them, and a declared
+    match is recorded in the result (nothing it ran on is left out of the JSON)."""
+    from hapnet.cli.perceive_cmd import _levels
+
+    assert _levels(None, "mm") == (1, 4, 10, 18, 40, 70, 100)
+    assert _levels(None, "eds") == (1, 2, 4, 7, 10, 15, 20)
+    args = ["perceive", "--codec", "mm", "--env", "medium", "--json", *SMALL]
+    chosen = CliRunner().invoke(
+        main, [*args, "--levels", "1,18,40", "--mm-added-compliance-mm-per-n", "0.72"]
+    )
+    assert chosen.exit_code == 0, chosen.output
+    result = load_result(chosen.stdout)
+    assert result["config"]["levels_cr"] == [1, 18, 40]
+    assert result["config"]["mm_added_compliance_mm_per_n"] == 0.72
+    bad = CliRunner().invoke(main, [*args, "--levels", "1,x"])
+    assert bad.exit_code == 2 and "--levels 1,x" in bad.output
