@@ -35,3 +35,17 @@ def wave_filter_option(help_text: str) -> Decorator:
         metavar="HZ",
         help=help_text,
     )
+
+
+def mm_added_compliance_option(help_text: str = "") -> Decorator:
+    """``--mm-added-compliance-mm-per-n``: mm's declared series compliance (DESIGN.md §10)."""
+    return click.option(
+        "--mm-added-compliance-mm-per-n",
+        "mm_added_compliance_mm_per_n",
+        type=float,
+        default=0.0,
+        show_default=True,
+        metavar="C",
+        help="mm only: render the model in series with C mm/N, to match the raw standard's "
+        "displayed compliance (0: the model as estimated)." + help_text,
+    )

@@ -32,7 +32,7 @@ from hapnet.plant.environment import ENVIRONMENTS
 from hapnet.results import to_json
 
 from .errors import command_error
-from .options import impedance_option, wave_filter_option
+from .options import impedance_option, mm_added_compliance_option, wave_filter_option
 from .plotting import save_plot
 from .progress import Progress
 
@@ -220,16 +220,7 @@ def _levels(text: str | None, codec: str | None) -> tuple[int, ...]:
     default=None,
     help="Processes to run stimuli in [the machine's CPUs]; results do not depend on it.",
 )
-@click.option(
-    "--mm-added-compliance-mm-per-n",
-    "mm_added_compliance_mm_per_n",
-    type=float,
-    default=0.0,
-    show_default=True,
-    metavar="C",
-    help="mm only: render the model in series with C mm/N, to match the raw standard's "
-    "displayed compliance (0: the model as estimated; docs/mm.md measures both).",
-)
+@mm_added_compliance_option(" docs/mm.md measures both.")
 @click.option(
     "--levels",
     "levels_text",

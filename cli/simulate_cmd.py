@@ -26,7 +26,7 @@ from hapnet.sim.report import (
 )
 
 from .errors import K_HELP, command_error
-from .options import impedance_option, wave_filter_option
+from .options import impedance_option, mm_added_compliance_option, wave_filter_option
 from .plotting import save_plot
 from .progress import Progress
 
@@ -164,16 +164,7 @@ def _plot(run: SimRun, path: Path) -> None:
     help="sim: the plants as wave ports (the HSI solved implicitly); sim-measured: the same "
     "plants behind the device protocol, measured then actuated like hardware (docs/devices.md).",
 )
-@click.option(
-    "--mm-added-compliance-mm-per-n",
-    "mm_added_compliance_mm_per_n",
-    type=float,
-    default=0.0,
-    show_default=True,
-    metavar="C",
-    help="mm only: render the model in series with C mm/N, to match the raw standard's "
-    "displayed compliance (0: the model as estimated).",
-)
+@mm_added_compliance_option()
 @click.option(
     "--faithful",
     is_flag=True,

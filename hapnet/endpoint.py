@@ -240,7 +240,7 @@ class Endpoint:
         self._peer_echo_at_ns = 0
         self._sent: list[tuple[Datagram, bytes]] = []
         """DATA datagrams sealed since the last tick began (a skip's frames, then the tick's)."""
-        self._last_out: FloatArray = np.zeros(self.tx_shape())
+        self._last_out: FloatArray = np.zeros(self.tx_shape)
         """The last outgoing sample (mm's skipped ticks repeat it; see :meth:`skip`)."""
         self._new_session_state()
 
@@ -319,6 +319,7 @@ class Endpoint:
         self._peer_echo_ns = 0
         self.peer_energy_j = np.zeros((c.dof,))
 
+    @property
     def tx_shape(self) -> tuple[int, ...]:
         """One sent sample: ``(dof,)`` waves, or ``(width, dof)`` on an mm path."""
         dof = self.config.dof

@@ -28,7 +28,7 @@ import numpy as np
 from hapnet.core.energy import FloatArray
 from hapnet.core.mm.estimator import ContactEstimator
 from hapnet.core.mm.render import ModelRenderer, RenderLimits
-from hapnet.devices.port import PortLimits, _Port
+from hapnet.devices.port import OperatorPort, PortLimits, TeleoperatorPort
 
 SETPOINT_TAU_S = 0.01
 """Time constant of the teleoperator's set-point filter. A command frame corrects the
@@ -38,8 +38,9 @@ force impulse on the environment. It adds 10 ms of lag to the robot, which the o
 feel: the operator feels the model."""
 
 
-class MmOperatorPort(_Port):
-    """A haptic interface rendering the received model."""
+class MmOperatorPort(OperatorPort):
+    """A haptic interface rendering the received model (the wave port's measuring, limits and
+    safe state; its own step and held command)."""
 
     def __init__(
         self,
@@ -51,7 +52,7 @@ class MmOperatorPort(_Port):
         device_damping_n_s_per_m: float | None = None,
         added_compliance_m_per_n: float = 0.0,
     ) -> None:
-        super().__init__(device, 1.0, dof, limits, clock_ns)
+        super().__init__(device, 1.0, dof, limits, clock_ns)  # b: no waves on this link
         render = RenderLimits(
             ts_s,
             max_force_n=limits.max_force_n,
@@ -81,11 +82,7 @@ class MmOperatorPort(_Port):
 
     def step(self, model: FloatArray) -> FloatArray:
         """One tick with the received ``model``: measure, render, send ``(x, v)``."""
-        measured = self._measure()
-        limit = self.limits.max_velocity_m_per_s
-        if measured is not None and np.any(np.abs(measured[1]) > limit):
-            self._fault("out_of_range", f"velocity {measured[1].tolist()} m/s beyond ±{limit:g}")
-            measured = None
+        measured = self._measure_hand()
         if not self._coupled(measured):
             return self._hold()
         assert measured is not None
@@ -99,14 +96,8 @@ class MmOperatorPort(_Port):
         self._held = None
         return np.stack([self.position_m, self.velocity_m_per_s])
 
-    def safe_step(self) -> FloatArray:
-        """The watchdog's safe state: measure (for the log), no force, the robot told to hold."""
-        measured = self._measure()
-        if measured is not None:
-            self.position_m, self.velocity_m_per_s = measured
-        return self._hold()
-
     def _hold(self) -> FloatArray:
+        """No force; the robot is told to hold where the hand was when this side went safe."""
         self.force_n = np.zeros(self.dof)
         self._actuate(self.force_n)
         if self._held is None:
@@ -114,9 +105,9 @@ class MmOperatorPort(_Port):
         return np.stack([self._held, np.zeros(self.dof)])
 
 
-class MmTeleoperatorPort(_Port):
+class MmTeleoperatorPort(TeleoperatorPort):
     """A velocity-commanded robot following the operator's position and estimating its
-    environment."""
+    environment (the wave port's measuring, limits and safe state; its own step)."""
 
     def __init__(
         self,
@@ -126,7 +117,7 @@ class MmTeleoperatorPort(_Port):
         limits: PortLimits,
         clock_ns: Callable[[], int],
     ) -> None:
-        super().__init__(device, 1.0, dof, limits, clock_ns)
+        super().__init__(device, 1.0, dof, limits, clock_ns)  # b: no waves on this link
         self.ts_s = ts_s
         self.estimator = ContactEstimator((dof,))
         self._alpha = 1.0 - float(np.exp(-ts_s / SETPOINT_TAU_S))
@@ -138,21 +129,12 @@ class MmTeleoperatorPort(_Port):
         """Energy the robot has put into the environment, ``T·Σ f·v`` from its measurements."""
 
     @property
-    def command_m_per_s(self) -> FloatArray:
-        """The velocity command of the last tick (what ``actuate`` got)."""
-        return self.velocity_m_per_s
-
-    @property
     def model(self) -> FloatArray:
         """The model published last tick."""
         return self.estimator.model
 
     def _observe(self) -> tuple[FloatArray, FloatArray] | None:
-        measured = self._measure()
-        limit = self.limits.max_contact_force_n
-        if measured is not None and np.any(np.abs(measured[1]) > limit):
-            self._fault("out_of_range", f"force {measured[1].tolist()} N beyond ±{limit:g}")
-            return None
+        measured = self._measure_robot()
         if measured is None:
             return None
         x, f = measured

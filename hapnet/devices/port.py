@@ -168,6 +168,26 @@ class _Port:
             return None
         return a, b
 
+    def _measure_hand(self) -> tuple[FloatArray, FloatArray] | None:
+        """A haptic interface's ``(position, velocity)``, or None (and a fault) if it is not
+        good or the hand moves faster than the velocity limit."""
+        measured = self._measure()
+        limit = self.limits.max_velocity_m_per_s
+        if measured is not None and np.any(np.abs(measured[1]) > limit):
+            self._fault("out_of_range", f"velocity {measured[1].tolist()} m/s beyond ±{limit:g}")
+            return None
+        return measured
+
+    def _measure_robot(self) -> tuple[FloatArray, FloatArray] | None:
+        """A robot's ``(position, contact force)``, or None (and a fault) if it is not good or
+        the force is beyond the contact force limit."""
+        measured = self._measure()
+        limit = self.limits.max_contact_force_n
+        if measured is not None and np.any(np.abs(measured[1]) > limit):
+            self._fault("out_of_range", f"force {measured[1].tolist()} N beyond ±{limit:g}")
+            return None
+        return measured
+
     def _actuate(self, command: FloatArray) -> None:
         try:
             self.device.actuate(command)
@@ -209,11 +229,7 @@ class OperatorPort(_Port):
 
     def step(self, h_l: FloatArray) -> FloatArray:
         """One tick with the received wave ``h_l``: measure, display ``f_c``, send ``g_l``."""
-        measured = self._measure()
-        limit = self.limits.max_velocity_m_per_s
-        if measured is not None and np.any(np.abs(measured[1]) > limit):
-            self._fault("out_of_range", f"velocity {measured[1].tolist()} m/s beyond ±{limit:g}")
-            measured = None
+        measured = self._measure_hand()
         if not self._coupled(measured):
             return self._hold()
         assert measured is not None
@@ -256,11 +272,7 @@ class TeleoperatorPort(_Port):
 
     def step(self, g_r: FloatArray) -> FloatArray:
         """One tick with the received wave ``g_r``: measure, command ``v_c``, send ``h_r``."""
-        measured = self._measure()
-        limit = self.limits.max_contact_force_n
-        if measured is not None and np.any(np.abs(measured[1]) > limit):
-            self._fault("out_of_range", f"force {measured[1].tolist()} N beyond ±{limit:g}")
-            measured = None
+        measured = self._measure_robot()
         if not self._coupled(measured):
             return self._hold()
         assert measured is not None

@@ -53,49 +53,33 @@ def check_side(summary: dict, seconds: float, k: int, peer: dict | None = None) 
         assert summary["rtt_ms"][key] is not None
 
 
-@pytest.mark.parametrize(("codec", "k"), [("raw", 1), ("eds", 10)])
-def test_operator_and_teleoperator_as_separate_processes(
-    key_file: Path, codec: str, k: int
-) -> None:
+def run_two_daemons(key_file: Path, env: str, *args: str) -> tuple[dict, dict]:  # type: ignore[type-arg]
+    """An operator and a teleoperator (against ``env``) as two processes on loopback, each
+    given ``args``; both exit summaries, once both exited with status 0."""
     a, b = free_port(), free_port()
-    common = [
-        "--key-file",
-        str(key_file),
-        "--seconds",
-        "3",
-        "--codec",
-        codec,
-        "--k",
-        str(k),
-        "--json",
-    ]
+    common = ["--key-file", str(key_file), "--json", *args]
     to = subprocess.Popen(
-        [
-            EXE,
-            "teleoperator",
-            "--listen",
-            f"127.0.0.1:{a}",
-            "--peer",
-            f"127.0.0.1:{b}",
-            "--env",
-            "rigid",
-            *common,
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+        [EXE, "teleoperator", "--listen", f"127.0.0.1:{a}", "--peer", f"127.0.0.1:{b}",
+         "--env", env, *common],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
     op = subprocess.Popen(
         [EXE, "operator", "--listen", f"127.0.0.1:{b}", "--peer", f"127.0.0.1:{a}", *common],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
     out_op, err_op = op.communicate(timeout=60)
     out_to, err_to = to.communicate(timeout=60)
     assert op.returncode == 0, err_op
     assert to.returncode == 0, err_to
-    op_summary, to_summary = load_result(out_op), load_result(out_to)
+    return load_result(out_op), load_result(out_to)
+
+
+@pytest.mark.parametrize(("codec", "k"), [("raw", 1), ("eds", 10)])
+def test_operator_and_teleoperator_as_separate_processes(
+    key_file: Path, codec: str, k: int
+) -> None:
+    args = ("--seconds", "3", "--codec", codec, "--k", str(k))
+    op_summary, to_summary = run_two_daemons(key_file, "rigid", *args)
     check_side(op_summary, 3.0, k, peer=to_summary)
     check_side(to_summary, 3.0, k, peer=op_summary)
 

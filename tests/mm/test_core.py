@@ -68,7 +68,11 @@ def test_the_command_path_spends_its_whole_budget() -> None:
     assert allowed - budget.path_bytes(9999) < spent <= allowed
 
 
-models = st.tuples(st.floats(-0.05, 0.05), st.floats(0.0, 1e6), st.floats(0.0, 5e3))
+# Any finite model a peer could send, not only physical ones: a buggy or hostile (but
+# authenticated) teleoperator may send a negative stiffness or damping, or a wall anywhere.
+models = st.tuples(st.floats(-1e3, 1e3), st.floats(-1e9, 1e9), st.floats(-1e9, 1e9)) | st.tuples(
+    st.floats(-0.05, 0.05), st.floats(0.0, 1e6), st.floats(0.0, 5e3)
+)
 
 
 @settings(max_examples=200, deadline=None)
@@ -80,10 +84,10 @@ models = st.tuples(st.floats(-0.05, 0.05), st.floats(0.0, 1e6), st.floats(0.0, 5
 def test_the_tank_is_never_negative_whatever_the_models(
     steps: list[tuple[tuple[float, float, float], float, float]],
 ) -> None:
-    """Any sequence of models (updates in contact, walls jumping, stiffness stepping) at any
-    measured motion: the passivity observer never goes below zero, so the rendered one-port
-    never returned more energy than the hand put in; forces are pushes only, never beyond what
-    the model asked."""
+    """Any sequence of finite models (updates in contact, walls jumping, stiffness stepping,
+    negative parameters) at any measured motion: the passivity observer never goes below zero,
+    so the rendered one-port never returned more energy than the hand put in; forces are pushes
+    only, never beyond what the model asked."""
     renderer = ModelRenderer(RenderLimits(TS, max_force_n=40.0), (1,))
     observed = 0.0
     for (wall, stiffness, damping), x, v in steps:

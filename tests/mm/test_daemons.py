@@ -11,8 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from hapnet.wire import mm_budget
-from tests.cli.test_daemons import EXE, free_port
-from tests.results import load_result
+from tests.cli.test_daemons import EXE, run_two_daemons
 
 pytestmark = pytest.mark.slow
 
@@ -26,35 +25,9 @@ def _rx(summary: dict) -> dict:  # type: ignore[type-arg]
 
 
 def test_two_daemons_link_by_model_within_the_byte_budget(key_file: Path) -> None:
-    a, b = free_port(), free_port()
-    common = ["--key-file", str(key_file), "--seconds", "3", "--codec", "mm", "--k", "18", "--json"]
-    to = subprocess.Popen(
-        [
-            EXE,
-            "teleoperator",
-            "--listen",
-            f"127.0.0.1:{a}",
-            "--peer",
-            f"127.0.0.1:{b}",
-            "--env",
-            "medium",
-            *common,
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    op = subprocess.Popen(
-        [EXE, "operator", "--listen", f"127.0.0.1:{b}", "--peer", f"127.0.0.1:{a}", *common],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    out_op, err_op = op.communicate(timeout=60)
-    out_to, err_to = to.communicate(timeout=60)
-    assert op.returncode == 0, err_op
-    assert to.returncode == 0, err_to
-    sides = {"operator": load_result(out_op), "teleoperator": load_result(out_to)}
+    args = ("--seconds", "3", "--codec", "mm", "--k", "18")
+    op_summary, to_summary = run_two_daemons(key_file, "medium", *args)
+    sides = {"operator": op_summary, "teleoperator": to_summary}
     widths = {"operator": 2, "teleoperator": 3}
     for role, summary in sides.items():
         assert summary["session"]["state"] == "established"
@@ -62,8 +35,10 @@ def test_two_daemons_link_by_model_within_the_byte_budget(key_file: Path) -> Non
         budget = mm_budget(widths[role], 1, 18)
         allowed_bits = 8 * sum(budget.rate_bytes(n) for n in range(summary["ticks"]))
         assert _tx(summary)["bitrate_bps"] * 3.0 <= allowed_bits * 1.0001
-    # The command path sends as often as its budget allows: about raw's 1,000/s ÷ 18 ÷ 121/113.
-    assert 100 <= _tx(sides["operator"])["sent"] <= 3000 / 18
+    # The command path sends as often as its budget allows from the session's start (a
+    # skipped tick is encoded too): one 117-121 B datagram per 113/18 B of raw's budget.
+    session_ticks = op_summary["ticks"] - op_summary["session"]["first_session_tick"]
+    assert session_ticks / 20 - 2 <= _tx(op_summary)["sent"] <= op_summary["ticks"] / 18
 
 
 def test_the_log_holds_the_tank_and_each_sides_balance(tmp_path: Path) -> None:

@@ -59,16 +59,11 @@ class ByteBucket:
     def __init__(self, budget: Budget, shape: tuple[int, ...]) -> None:
         self.budget = budget
         self.tokens: FloatArray = np.zeros(shape)
-        self.sent_bytes: FloatArray = np.zeros(shape)
-        """Bytes spent so far, per bucket."""
-        self.allowed_bytes: FloatArray = np.zeros(shape)
-        """Tokens granted so far, per bucket (``sent_bytes ≤ allowed_bytes`` always)."""
 
     def refill(self, sample: int) -> float:
         """Tick ``sample`` passes; returns this tick's datagram cost."""
         rate = self.budget.rate_bytes(sample)
         cost = float(self.budget.path_bytes(sample))
-        self.allowed_bytes += rate
         np.minimum(self.tokens + rate, self.budget.burst_datagrams * cost, out=self.tokens)
         return cost
 
@@ -79,4 +74,3 @@ class ByteBucket:
     def spend(self, cost: float, where: FloatArray) -> None:
         """Spend ``cost`` in the buckets where ``where`` is 1."""
         self.tokens -= cost * where
-        self.sent_bytes += cost * where

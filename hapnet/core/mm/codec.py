@@ -219,7 +219,9 @@ class MmDecoder:
     _frames: dict[int, Frame] = field(init=False)
     _values: FloatArray = field(init=False)
     _first: npt.NDArray[np.int64] = field(init=False)
-    _seen: deque[int] = field(init=False)
+    _seen: set[int] = field(init=False)
+    """First samples of the last 1,024 frames received (duplicates), with their order."""
+    _seen_order: deque[int] = field(init=False)
     _last: FloatArray = field(init=False)
     _reconstruct: Callable[[FloatArray, npt.NDArray[np.int64]], FloatArray] = field(init=False)
 
@@ -232,7 +234,8 @@ class MmDecoder:
         self._frames = {}
         self._values = np.zeros((self.width, *self.channels))
         self._first = np.full(self.channels, -1, dtype=np.int64)
-        self._seen = deque(maxlen=1024)
+        self._seen = set()
+        self._seen_order = deque()
         self._last = np.zeros((self.width, *self.channels))
         horizon = round(EXTRAPOLATION_S / self.ts_s)
         self._reconstruct = command_values(horizon, self.ts_s) if self.command else model_values
@@ -252,7 +255,10 @@ class MmDecoder:
         if n in self._frames or n in self._seen:
             self.stats.frames_duplicate += 1
             return ReceiveOutcome.DUPLICATE
-        self._seen.append(n)
+        self._seen.add(n)
+        self._seen_order.append(n)
+        if len(self._seen_order) > 1024:
+            self._seen.discard(self._seen_order.popleft())
         if n < self.next_sample:
             self.stats.frames_late += 1
             self._adopt(frame)  # information, not energy: newer news is still news

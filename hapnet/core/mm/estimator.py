@@ -74,10 +74,6 @@ class ContactEstimator:
         self.contact_samples = np.zeros(shape, dtype=np.int64)
         self.model: FloatArray = np.zeros((MODEL_WIDTH, *shape))
         """The published model ``(x̂_w, K̂, B̂)``; ``K̂ = 0``: no wall known."""
-        self.onsets = np.zeros(shape, dtype=np.int64)
-        """Contacts begun, per channel."""
-        self.rejected = np.zeros(shape, dtype=np.int64)
-        """Contact ticks whose estimate was not physical, so not published."""
 
     def step(
         self, position_m: FloatArray, velocity_m_per_s: FloatArray, force_n: FloatArray
@@ -110,7 +106,6 @@ class ContactEstimator:
         start = np.stack([prior, f - damping * v, damping], axis=-1)
         self.theta = np.where(onset[..., np.newaxis], start, self.theta)
         self.p = np.where(onset[..., np.newaxis, np.newaxis], _P0, self.p)
-        self.onsets += onset
 
     def _update(self, touching: BoolArray, x: FloatArray, v: FloatArray, f: FloatArray) -> None:
         phi = np.stack([x - self.x_ref, np.ones_like(x), v], axis=-1)
@@ -139,7 +134,6 @@ class ContactEstimator:
             & (raw_stiffness <= MAX_STIFFNESS_N_PER_M)
             & (np.abs(wall - self.x_ref) <= WALL_RANGE_M)
         )
-        self.rejected += ready & ~physical
         ready = ready & physical
         for row, value in ((WALL, wall), (STIFFNESS, stiffness), (DAMPING, damping)):
             self.model[row] = np.where(ready, value, self.model[row])

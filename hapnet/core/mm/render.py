@@ -135,12 +135,6 @@ class ModelRenderer:
         self.limits = limits
         self.tank_j: FloatArray = np.zeros(channels)
         """The passivity observer: energy absorbed from the hand, minus what was returned."""
-        self.controlled_ticks = 0
-        """Ticks on which the controller reduced a force (the tank paid all it had)."""
-        self.dissipated_j: FloatArray = np.zeros(channels)
-        """Energy the controller took out (what the model asked to return beyond the tank)."""
-        self.capped_j: FloatArray = np.zeros(channels)
-        """Energy above :data:`TANK_MAX_J` the tank did not keep."""
         self.rendered_stiffness_n_per_m: FloatArray = np.zeros(channels)
         """``K_r`` of the last tick (bound 1 applied)."""
         self.observed_j: FloatArray = np.zeros(channels)
@@ -196,8 +190,6 @@ class ModelRenderer:
             with np.errstate(divide="ignore", invalid="ignore"):
                 paid = -self.tank_j / (ts * v) * _SHRINK
             force = np.where(short, paid, wanted)
-            self.controlled_ticks += 1
-            self.dissipated_j += np.where(short, ts * (force - wanted) * v, 0.0)
         else:
             force = wanted
         tank = self.tank_j + ts * force * v
@@ -205,6 +197,5 @@ class ModelRenderer:
             force = np.where(tank < 0.0, 0.0, force)
             tank = self.tank_j + ts * force * v
         self.observed_j = self.observed_j + ts * force * v
-        self.capped_j += np.maximum(0.0, tank - TANK_MAX_J)
         self.tank_j = np.minimum(tank, TANK_MAX_J)
         return Rendered(force, wanted, self.tank_j.copy())
