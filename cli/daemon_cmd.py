@@ -14,7 +14,9 @@ from typing import Any
 
 import click
 
+from hapnet.aio.notify import Notifier
 from hapnet.aio.realtime import DEFAULT_PRIORITY, MODES, RealtimeRefusedError, RealtimeState
+from hapnet.aio.resolver import PeerResolver, literal_address
 from hapnet.aio.run import run, serve
 from hapnet.aio.service import (
     CLOCK_OFFSET_NS,
@@ -158,6 +160,15 @@ def _common(command: F) -> F:
             "PORT+1. Needs pip install 'hapnet[live]'.",
         ),
         click.option(
+            "--exit-on-dead-link",
+            "exit_on_dead_link_s",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="Exit 1 once the link has been down or one-way for SECONDS (from the start "
+            "too), so a supervisor (systemd's Restart=on-failure) restarts the daemon [never].",
+        ),
+        click.option(
             "--fail-on-late",
             type=click.IntRange(min=0),
             default=None,
@@ -199,8 +210,22 @@ def _device(config: DaemonConfig) -> WavePort:
     return port(device, config.b, config.dof, config.port_limits(), time.monotonic_ns)
 
 
-def _addresses(config: DaemonConfig) -> tuple[tuple[str, int], tuple[str, int] | None]:
-    """``--listen`` and ``--peer`` resolved once, here (a name that does not resolve exits)."""
+Addresses = tuple[tuple[str, int], tuple[str, int] | None]
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class PeerName:
+    """A ``--peer`` given as a host name: resolved on the resolver's thread, again over time."""
+
+    host: str
+    port: int
+    family: int
+
+
+def _addresses(config: DaemonConfig) -> tuple[Addresses, PeerName | None]:
+    """``--listen`` resolved once (a name that does not resolve exits 2); ``--peer`` as a literal
+    address (a malformed one exits 2), or as a name for :class:`PeerResolver`, which retries a
+    name that does not resolve yet instead of failing for good."""
     family, listen = resolve("--listen", *parse_address("listen", config.listen))
     if config.peer is None:
         if config.role == "operator":
@@ -208,24 +233,32 @@ def _addresses(config: DaemonConfig) -> tuple[tuple[str, int], tuple[str, int] |
                 "the operator needs --peer HOST:PORT (the teleoperator's address): the operator "
                 "starts the handshake"
             )
-        return listen, None
-    _, peer = resolve("--peer", *parse_address("peer", config.peer), family=family)
+        return (listen, None), None
+    host, port = parse_address("peer", config.peer)
+    if not literal_address(host):
+        return (listen, None), PeerName(host, port, family)
+    _, peer = resolve("--peer", host, port, family=family)
     if family == socket.AF_INET6 and "." in peer[0] and ":" not in peer[0]:
         peer = (f"::ffff:{peer[0]}", peer[1])
-    return listen, peer
+    return (listen, peer), None
 
 
 def _service(
     config: DaemonConfig,
     key: bytes,
-    addresses: tuple[tuple[str, int], tuple[str, int] | None] | None = None,
+    addresses: Addresses | None = None,
 ) -> Service:
-    listen, peer = addresses if addresses is not None else _addresses(config)
+    listen, peer = addresses if addresses is not None else _addresses(config)[0]
     endpoint = Endpoint(
         config.endpoint(), key, os.urandom, peer=peer, wall_offset_ns=CLOCK_OFFSET_NS
     )
+    if peer is None and config.peer is not None and config.role == "teleoperator":
+        endpoint.set_allowed_hosts(frozenset())  # a --peer name not resolved yet: none so far
     ticks = None if config.seconds is None else round(config.seconds * config.fs_hz)
-    return Service(endpoint, _device(config), listen, ticks)
+    dead_ns = (
+        None if config.exit_on_dead_link_s is None else round(config.exit_on_dead_link_s * 1e9)
+    )
+    return Service(endpoint, _device(config), listen, ticks, dead_link_ns=dead_ns)
 
 
 def _start_ticks(config: DaemonConfig) -> TickLoop:
@@ -277,9 +310,16 @@ def _daemon(
     except HapnetError as exc:
         raise command_error(exc, overrides, config_file) from exc
     try:
-        addresses = _addresses(config)
+        addresses, peer_name = _addresses(config)
     except ResolveError as exc:
         raise click.UsageError(str(exc)) from exc
+    except HapnetError as exc:  # a --peer that looks like an address and is none
+        raise command_error(exc, overrides, config_file) from exc
+    if config.log is not None and Path(config.log).is_dir():
+        raise click.UsageError(
+            f"--log {config.log} is a directory; give a file name (e.g. "
+            f"{Path(config.log) / (role + '.mcap')})"
+        )
     log = None if config.log is None else unique_paths([Path(config.log)])[0]
     try:
         service = _service(config, key, addresses)
@@ -291,11 +331,22 @@ def _daemon(
         detail = describe_os_error(exc)
         raise click.ClickException(f"cannot bind {config.listen}: {detail}") from exc
     ticks: TickLoop | None = None
+    resolver = None
+    if peer_name is not None:
+        resolver = PeerResolver(
+            service.endpoint, "--peer", peer_name.host, peer_name.port, peer_name.family
+        )
+        resolver.resolve_once()  # at once, here: a name that resolves is there for tick 0
     try:
         ticks = _start_ticks(config)
         if log is not None or config.foxglove is not None:
             _open_log(service, config, log, ticks.state)
         click.echo(f"{role} listening on {bound[0]}:{bound[1]}", err=True)
+        if resolver is not None:
+            resolver.start()
+        notifier = Notifier()
+        ticks.notifier = notifier
+        notifier.send(f"READY=1\nSTATUS={role} listening on {bound[0]}:{bound[1]}")
 
         async def main() -> tuple[DaemonSummary, int]:
             assert ticks is not None
@@ -303,20 +354,26 @@ def _daemon(
             return service.summary(), errors
 
         summary, errors = run(main)
+        notifier.send("STOPPING=1")
     finally:
+        if resolver is not None:
+            resolver.stop()
         if ticks is not None:
             ticks.close()
         service.close()  # after an error at start (after a run it was closed already)
     click.echo(json.dumps(to_json(summary)) if as_json else format_summaries({role: summary}))
-    _exit_verdict({role: (service, summary)}, errors, fail_on_late)
+    _exit_verdict({role: (service, summary)}, errors, fail_on_late, config.seconds is not None)
 
 
 def _exit_verdict(
     sides: dict[str, tuple[Service, DaemonSummary]],
     internal_errors: int,
     fail_on_late: int | None = None,
+    bounded: bool = False,
 ) -> None:
-    """Headlines on stderr for what the user must know, and exit 1 if the run failed."""
+    """Headlines on stderr for what the user must know, and exit 1 if the run failed: a refused
+    handshake, a dead link under --exit-on-dead-link, late frames beyond --fail-on-late, and (a
+    run of --seconds) a link that never carried data both ways."""
     failed = internal_errors > 0
     if internal_errors:
         click.echo(f"hapnet: {internal_errors} internal error(s); see above", err=True)
@@ -343,6 +400,9 @@ def _exit_verdict(
             )
         if not summary.session.sessions and not service.failure:
             click.echo(f"{role}: no session was established with the peer", err=True)
+        link = summary.link
+        if bounded and link is not None and not link.both_ways_seen and not service.failure:
+            failed = True  # (the headline above said why)
     if failed:
         sys.exit(1)
 
@@ -367,8 +427,9 @@ def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
 
     Both sides must agree on --codec, --k, --dof, --b and the rate: a peer that differs is refused
     by name ("peer has k = 20; this side k = 10"). Exit status: 0 ok; 1 a runtime failure (a
-    refused handshake: the operator exits at once, the teleoperator at the end of its run; an
-    internal error); 2 a usage error (a bad flag, a --peer that does not resolve).
+    refused handshake: the operator exits at once, the teleoperator at the end of its run; with
+    --seconds, a link that never carried data both ways; --exit-on-dead-link; an internal
+    error); 2 a usage error (a bad flag, a --peer written as an address that is none).
     """
     )
     decorators: list[Callable[[F], F]] = [
@@ -382,9 +443,12 @@ def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
         click.option(
             "--peer",
             default=None,
-            help="HOST:PORT of the other side, a name or an IPv4/IPv6 address resolved once at "
-            "start. Required for the operator; the teleoperator answers handshakes only from it "
-            "if given, else learns it from the handshake that completes.",
+            help="HOST:PORT of the other side: an IPv4/IPv6 address, or a host name resolved "
+            "again over time (retried until it resolves, a line per attempt). Required for the "
+            "operator (HELLOs go there and to where the peer was last heard). On the "
+            "teleoperator it names the host(s) that may open a session, any port (a NAT may "
+            "rebind it); without it any holder of the key may. Both sides follow the peer's "
+            "newest authentic datagram to a new address (PROTOCOL.md).",
         ),
         click.option("--key-file", default=None, help="Pre-shared key (mode 600)."),
         click.option(
@@ -494,7 +558,7 @@ def loopback(
     both = {"operator": summaries.operator, "teleoperator": summaries.teleoperator}
     click.echo(json.dumps(to_json(summaries)) if as_json else format_summaries(both))
     sides = {s.endpoint.config.role: (s, both[s.endpoint.config.role]) for s in services}
-    _exit_verdict(sides, errors, fail_on_late)
+    _exit_verdict(sides, errors, fail_on_late, bounded=True)
 
 
 @click.command()

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from hapnet.errors import ConfigError, ConfigFileError, HapnetError
+from hapnet.errors import ECHO_CHARS, ConfigError, ConfigFileError, HapnetError
 
 K_HELP = (
     "Samples per sent value for raw, iDS and eDS (its compression ratio); a threshold in % for "
@@ -30,6 +30,7 @@ FIELD_FLAGS = {
     "vibration_margin_db": "--vibration-margin-db",
     "levels_cr": "--levels",
     "levels_text": "--levels",
+    "exit_on_dead_link_s": "--exit-on-dead-link",
 }
 """Fields whose flag is not ``--`` plus the field's name with dashes."""
 
@@ -66,7 +67,10 @@ def command_error(
     names = (exc.field, *(f for f, f_flag in FIELD_FLAGS.items() if f_flag == flag))
     given = [typed[name] for name in names if typed.get(name) is not None]
     if given:
-        return click.UsageError(f"{flag} {given[0]} {exc.problem}; allowed: {exc.allowed}")
+        value = str(given[0])
+        if len(value) > ECHO_CHARS:
+            value = f"{value[: ECHO_CHARS - 1]}… ({len(value)} characters)"
+        return click.UsageError(f"{flag} {value} {exc.problem}; allowed: {exc.allowed}")
     if config_file is not None:
         return click.UsageError(f"{config_file}: {exc}")
     return click.UsageError(str(exc))

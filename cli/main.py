@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import os
 import sys
 
@@ -13,6 +14,7 @@ from .codec_cmd import codec
 from .daemon_cmd import keygen, loopback, operator, teleoperator
 from .impair_cmd import impair
 from .lab_cmd import lab
+from .log_cmd import log_group
 from .perceive_cmd import perceive
 from .replay_cmd import replay
 from .simulate_cmd import simulate
@@ -31,7 +33,7 @@ def main() -> None:
 main.add_command(codec)
 main.add_command(simulate)
 main.add_command(perceive)
-for _command in (loopback, operator, teleoperator, keygen, replay, impair, lab):
+for _command in (loopback, operator, teleoperator, keygen, replay, impair, lab, log_group):
     main.add_command(_command)
 
 
@@ -47,6 +49,8 @@ def console() -> None:
         main()
     except SystemExit as exc:
         if FAST_EXIT_COMMANDS.intersection(sys.argv[1:2]):
+            # atexit handlers first: a device SDK often releases its hardware in one.
+            atexit._run_exitfuncs()
             sys.stdout.flush()
             sys.stderr.flush()
             code = exc.code

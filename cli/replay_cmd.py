@@ -60,7 +60,7 @@ def format_paths(report: ReplayReport) -> str:
         ("energy claims altered", lambda p: p.energy_claims_altered),
         ("min margin J (E_in − E_out)", lambda p: f"{min(p.min_margin_j):.4g}"),
         ("final margin J", lambda p: f"{min(p.final_margin_j):.4g}"),
-        ("passive", lambda p: p.passive),
+        ("passive", lambda p: _passive(p.passive)),
     ]
     names = list(report.paths)
     lines = [f"{'end to end':30}" + "".join(f"{n:>26}" for n in names)]
@@ -78,7 +78,7 @@ def format_report(report: ReplayReport) -> str:
         ("log records dropped", lambda s: s.log.dropped),
         ("tx kbit/s per second min/max", lambda s: _rate_range(s.tx.bitrate_per_second_bps)),
         ("rx kbit/s per second min/max", lambda s: _rate_range(s.rx.bitrate_per_second_bps)),
-        ("passive (both ledgers)", lambda s: s.passive),
+        ("passive (both ledgers)", lambda s: _passive(s.passive)),
     ]
     text = [format_summaries(sides)]
     names = list(sides)
@@ -86,9 +86,17 @@ def format_report(report: ReplayReport) -> str:
         text.append(f"{label:30}" + "".join(f"{get(sides[n])!s:>22}" for n in names))
     if report.paths:
         text += ["", format_paths(report)]
-    verdict = "PASSIVE" if report.passive else "NOT PASSIVE"
-    text += ["", f"passivity: {verdict} at every logged tick"]
+    if report.passive is None:
+        text += ["", "passivity: unknown: no logged margin is negative, but the log dropped "
+                     "records (those ticks are missing)"]  # fmt: skip
+    else:
+        verdict = "PASSIVE" if report.passive else "NOT PASSIVE"
+        text += ["", f"passivity: {verdict} at every logged tick"]
     return "\n".join(text)
+
+
+def _passive(verdict: bool | None) -> str:
+    return "unknown" if verdict is None else str(verdict)
 
 
 def _rate_range(spread: Spread | None) -> str:

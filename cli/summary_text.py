@@ -34,6 +34,28 @@ def _device(side: SideBase) -> str:
     return f"{sum(device.faults.values())}/{device.clipped_ticks}"
 
 
+def _link(side: SideBase) -> str:
+    if not isinstance(side, DaemonSummary) or side.link is None:
+        return "-"
+    return side.link.state + (" (peer stopped)" if side.link.peer_closed else "")
+
+
+def _buffering(side: SideBase) -> str:
+    """The delay the jitter buffer adds (its offset less the lowest transit); a replay report
+    has only the offset, which also holds the hosts' timeline difference."""
+    link = getattr(side, "link", None)
+    if link is None:
+        offset = side.rx.playout_offset_ticks
+        return "-" if offset is None else f"offset {offset} ticks"
+    return "-" if link.buffering_ms is None else f"{link.buffering_ms:.2f}"
+
+
+def _addresses(side: SideBase) -> str:
+    if not isinstance(side, DaemonSummary) or side.link is None:
+        return "-"
+    return f"{side.link.roams}/{side.session.from_other_address}"
+
+
 def _log_counts(side: SideBase) -> str:
     log = getattr(side, "log", None)
     if log is None:
@@ -54,12 +76,14 @@ ROWS: list[tuple[str, Callable[[SideBase], object]]] = [
     ("  rejected", lambda s: s.rx.rejected),
     ("  bit rate kbit/s", lambda s: f"{s.rx.bitrate_bps / 1e3:.1f}"),
     ("  min margin J", lambda s: f"{min(s.rx.min_margin_j, default=0.0):.3g}"),
-    ("  playout offset ticks", lambda s: s.rx.playout_offset_ticks),
+    ("  buffering ms", _buffering),
     ("  slips", lambda s: s.rx.slips),
     ("RTT ms p50/p99/max", lambda s: _triple(s.rtt_ms, ".3f")),
     ("tick lateness µs p50/p99/max", lambda s: _triple(s.tick_lateness_us, ".0f")),
+    ("link (at the end)", _link),
     ("watchdog trips", lambda s: s.watchdog_trips),
     ("sessions (hellos sent/answered)", _sessions),
+    ("peer moves/from other address", _addresses),
     ("socket errors", _socket_errors),
     ("device faults/clipped ticks", _device),
     ("log messages written/dropped", _log_counts),

@@ -93,6 +93,9 @@ class DaemonConfig:
     max_velocity_m_per_s: float = 2.0
     """A measured device's velocity limit: teleoperator commands are clipped to it, a faster
     measured hand faults."""
+    exit_on_dead_link_s: float | None = None
+    """Exit 1 once the link has been down or one-way this long (``--exit-on-dead-link``), so a
+    supervisor (``Restart=on-failure``) restarts the daemon; None: never."""
 
     def __post_init__(self) -> None:
         parse_address("listen", self.listen)
@@ -104,6 +107,8 @@ class DaemonConfig:
             raise ConfigError("scenario", self.scenario, "one of " + ", ".join(SCENARIOS))
         if self.seconds is not None and not 0 < self.seconds <= 86_400 * 365:
             raise ConfigError("seconds", self.seconds, "more than 0 s (omit to run until stopped)")
+        if self.exit_on_dead_link_s is not None and not 0 < self.exit_on_dead_link_s <= 86_400:
+            raise ConfigError("exit_on_dead_link_s", self.exit_on_dead_link_s, "0 to 86400 s")
         if self.realtime not in MODES:
             raise ConfigError("realtime", self.realtime, "one of " + ", ".join(MODES))
         if not 1 <= self.rt_priority <= 99:
@@ -140,6 +145,9 @@ class DaemonConfig:
         values["log"] = str(log)
         values["cpu"] = -1 if self.cpu is None else self.cpu
         values["foxglove"] = self.foxglove or ""
+        values["exit_on_dead_link_s"] = (
+            -1.0 if self.exit_on_dead_link_s is None else float(self.exit_on_dead_link_s)
+        )
         return values
 
     def realtime_request(self) -> RealtimeRequest:
@@ -178,12 +186,27 @@ RENAMED = {"delay_ms": "margin_ms"}
 unknown key or, worse, taken for the network's delay."""
 
 
+CONFIG_MAX_BYTES = 1 << 20
+"""A config file is a few hundred bytes; anything over 1 MiB is a mistake (a log, a device
+file), refused before it is read."""
+
+
+def _read_config(path: Path) -> str:
+    """The file's text, at most :data:`CONFIG_MAX_BYTES` (OSError, UnicodeDecodeError, or
+    ConfigFileError for a larger one)."""
+    with path.open("rb") as file:
+        data = file.read(CONFIG_MAX_BYTES + 1)
+    if len(data) > CONFIG_MAX_BYTES:
+        raise ConfigFileError(str(path), f"larger than {CONFIG_MAX_BYTES >> 20} MiB: not a config")
+    return data.decode("utf-8")
+
+
 def load_config(path: str | Path | None, role: str, overrides: dict[str, Any]) -> DaemonConfig:
     """Defaults ← the TOML file ← the command line (``None`` overrides are ignored)."""
     values: dict[str, Any] = {"role": role}
     if path is not None:
         try:
-            table = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+            table = tomllib.loads(_read_config(Path(path)))
         except OSError as exc:
             raise ConfigFileError(str(path), f"cannot read it ({exc.strerror or exc})") from exc
         except UnicodeDecodeError as exc:

@@ -45,6 +45,7 @@ from hapnet.core.codecs.base import Decoder, DecoderStats, Encoder, check_ratio
 from hapnet.core.energy import FloatArray
 from hapnet.core.histogram import LogHistogram
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
+from hapnet.core.linkstate import Link, LinkMonitor
 from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
 from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
@@ -55,14 +56,29 @@ from hapnet.session import (
     Established,
     Receiving,
     Refused,
+    Roamed,
     Session,
     State,
 )
 from hapnet.status import RECEIVE_STATUSES, ReceiveStatus
-from hapnet.summary import DaemonSummary, Overruns, RxPath, SessionSummary, TxPath
-from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkParams, mm_budget
+from hapnet.summary import (
+    DaemonSummary,
+    LinkSummary,
+    Overruns,
+    RxPath,
+    SessionSummary,
+    TxPath,
+)
+from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkFlags, LinkParams, mm_budget
 
 ROLES = ("operator", "teleoperator")
+
+
+def _show(addr: Address | None) -> str:
+    """``HOST:PORT`` (empty if not known)."""
+    return "" if addr is None else f"{addr[0]}:{addr[1]}"
+
+
 _STORED_STATUS = {
     ReceiveOutcome.STORED: ReceiveStatus.OK,
     ReceiveOutcome.DUPLICATE: ReceiveStatus.DUPLICATE,
@@ -193,12 +209,14 @@ class Endpoint:
     ) -> None:
         self.config = config
         self.spec = get_codec(config.codec)
+        operator = config.role == "operator"
         self.session = Session(
             config.role,
             config.link_params(),
             key,
             entropy,
-            peer=peer,
+            peer=peer if operator else None,
+            allowed_hosts=None if operator or peer is None else frozenset({peer[0]}),
             wall_offset_ns=wall_offset_ns,
             silence_ns=round(config.watchdog_ms * 1e6),
             replay_window=config.replay_window,
@@ -209,6 +227,20 @@ class Endpoint:
         self.t0_ns: int | None = None
         self.watchdog = Watchdog(round(config.watchdog_ms * 1e6))
         """This side's safe state: safe until an authentic datagram arrives, and after silence."""
+        self.link = LinkMonitor(round(config.watchdog_ms * 1e6))
+        """Whether data flows both ways (:mod:`hapnet.core.linkstate`): the peer's flags."""
+        self.expected_trips = 0
+        """Watchdog trips after the peer said it was stopping (not a fault)."""
+        self.late_network = 0
+        """Late frames that travelled longer than the margin holds (the network's jitter)."""
+        self.late_peer_loop = 0
+        """Late frames the peer sent late (its loop fell behind), not the network's."""
+        self.late_transit_max_ns = 0
+        """The most a network-late frame travelled beyond the lowest transit: the margin that
+        would have held every one of them."""
+        self._late_delays = (0, 0)
+        self.device_safe = False
+        """The device reported a fault of its own at the last tick (``faulted``)."""
         self.tx = PathCounters()
         self.rx = PathCounters()
         self.statuses: Counter[str] = Counter()
@@ -229,6 +261,8 @@ class Endpoint:
         """Ticks run late, back to back, to catch up."""
         self.skipped_ticks = 0
         """Ticks skipped: the device did not step; a zero wave (no energy) was sent for them."""
+        self.stall_frames_dropped = 0
+        """Frames of skipped ticks not sent after a stall longer than the watchdog (``skip``)."""
         self.socket_errors: Counter[str] = Counter()
         """Send and receive errors the shell met, by errno name (the shell reports them)."""
         self.tx_min_margin_j = np.zeros(channels)
@@ -238,6 +272,11 @@ class Endpoint:
         self._events: deque[events.Event] = deque()
         self._peer_echo_ns = 0
         self._peer_echo_at_ns = 0
+        self._now_ns = 0
+        """The time of the last tick or datagram (for news that carries no time of its own)."""
+        self._last_frame: Frame | None = None
+        """The last frame sent (re-sent, marked ``CLOSING``, by :meth:`close`)."""
+        self._closed = False
         self._sent: list[tuple[Datagram, bytes]] = []
         """DATA datagrams sealed since the last tick began (a skip's frames, then the tick's)."""
         self._last_out: FloatArray = np.zeros(self.tx_shape)
@@ -253,9 +292,17 @@ class Endpoint:
         """The shell met a socket error (``ECONNREFUSED``...): counted here, for stats and logs."""
         self.socket_errors[name] += 1
 
-    def set_peer(self, peer: Address) -> None:
-        """Set the configured peer (before the first tick; loopback binds both sockets first)."""
-        self.session.peer = peer
+    def set_peer(self, peer: Address | None) -> None:
+        """The configured peer, as the shell last resolved it: the operator's HELLOs go there;
+        the teleoperator answers HELLOs from that host only (any port; PROTOCOL.md)."""
+        if self.config.role == "operator":
+            self.session.set_peer(peer)
+        else:
+            self.session.set_allowed_hosts(None if peer is None else frozenset({peer[0]}))
+
+    def set_allowed_hosts(self, hosts: frozenset[str] | None) -> None:
+        """The teleoperator: the hosts ``--peer`` names (all its addresses)."""
+        self.session.set_allowed_hosts(hosts)
 
     @property
     def refusal(self) -> str | None:
@@ -315,6 +362,8 @@ class Endpoint:
             self.jitter.start_clock(self.t0_ns)
         self._seq_low: int | None = None
         self._seq_high = -1
+        self._min_lead_ns: int | None = None
+        self._min_transit_ns: int | None = None
         self._session_received = 0
         self._peer_echo_ns = 0
         self.peer_energy_j = np.zeros((c.dof,))
@@ -349,6 +398,7 @@ class Endpoint:
     def receive_datagram(self, data: bytes, now_ns: int, addr: Address | None = None) -> Receipt:
         """Handle one datagram from ``addr``: its receive status (PROTOCOL.md) and what it
         carried."""
+        self._now_ns = now_ns
         received = self.session.receive(data, addr, now_ns)
         self._take_session_output()
         status = received.status
@@ -399,15 +449,23 @@ class Endpoint:
                         events.PeerRestarted(self.ticks, news.replaced, news.session_id)
                     )
                 self._new_send_state()
-                peer = "" if news.peer is None else f"{news.peer[0]}:{news.peer[1]}"
+                self.link.new_session(self._now_ns)
+                peer = _show(news.peer)
                 self._events.append(events.SessionEstablished(self.ticks, news.session_id, peer))
             elif isinstance(news, Receiving):
                 self._new_receive_state()
                 self._events.append(events.SessionReceiving(self.ticks, news.session_id))
+            elif isinstance(news, Roamed):
+                self._events.append(
+                    events.PeerRoamed(self.ticks, news.session_id, _show(news.old), _show(news.new))
+                )
             elif isinstance(news, Refused):
                 self._events.append(events.HandshakeRefused(self.ticks, news.reason))
 
     def _accept(self, datagram: Datagram, size: int, now_ns: int) -> Receipt:
+        self._late_delays = self._delays(datagram, now_ns)
+        newest = datagram.seq > self._seq_high
+        self.link.heard(now_ns, datagram.flags if newest else None)
         if datagram.seq < self._seq_high:
             self.reordered += 1  # arrived after a later one: accepted, and counted
         self._seq_high = max(self._seq_high, datagram.seq)
@@ -422,6 +480,11 @@ class Endpoint:
         if rtt >= 0:
             self.rtt.add(rtt)
         self._start_clock(now_ns)
+        if datagram.flags & LinkFlags.CLOSING:
+            # The peer's goodbye: its last frame once more, already had (or lost: its samples
+            # are past). Authentic and counted; nothing in it plays.
+            self.statuses[ReceiveStatus.OK] += 1
+            return Receipt(ReceiveStatus.OK, datagram, -1, rtt)
         before = self.jitter.offset_ticks
         outcome = self.jitter.receive(datagram.frame, now_ns, self.ticks)
         if before is None and self.jitter.offset_ticks is not None:
@@ -431,10 +494,33 @@ class Endpoint:
         if outcome is ReceiveOutcome.LATE:
             status = ReceiveStatus.LATE
             self._events.append(events.FrameLate(self.ticks, datagram.frame.first_sample))
+            self._blame_late(datagram, now_ns)
         else:
             status = _STORED_STATUS[outcome]
         self.statuses[status] += 1
         return Receipt(status, datagram, playout_tick, rtt)
+
+    def _delays(self, datagram: Datagram, now_ns: int) -> tuple[int, int]:
+        """How much later than the fastest frame of the session this one was sent (the peer's
+        loop: its ``send_ns`` against its sample timeline, the peer's clock only) and how much
+        longer it travelled (arrival against ``send_ns``, less the lowest such): each against
+        its own minimum, so neither needs the two clocks to agree."""
+        lead = datagram.send_ns - datagram.frame.first_sample * self.config.tick_ns
+        transit = now_ns - datagram.send_ns
+        self._min_lead_ns = lead if self._min_lead_ns is None else min(self._min_lead_ns, lead)
+        low = self._min_transit_ns
+        self._min_transit_ns = transit if low is None else min(low, transit)
+        return lead - self._min_lead_ns, transit - self._min_transit_ns
+
+    def _blame_late(self, datagram: Datagram, now_ns: int) -> None:
+        """A late frame is the network's when it travelled longer than the margin holds, else
+        the peer's loop's (it was sent late): counted apart, so a headline names the cause."""
+        sent_late_ns, travelled_ns = self._late_delays
+        if travelled_ns >= sent_late_ns:
+            self.late_network += 1
+            self.late_transit_max_ns = max(self.late_transit_max_ns, travelled_ns)
+        else:
+            self.late_peer_loop += 1
 
     def _playout_tick(self, frame: Frame, outcome: ReceiveOutcome) -> int:
         """The local tick at which the frame's first sample that will play, plays (or -1).
@@ -455,6 +541,7 @@ class Endpoint:
         """Send a HELLO if one is due (the operator; every tick does this first). A driver that
         completes the handshake before its first tick (:mod:`hapnet.sim.faithful`) calls it."""
         self._start_clock(now_ns)
+        self._now_ns = now_ns
         self.session.poll(now_ns)
         self._take_session_output()
 
@@ -462,6 +549,7 @@ class Endpoint:
         """Run one tick at ``now_ns``: what it played, produced and sent."""
         self.poll(now_ns)
         self._watchdog(now_ns)
+        self._check_link(now_ns)
         before = self.jitter.offset_ticks
         played, result = incoming_wave(self.jitter, self.ticks, self.rx_shape)
         wave_in = self.wave_filter(played)
@@ -481,6 +569,7 @@ class Endpoint:
             ledger = self.jitter.decoder.ledger
             np.minimum(self.rx_min_margin_j, ledger.available_j, out=self.rx_min_margin_j)
         wave_out = device.safe_step() if self.safe else device.step(wave_in)
+        self.device_safe = bool(getattr(device, "faulted", False))
         self._last_out = wave_out
         for emission in self.encoder.push(np.asarray(wave_out)[np.newaxis]):
             self._send(emission.frame, now_ns)
@@ -514,8 +603,15 @@ class Endpoint:
             if self.tx_path == "command":
                 last = np.stack([last[0], np.zeros(self.config.dof)])
             held = np.broadcast_to(last, (ticks, *last.shape)).copy()
-        for emission in self.encoder.push(held):
-            self._send(emission.frame, now_ns)  # the next tick reports these with its own
+        frames = [emission.frame for emission in self.encoder.push(held)]
+        if ticks * self.config.tick_ns > self.watchdog.limit_ns and frames:
+            # A stall longer than the watchdog: the peer's playout of all but the newest is past
+            # (and on a capped link a burst of them would take seconds to drain). The encoder
+            # took every sample, so its timeline and ledger stay exact; only the newest is sent.
+            self.stall_frames_dropped += len(frames) - 1
+            frames = frames[-1:]
+        for frame in frames:
+            self._send(frame, now_ns)  # the next tick reports these with its own
         self.ticks += ticks
         self.skipped_ticks += ticks
 
@@ -542,7 +638,16 @@ class Endpoint:
         if change == 0:
             self._events.append(events.WatchdogCleared(self.ticks))
         elif change is not None:
+            if self.link.peer_closed:
+                self.expected_trips += 1  # the peer said it was stopping
             self._events.append(events.WatchdogTripped(self.ticks, change))
+
+    def _check_link(self, now_ns: int) -> None:
+        change = self.link.check(now_ns)
+        if change is not None:
+            self._events.append(
+                events.LinkChanged(self.ticks, str(change.state), change.peer_safe, change.reason)
+            )
 
     # --- state, for readers (a recorder, the simulator): read through these, not the parts ------
 
@@ -588,27 +693,49 @@ class Endpoint:
 
     @property
     def safe(self) -> bool:
-        """Whether the device is in its safe state (the watchdog's)."""
-        return self.watchdog.safe
+        """Whether the device is in its safe state: the watchdog's (nothing heard), or held by
+        the link (the peer hears nothing of this side, or its device is safe)."""
+        return self.watchdog.safe or self.link.hold_safe
+
+    @property
+    def link_state(self) -> Link:
+        """The link as this side knows it (:mod:`hapnet.core.linkstate`)."""
+        return self.link.state
 
     @property
     def watchdog_trips(self) -> int:
         """Times the watchdog went from live to safe."""
         return self.watchdog.trips
 
-    def _send(self, frame: Frame, now_ns: int) -> None:
+    def _flags(self, now_ns: int) -> int:
+        """What this side's DATA says of it (its own state only: :mod:`hapnet.core.linkstate`)."""
+        own_safe = self.watchdog.safe or self.device_safe
+        return self.link.own_flags(now_ns, own_safe)
+
+    def _send(self, frame: Frame, now_ns: int, closing: bool = False) -> None:
         hold = now_ns - self._peer_echo_at_ns if self._peer_echo_ns else 0
+        flags = self._flags(now_ns) | (LinkFlags.CLOSING if closing else 0)
         sealed = self.session.seal(
-            self.spec.wire_id, self.config.k, frame, now_ns, self._peer_echo_ns, hold
+            self.spec.wire_id, self.config.k, frame, now_ns, self._peer_echo_ns, hold, flags
         )
         if sealed is None:
             self.unsent += 1
             return
         datagram, data, peer = sealed
+        self._last_frame = frame
         self.tx.datagrams += 1
         self.tx.bytes_wire += len(data) + UDP_IP_HEADER_BYTES
         self._outbox.append((data, peer))
         self._sent.append((datagram, data))
+
+    def close(self, now_ns: int) -> None:
+        """This side stops: its last frame once more, marked ``CLOSING``, so the peer knows the
+        silence that follows is a stop and not a fault (PROTOCOL.md §Link state). Once."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._last_frame is not None:
+            self._send(self._last_frame, now_ns, closing=True)
 
     # --- outputs -----------------------------------------------------------------------------
 
@@ -628,6 +755,14 @@ class Endpoint:
             return 0
         expected = self._seq_high - self._seq_low + 1
         return max(0, expected - self._session_received)
+
+    def _session_state(self) -> str:
+        """``established`` only once data has flowed both ways; ``keyed`` when the handshake
+        completed but it never did (a one-way link from the start)."""
+        state = self.session.state
+        if state is State.ESTABLISHED and not self.link.both_ways_seen:
+            return "keyed"
+        return str(state)
 
     def summary(self) -> DaemonSummary:
         """Counters for the daemon's exit summary (the shell adds tick lateness, the socket,
@@ -692,7 +827,7 @@ class Endpoint:
             socket_errors=sum(self.socket_errors.values()),
             socket_errors_by_errno=dict(self.socket_errors),
             session=SessionSummary(
-                state=str(self.session.state),
+                state=self._session_state(),
                 session_id=self.session_id,
                 sessions=self.sessions,
                 first_session_tick=self.first_session_tick,
@@ -706,4 +841,25 @@ class Endpoint:
             realtime=None,
             gc_pause_us=None,
             log=None,
+            link=self.link_summary(),
+        )
+
+    def link_summary(self) -> LinkSummary:
+        """Whether data flowed both ways, and what the link did (:mod:`hapnet.core.linkstate`)."""
+        link = self.link
+        buffering = self.jitter.buffering_ns
+        return LinkSummary(
+            state=str(link.state),
+            both_ways_seen=link.both_ways_seen,
+            peer_closed=link.peer_closed,
+            changes=link.changes,
+            seconds={str(state): link.ticks[state] * self.ts_s for state in Link},
+            roams=self.session.roams,
+            expected_watchdog_trips=self.expected_trips,
+            late_network=self.late_network,
+            late_peer_loop=self.late_peer_loop,
+            late_transit_max_ms=self.late_transit_max_ns / 1e6,
+            margin_ms=self.config.margin_ms,
+            buffering_ms=None if buffering is None else buffering / 1e6,
+            stall_frames_dropped=self.stall_frames_dropped,
         )

@@ -32,7 +32,20 @@ class ConfigError(HapnetError, ValueError):
         if problem is None:  # a name from a list is unknown, not out of a range
             problem = "is not known" if allowed.startswith("one of ") else "is out of range"
         self.problem = problem
-        super().__init__(f"{field} = {value!r} {problem}; allowed: {allowed}")
+        super().__init__(f"{field} = {shown(value)} {problem}; allowed: {allowed}")
+
+
+ECHO_CHARS = 80
+"""The most of a bad value an error message repeats: a value pasted by mistake (a key, a
+megabyte of something) is named, not echoed."""
+
+
+def shown(value: object) -> str:
+    """``repr(value)``, cut to :data:`ECHO_CHARS` characters (with ``…`` and the full length)."""
+    text = repr(value)
+    if len(text) <= ECHO_CHARS:
+        return text
+    return f"{text[: ECHO_CHARS - 1]}… ({len(text)} characters)"
 
 
 class ConfigFileError(HapnetError, ValueError):

@@ -1,7 +1,7 @@
 """Results as frozen dataclasses, one JSON emitter, and the JSON Schema of each (pure).
 
 Every ``--json`` a command prints is a result class with a ``SCHEMA`` name and version
-(``hapnet.daemon-summary/1``); :func:`to_json` turns it into the printed object, with that name
+(``hapnet.daemon-summary/2``); :func:`to_json` turns it into the printed object, with that name
 as its first key, ``"schema"``. The same quantity has the same key in every result (``sent``,
 ``late``, ``min_margin_j``...), and floats are rounded to what they mean (:func:`rounded`): a
 summary reports a measurement, not the float's last bits. :func:`json_schema` derives each

@@ -12,9 +12,13 @@ The operator is always the initiator and the teleoperator the responder (PROTOCO
 A session is only ever replaced by a completed handshake, never by a data datagram, so a reflected
 datagram, a datagram of another direction or of an earlier run, and a replayed hello change
 nothing: they fail the AEAD, the session lookup, the replay window or the hello checks, and are
-counted under the status that names why. Everything is driven by ``now_ns`` and bytes passed in;
-the shell supplies entropy (ephemeral keys, hello ids) and the wall-clock offset for the hello
-timestamps.
+counted under the status that names why. The one thing a data datagram can change is where this
+side sends: DATA that the AEAD and the replay window accept *and* that is the newest of its
+session moves the session's peer to its source (WireGuard's roaming rule; PROTOCOL.md §Peer
+address), so a peer whose address or NAT mapping changes is followed within one datagram, and a
+replayed or older authentic datagram from elsewhere never moves it. Everything is driven by
+``now_ns`` and bytes passed in; the shell supplies entropy (ephemeral keys, hello ids) and the
+wall-clock offset for the hello timestamps.
 
 State table (h11 style; ``TRANSITIONS`` below is the authority and the tests check every move
 against it):
@@ -132,6 +136,8 @@ class Keyed:
     replay: ReplayWindow
     last_rx_ns: int
     tx_seq: int = 0
+    roams: int = 0
+    """Times the newest authentic DATA moved ``peer`` to another address."""
     receiving: bool = False
     """Whether DATA of this session has arrived (the receive side switched to it)."""
 
@@ -158,13 +164,23 @@ class Receiving:
 
 
 @dataclass(frozen=True, slots=True)
+class Roamed:
+    """The newest authentic DATA of the current session came from another address: this side
+    sends there from now on."""
+
+    session_id: int
+    old: Address | None
+    new: Address
+
+
+@dataclass(frozen=True, slots=True)
 class Refused:
     """An authenticated peer's handshake was refused; ``reason`` names what differs."""
 
     reason: str
 
 
-News = Established | Receiving | Refused
+News = Established | Receiving | Roamed | Refused
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,8 +209,13 @@ class Session:
     psk: bytes
     entropy: Entropy
     peer: Address | None = None
-    """Initiator: where HELLOs go (none are sent until it is set). Responder: if set, the only
-    address whose HELLOs are answered; if None, the peer is learnt from the completed handshake."""
+    """Initiator: the configured address HELLOs go to (none are sent until it is set; the shell
+    may re-resolve it at any time, :meth:`set_peer`). Responder: unused (see ``allowed_hosts``);
+    the peer is learnt from the DATA that completes a handshake, and follows the newest DATA."""
+    allowed_hosts: frozenset[str] | None = None
+    """Responder: the hosts (IP addresses, any port) whose HELLOs are answered and that a session
+    may roam to (``--peer`` on the teleoperator, resolved again over time by the shell); None:
+    any host holding the PSK."""
     wall_offset_ns: int = 0
     """Added to ``now_ns`` for HELLO timestamps (the shell's monotonic → Unix offset)."""
     silence_ns: int = 250 * MS
@@ -212,7 +233,10 @@ class Session:
     hellos_sent: int = 0
     hellos_answered: int = 0
     from_other_address: int = 0
-    """Accepted DATA whose source differs from the session's peer (no roaming: counted only)."""
+    """Accepted DATA whose source differs from the session's peer: the newest moves the peer
+    (``roams``), an older one (reordered on another path) is played and counted here."""
+    roams: int = 0
+    """Times the peer moved to the newest authentic DATA's source (all sessions)."""
     _hellos: dict[int, Initiator] = field(default_factory=dict)
     _next_hello_ns: int | None = None
     _pending: dict[int, Keyed] = field(default_factory=dict)
@@ -233,6 +257,12 @@ class Session:
             raise ValueError(f"role {self.role_name!r}")
         self.role = Role.INITIATOR if self.role_name == "operator" else Role.RESPONDER
         self._mac1_key = mac1_key(self.psk)
+        if self.role is Role.RESPONDER and self.peer is not None:
+            # A responder's configured peer names a host that may open sessions (any port:
+            # a NAT may rebind it), not one fixed address.
+            if self.allowed_hosts is None:
+                self.allowed_hosts = frozenset({self.peer[0]})
+            self.peer = None
 
     # --- state ------------------------------------------------------------------------------
 
@@ -280,6 +310,12 @@ class Session:
         assert self.peer is not None
         hello = handshake_message(MessageType.HELLO, hello_id, message, self._mac1_key)
         self.outbox.append((hello, self.peer))
+        # And where the peer was last heard from, if that differs (it roamed away from the
+        # configured address, or the name now points elsewhere): one of the two reaches it. The
+        # responder refuses the second copy as replayed, for one keyed hash.
+        last = None if self.current is None else self.current.peer
+        if last is not None and last != self.peer:
+            self.outbox.append((hello, last))
         self.hellos_sent += 1
         self._next_hello_ns = now_ns + HELLO_RETRY_NS
 
@@ -320,6 +356,7 @@ class Session:
                 ReceiveStatus(verdict), None, f"seq {header.seq} session {header.index:#010x}"
             )
         datagram = open_data(data, header, keyed.receive)
+        newest = header.seq > keyed.replay.highest
         keyed.replay.accept(header.seq)
         keyed.last_rx_ns = now_ns
         if confirming:
@@ -327,11 +364,36 @@ class Session:
             keyed.peer = addr
             self._adopt(keyed)
             self._move("confirm")
-        elif addr is not None and keyed.peer is not None and addr != keyed.peer:
-            self.from_other_address += 1
+        elif addr is not None and addr != keyed.peer:
+            if newest and self._may_roam(addr):
+                self._roam(keyed, addr)
+            else:
+                self.from_other_address += 1
         if keyed is self.current and not keyed.receiving:
             self._start_receiving(keyed)
         return Received(ReceiveStatus.OK, datagram)
+
+    def _may_roam(self, addr: Address) -> bool:
+        """Whether a session may move to ``addr``: a responder with ``allowed_hosts`` only to one
+        of them (the same rule as for opening a session)."""
+        return self.allowed_hosts is None or addr[0] in self.allowed_hosts
+
+    def _roam(self, keyed: Keyed, addr: Address) -> None:
+        """The newest authentic DATA came from ``addr``: send there. Only the session it arrived
+        under moves (the initiator's previous session stops sending anyway)."""
+        old, keyed.peer = keyed.peer, addr
+        keyed.roams += 1
+        self.roams += 1
+        if keyed is self.current:
+            self.news.append(Roamed(keyed.session_id, old, addr))
+
+    def set_peer(self, peer: Address | None) -> None:
+        """Initiator: the configured address, as the shell last resolved it (HELLOs go there)."""
+        self.peer = peer
+
+    def set_allowed_hosts(self, hosts: frozenset[str] | None) -> None:
+        """Responder: the hosts ``--peer`` names, as the shell last resolved them."""
+        self.allowed_hosts = hosts
 
     def _start_receiving(self, keyed: Keyed) -> None:
         keyed.receiving = True
@@ -356,9 +418,10 @@ class Session:
             return Received(
                 ReceiveStatus.WRONG_ROLE, None, f"a HELLO from a peer that is an {role} too"
             )
-        if self.peer is not None and addr != self.peer:
+        if self.allowed_hosts is not None and (addr is None or addr[0] not in self.allowed_hosts):
+            host = "?" if addr is None else addr[0]
             return Received(
-                ReceiveStatus.UNEXPECTED_HANDSHAKE, None, f"HELLO from {addr}, not --peer"
+                ReceiveStatus.UNEXPECTED_HANDSHAKE, None, f"HELLO from {host}, not a --peer host"
             )
         responder, raw = Responder.read_first(self.psk, PROLOGUE, message)
         hello = HandshakePayload.unpack(raw)
@@ -431,7 +494,9 @@ class Session:
             self._move("mismatch")
             self.news.append(Refused(differs))
             return Received(ReceiveStatus.MISMATCH, None, differs)
-        self._adopt(self._keyed(keys, self.peer, now_ns))
+        # The answer's source is where the responder is now (the HELLO went to the configured
+        # address and to the last authentic one): send there.
+        self._adopt(self._keyed(keys, addr if addr is not None else self.peer, now_ns))
         self._move("response")
         self._next_hello_ns = None
         return Received(ReceiveStatus.HANDSHAKE, None, "session established")
@@ -497,13 +562,24 @@ class Session:
     # --- send -------------------------------------------------------------------------------
 
     def seal(
-        self, codec: int, k: int, frame: Frame, send_ns: int, echo_ns: int, hold_ns: int
+        self,
+        codec: int,
+        k: int,
+        frame: Frame,
+        send_ns: int,
+        echo_ns: int,
+        hold_ns: int,
+        flags: int = 0,
     ) -> tuple[Datagram, bytes, Address] | None:
-        """Seal a frame under the current session; None when there is none (or no peer yet)."""
+        """Seal a frame under the current session; None when there is none (or no peer yet).
+        The datagram acknowledges the newest sequence number received under that session."""
         keyed = self.current
         if keyed is None or keyed.peer is None:
             return None
-        datagram = Datagram(keyed.send_id, keyed.tx_seq, codec, k, frame, send_ns, echo_ns, hold_ns)
+        ack = keyed.replay.highest + 1
+        datagram = Datagram(
+            keyed.send_id, keyed.tx_seq, codec, k, frame, send_ns, echo_ns, hold_ns, flags, ack
+        )
         data = seal(datagram, keyed.send)
         keyed.tx_seq += 1
         return datagram, data, keyed.peer

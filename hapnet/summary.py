@@ -102,7 +102,11 @@ class Overruns:
 class SessionSummary:
     """The session layer's counters."""
 
-    state: str
+    state: Annotated[
+        str,
+        "established (data flowed both ways), keyed (a handshake, no data "
+        "back), handshaking, idle or refused",
+    ]
     session_id: int
     sessions: Annotated[int, "sessions established (1 without restarts)"]
     first_session_tick: Annotated[int, "-1: none"]
@@ -153,10 +157,33 @@ class DeviceSummary:
 
 
 @dataclass(frozen=True, slots=True)
+class LinkSummary:
+    """Whether data flowed both ways (PROTOCOL.md §Link state), from this side."""
+
+    state: Annotated[str, "at the end: both_ways, one_way_in, one_way_out or down"]
+    both_ways_seen: Annotated[bool, "data flowed both ways at some tick"]
+    peer_closed: Annotated[bool, "the peer said it was stopping (the silence after is expected)"]
+    changes: Annotated[int, "state changes"]
+    seconds: Annotated[dict[str, float], "time spent in each state"]
+    roams: Annotated[int, "times the peer moved to the newest authentic DATA's source"]
+    expected_watchdog_trips: Annotated[int, "trips after the peer said it was stopping"]
+    late_network: Annotated[int, "late frames that travelled longer than the margin holds"]
+    late_peer_loop: Annotated[int, "late frames the peer sent late (its loop fell behind)"]
+    late_transit_max_ms: Annotated[
+        float, "the most a network-late frame travelled beyond the lowest transit"
+    ]
+    margin_ms: Annotated[float, "the playout margin (--margin-ms)"]
+    buffering_ms: Annotated[
+        float | None, "playout offset minus the lowest transit: the delay the buffer adds"
+    ]
+    stall_frames_dropped: Annotated[int, "frames of skipped ticks not sent after a long stall"]
+
+
+@dataclass(frozen=True, slots=True)
 class DaemonSummary(SideBase):
     """One daemon side's exit summary."""
 
-    SCHEMA: ClassVar[str] = "hapnet.daemon-summary/1"
+    SCHEMA: ClassVar[str] = "hapnet.daemon-summary/2"
 
     overruns: Overruns
     socket_errors: int
@@ -167,13 +194,14 @@ class DaemonSummary(SideBase):
     gc_pause_us: Annotated[Percentiles | None, "young collections after ticks with slack"]
     log: Annotated[LogSummary | None, "null: no --log"]
     device: Annotated[DeviceSummary | None, "null: the simulated plant (--device sim)"] = None
+    link: Annotated[LinkSummary | None, "null: a summary without an endpoint"] = None
 
 
 @dataclass(frozen=True, slots=True)
 class LoopbackSummary:
     """Both sides of ``hapnet loopback``."""
 
-    SCHEMA: ClassVar[str] = "hapnet.loopback-summary/1"
+    SCHEMA: ClassVar[str] = "hapnet.loopback-summary/2"
 
     operator: DaemonSummary
     teleoperator: DaemonSummary
@@ -232,6 +260,6 @@ class LabResult:
 
     profile: str
     notes: Annotated[tuple[str, ...], "how the lab was made (a relay where there is no netem)"]
-    operator: Annotated[dict[str, Any], "hapnet.daemon-summary/1"]
-    teleoperator: Annotated[dict[str, Any], "hapnet.daemon-summary/1"]
+    operator: Annotated[dict[str, Any], "hapnet.daemon-summary/2"]
+    teleoperator: Annotated[dict[str, Any], "hapnet.daemon-summary/2"]
     relay: Annotated[dict[str, Any] | None, "hapnet.impair/1; null: netem did it all"]

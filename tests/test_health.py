@@ -29,14 +29,55 @@ def test_a_healthy_run_says_nothing() -> None:
 
 
 def test_late_frames_slow_ticks_and_trips_each_get_a_line() -> None:
-    assert health(summary(12, 0, 400.0)).headlines("operator") == [
-        "operator: the loop fell behind: 12 late frame(s); tick lateness p99 0.40 ms, max 0.8 ms"
+    late = summary(12, 0, 400.0)
+    late["link"] = {"late_network": 9, "late_peer_loop": 3, "late_transit_max_ms": 16.2,
+                    "margin_ms": 1.0}  # fmt: skip
+    assert health(late).headlines("operator") == [
+        "operator: 9 late frame(s) on the reflection path: the network's transit exceeded the "
+        "playout margin, by up to 16.2 ms over the lowest transit; --margin-ms 17 would have "
+        "held them (now 1)",
+        "operator: 3 late frame(s) on the reflection path were sent late by the peer (its loop "
+        "fell behind)",
     ]
     slow = health(summary(0, 0, 4500.0))
-    assert slow.fell_behind and "no frame was late" in slow.headlines("operator")[0]
+    assert slow.fell_behind and "ticks ran late" in slow.headlines("operator")[0]
     tripped = health(summary(0, 2, 400.0))
     assert not tripped.fell_behind, "a silent peer is not this loop falling behind"
     assert "2 watchdog trip(s)" in tripped.headlines("teleoperator")[0]
+
+
+def test_loss_names_its_path_and_share() -> None:
+    lossy = summary(0, 0, 400.0)
+    lossy["reflection"].update(received=21, lost=79)
+    assert health(lossy).headlines("operator") == [
+        "operator: 79% of the reflection path's datagrams were lost on the way (79 of 100): a "
+        "cap below the bit rate, or a lossy link"
+    ]
+    lossy["reflection"].update(received=995, lost=5)  # 0.5 %: not worth a line
+    assert health(lossy).headlines("operator") == []
+
+
+def test_a_peer_that_said_it_stopped_is_no_warning_and_a_one_way_link_is() -> None:
+    stopped = summary(0, 1, 400.0)
+    stopped["link"] = {"state": "down", "peer_closed": True, "expected_watchdog_trips": 1}
+    assert health(stopped).headlines("teleoperator") == []
+    never = summary(0, 0, 400.0)
+    never["link"] = {"state": "one_way_in", "both_ways_seen": False}
+    assert health(never).headlines("operator") == [
+        "operator: the link never carried data both ways (one_way_in)"
+    ]
+    one_way = summary(0, 0, 400.0)
+    one_way["link"] = {"seconds": {"one_way_in": 20.0}}
+    assert "carried data one way only for 20.00 s" in health(one_way).headlines("operator")[0]
+
+
+def test_device_clips_and_faults_get_a_line() -> None:
+    clipped = summary(0, 0, 400.0)
+    clipped["ticks"] = 8000
+    clipped["device"] = {"faults": {"out_of_range": 66}, "clipped_ticks": 4560}
+    lines = health(clipped).headlines("operator")
+    assert lines[0].startswith("operator: the device's command was clipped to its limit on 4560")
+    assert "(57%)" in lines[0] and "66 time(s)" in lines[1]
 
 
 def test_overruns_and_refused_real_time_each_get_a_line() -> None:
@@ -47,7 +88,8 @@ def test_overruns_and_refused_real_time_each_get_a_line() -> None:
     assert verdict.fell_behind
     assert verdict.headlines("operator") == [
         "operator: the loop woke more than a period late 3 time(s): 1 tick(s) caught up, 40 "
-        "skipped (the device paused, a zero wave sent; the timeline kept)",
+        "skipped (the device paused, a zero wave sent; the timeline kept); tick lateness p99 "
+        "0.40 ms, max 0.8 ms",
         "operator: ran without real-time scheduling: SCHED_FIFO: not permitted",
     ]
     s["codec"] = "mm"  # mm repeats the last position or model for a skipped tick
@@ -84,4 +126,6 @@ def test_fail_on_late_exits_1_past_n_on_a_jittery_link(key_file: Path) -> None:
     assert late > 5, "the link made late frames"
     assert op.returncode == 1
     assert f"{late} late frames > --fail-on-late 5" in op.stderr
-    assert "the loop fell behind" in op.stderr
+    # The loop kept time: the headline blames the network's jitter, and names the margin.
+    assert "the network's transit exceeded the playout margin" in op.stderr
+    assert "would have held them (now 1)" in op.stderr

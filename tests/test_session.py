@@ -33,7 +33,7 @@ from hapnet.wire.packet import handshake_message, mac1_key, noise_part
 MAC1 = mac1_key(bytes(range(32)))
 
 PSK = bytes(range(32))
-PARAMS = LinkParams(2, 2, 10, 1, 40.0, 1000.0)
+PARAMS = LinkParams(3, 2, 10, 1, 40.0, 1000.0)
 OP = ("10.0.0.1", 1)
 TO = ("10.0.0.2", 2)
 EVIL = ("10.6.6.6", 666)
@@ -340,12 +340,12 @@ def test_hellos_repeat_until_answered_and_late_answers_still_count() -> None:
 @pytest.mark.parametrize(
     ("theirs", "message"),
     [
-        (LinkParams(2, 2, 20, 1, 40.0, 1000.0), "peer has k = 20; this side k = 10"),
-        (LinkParams(2, 1, 10, 1, 40.0, 1000.0), "peer has codec = ids; this side codec = eds"),
-        (LinkParams(2, 2, 10, 2, 40.0, 1000.0), "peer has dof = 2; this side dof = 1"),
-        (LinkParams(2, 2, 10, 1, 20.0, 1000.0), "peer has b = 20; this side b = 40"),
-        (LinkParams(2, 2, 10, 1, 40.0, 500.0), "peer has fs_hz = 500; this side fs_hz = 1000"),
-        (LinkParams(3, 2, 10, 1, 40.0, 1000.0), "peer has wire version = 3; this side wire"),
+        (LinkParams(3, 2, 20, 1, 40.0, 1000.0), "peer has k = 20; this side k = 10"),
+        (LinkParams(3, 1, 10, 1, 40.0, 1000.0), "peer has codec = ids; this side codec = eds"),
+        (LinkParams(3, 2, 10, 2, 40.0, 1000.0), "peer has dof = 2; this side dof = 1"),
+        (LinkParams(3, 2, 10, 1, 20.0, 1000.0), "peer has b = 20; this side b = 40"),
+        (LinkParams(3, 2, 10, 1, 40.0, 500.0), "peer has fs_hz = 500; this side fs_hz = 1000"),
+        (LinkParams(4, 2, 10, 1, 40.0, 1000.0), "peer has wire version = 4; this side wire"),
     ],
 )
 def test_a_mismatch_is_refused_by_name_on_both_sides(theirs: LinkParams, message: str) -> None:
@@ -367,7 +367,7 @@ def test_two_operators_say_so() -> None:
     assert b.receive(a.outbox.pop()[0], OP, 0).status == "wrong_role"
 
 
-def test_a_responder_with_a_peer_answers_only_that_address() -> None:
+def test_a_responder_with_a_peer_answers_only_that_host() -> None:
     op, to = operator(1), teleoperator(2, peer=OP)
     op.poll(0)
     hello = op.outbox.pop()[0]
@@ -375,7 +375,7 @@ def test_a_responder_with_a_peer_answers_only_that_address() -> None:
     assert to.receive(hello, OP, 0).status == "handshake" and to.outbox
 
 
-def test_the_learnt_peer_is_the_confirming_source_and_never_a_replayer() -> None:
+def test_the_peer_is_the_confirming_source_then_the_newest_datas_never_a_replayer() -> None:
     op, to = operator(1), teleoperator(2)
     op.poll(0)
     hello = op.outbox[0][0]
@@ -385,9 +385,16 @@ def test_the_learnt_peer_is_the_confirming_source_and_never_a_replayer() -> None
     assert to.receive(data, OP, MS).status == "ok" and to.current and to.current.peer == OP
     assert to.receive(data, EVIL, MS).status == "replayed"
     assert to.current.peer == OP
-    # No roaming: authentic data of this session from elsewhere is counted, not followed.
-    assert to.receive(send(op, 2 * MS), EVIL, 2 * MS).status == "ok"
-    assert to.current.peer == OP and to.from_other_address == 1
+    assert to.roams == 0
+    # Roaming: the newest authentic DATA of the session moves the peer to its source (a NAT
+    # rebinding, an address change); an older one from elsewhere is played, counted, not followed.
+    newer, older = send(op, 2 * MS), send(op, 3 * MS)
+    assert to.receive(older, EVIL, 3 * MS).status == "ok"
+    assert to.current.peer == EVIL and to.roams == 1
+    assert to.receive(newer, OP, 3 * MS).status == "ok"  # seq below the newest: no move back
+    assert to.current.peer == EVIL and to.from_other_address == 1
+    assert to.receive(send(op, 4 * MS), OP, 4 * MS).status == "ok"
+    assert to.current.peer == OP and to.roams == 2
 
 
 # --- fuzzing: garbage, and handshake messages with valid tags around any payload -----------------
@@ -488,7 +495,7 @@ def test_no_repr_shows_key_material() -> None:
 
 def test_an_old_runs_mismatched_hello_never_fails_this_run() -> None:
     _, to = connect()
-    old = operator(5, params=LinkParams(2, 2, 20, 1, 40.0, 1000.0), wall=WALL_NS - 10**9)
+    old = operator(5, params=LinkParams(3, 2, 20, 1, 40.0, 1000.0), wall=WALL_NS - 10**9)
     old.poll(0)
     dead = 10_000 * MS  # the link is dead, so the old HELLO is answered from the budget
     assert to.receive(old.outbox.pop()[0], EVIL, dead).status == "mismatch"

@@ -88,6 +88,28 @@ def resolve(flag: str, host: str, port: int, family: int = 0) -> tuple[int, Addr
     return int(found_family), (str(sockaddr[0]), int(sockaddr[1]))
 
 
+def resolve_all(flag: str, host: str, port: int, family: int = 0) -> list[Address]:
+    """Every address ``host`` resolves to (in the resolver's order, without repeats), as
+    :func:`resolve` resolves the first; IPv4 answers for an IPv6 socket as mapped addresses."""
+    flags = socket.AI_V4MAPPED if family == socket.AF_INET6 else 0
+    shown = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+    try:
+        infos = socket.getaddrinfo(host, port, family, socket.SOCK_DGRAM, 0, flags)
+    except (socket.gaierror, UnicodeError) as exc:
+        reason = (exc.strerror if isinstance(exc, socket.gaierror) else None) or str(exc)
+        raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} ({reason})") from None
+    found: list[Address] = []
+    for *_, sockaddr in infos:
+        address = (str(sockaddr[0]), int(sockaddr[1]))
+        if family == socket.AF_INET6 and ":" not in address[0]:
+            address = (f"::ffff:{address[0]}", address[1])
+        if address not in found:
+            found.append(address)
+    if not found:
+        raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} (no address)")
+    return found
+
+
 RCVBUF_BYTES = 4 << 20
 """The socket's receive buffer: 4 MiB holds 0.2 s of a 20,000/s flood of 1 kB datagrams (or
 ~50,000 small ones), so a flood the loop drains within its receive budget loses nothing valid."""
@@ -137,7 +159,11 @@ class Service:
     sink: McapSink | None = None
     """Where records go when logging (both or neither)."""
     failure: str | None = None
-    """Why the daemon stopped before its time (the operator's refused handshake), if it did."""
+    """Why the daemon stopped before its time (the operator's refused handshake, a dead link
+    under ``dead_link_ns``), if it did."""
+    dead_link_ns: int | None = None
+    """Stop with a failure once the link has not carried data both ways this long
+    (``--exit-on-dead-link``; None: never)."""
     rcvbuf_bytes: int = 0
     """The receive buffer the kernel granted (Linux reports twice the request: its overhead)."""
     kernel_drops: int = 0
@@ -149,6 +175,7 @@ class Service:
     gc_pause_us: dict[str, float | None] = field(default_factory=dict)
     """The collections the tick thread ran between ticks: duration p50/p99/max."""
     _pending: list[Record] = field(default_factory=list)
+    _log_failure_said: bool = False
     _closed: bool = False
     _buffer: bytearray = field(default_factory=lambda: bytearray(MAX_DATAGRAM_BYTES))
 
@@ -255,9 +282,37 @@ class Service:
             self._pending.extend(self.recorder.ticked(now, late, self.device, result))
             self.sink.put(self._pending)
             self._pending = []
+            if self.sink.failure and not self._log_failure_said:
+                self._log_failed(self.sink.failure)
         if self.ticks_limit is not None and self.endpoint.ticks >= self.ticks_limit:
             self.done = True
+        self._check_dead_link(now)
         return result
+
+    def _check_dead_link(self, now_ns: int) -> None:
+        """``--exit-on-dead-link``: the link down or one-way that long ends the run (exit 1)."""
+        limit = self.dead_link_ns
+        if limit is None or self.failure is not None:
+            return
+        dead_ns = self.endpoint.link.not_both_ways_ns(now_ns)
+        if dead_ns >= limit:
+            state = self.endpoint.link_state
+            self.failure = (
+                f"the link was {state} for {dead_ns / 1e9:.1f} s (--exit-on-dead-link "
+                f"{limit / 1e9:g}): {self.endpoint.link.describe()}"
+            )
+            self.done = True
+
+    def _log_failed(self, reason: str) -> None:
+        """The log's writer stopped (a full disk, killed): the daemon goes on without it, says so
+        once on stderr, and counts a ``LogFailed`` event (it cannot be logged any more)."""
+        self._log_failure_said = True
+        self.event_counts["LogFailed"] += 1
+        role = self.endpoint.config.role
+        with contextlib.suppress(OSError):  # once per run: a line on stderr is worth its write
+            print(
+                f"{role}: {reason}; the link goes on without its log", file=sys.stderr, flush=True
+            )
 
     def _drain_device_faults(self, now_ns: int) -> None:
         """A measured device's faults (:mod:`hapnet.devices.port`) as ``DeviceFaulted`` events."""
@@ -282,6 +337,9 @@ class Service:
             return
         self._closed = True
         if self.sock is not None:
+            # The goodbye: the peer then knows its silence from here on is a stop, not a fault.
+            self.endpoint.close(time.monotonic_ns())
+            self._send_all()
             self.sock.close()
         close_device = getattr(self.device, "close", None)
         if callable(close_device):

@@ -38,6 +38,7 @@ import time
 from collections.abc import Callable, Sequence
 
 from hapnet.aio import realtime
+from hapnet.aio.notify import Notifier
 from hapnet.aio.service import Service
 from hapnet.core.histogram import LogHistogram
 from hapnet.core.pacing import Pacer
@@ -122,6 +123,9 @@ class TickLoop:
         """Duration of each collection run off the tick path."""
         self.error: BaseException | None = None
         """An unexpected exception that ended the thread (the supervisor reports it)."""
+        self.notifier: Notifier | None = None
+        """systemd's watchdog, pinged from this thread after its ticks (:mod:`~hapnet.aio.notify`):
+        a thread that dies or hangs stops the pings."""
         self._services: Sequence[Service] = ()
         self._on_finished: Callable[[], None] = lambda: None
         self._go = threading.Event()
@@ -213,6 +217,8 @@ class TickLoop:
             if not finished and (all(s.done for s in services) or any(s.failure for s in services)):
                 finished = True
                 self._on_finished()
+            if self.notifier is not None:
+                self.notifier.ping(now)
             self._collect(pacer)
 
     def _receive_until(self, deadline_ns: int, budget: _ReceiveBudget) -> None:

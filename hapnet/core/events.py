@@ -112,3 +112,25 @@ class DeviceFaulted(Event):
 
     kind: str
     detail: str
+
+
+@dataclass(frozen=True, slots=True)
+class PeerRoamed(Event):
+    """The newest authentic DATA of the session came from another address: this side sends
+    there from now on (PROTOCOL.md §Peer address)."""
+
+    session_id: int
+    old: str
+    new: str
+    """``HOST:PORT``."""
+
+
+@dataclass(frozen=True, slots=True)
+class LinkChanged(Event):
+    """What this side knows of the link changed (:mod:`hapnet.core.linkstate`): ``state`` is
+    ``both_ways``, ``one_way_in``, ``one_way_out`` or ``down``; ``peer_safe`` whether the peer
+    said its device is in its safe state; ``reason`` in words."""
+
+    state: str
+    peer_safe: bool
+    reason: str

@@ -141,6 +141,16 @@ class JitterBuffer:
         self.slips += 1
         self._pending_slips.append(step)
 
+    @property
+    def buffering_ns(self) -> int | None:
+        """The delay the buffer adds to the fastest frames: the playout offset minus the lowest
+        transit (the margin, rounded up to a tick, as drift moves it); None before playout. The
+        offset itself also holds the two hosts' timeline difference, which is no delay."""
+        base = self._base_transit_ns if self._base_transit_ns is not None else self._warmup_min_ns
+        if self.offset_ticks is None or base is None:
+            return None
+        return round(self.offset_ticks * self.tick_ns - base)
+
     def take_slips(self) -> list[int]:
         """Slips made since the last call (+1 repeat, −1 skip)."""
         slips, self._pending_slips = self._pending_slips, []

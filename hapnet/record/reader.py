@@ -150,7 +150,9 @@ def read_log(path: str | Path, progress: Progress | None = None) -> LogData:
                     log.complete = True
         except (McapError, ValueError, KeyError, struct.error, EOFError) as exc:
             if log.messages == 0 and not channels:
-                raise LogError(f"{path} is not a readable MCAP log ({exc!r})") from exc
+                # The exception's type only: its text may quote the file's first bytes (of a
+                # key file passed by mistake, say), and no message repeats a file's bytes.
+                raise LogError(f"{path} is not a readable MCAP log ({type(exc).__name__})") from exc
             log.warning = (
                 f"{path}: the file ends early (truncated, e.g. by SIGKILL): read {log.messages} "
                 f"messages up to its last complete chunk ({type(exc).__name__})"

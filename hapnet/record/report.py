@@ -58,7 +58,11 @@ class SideReport(SideBase):
     path: Annotated[str, "the log file"]
     complete: Annotated[bool, "the file was closed properly (not cut by a crash)"]
     warning: str
-    passive: Annotated[bool, "both ledgers' margins >= 0 at every logged tick"]
+    passive: Annotated[
+        bool | None,
+        "both ledgers' margins >= 0 at every logged tick; null (unknown): none < 0, but the log "
+        "dropped records, so ticks are missing",
+    ]
     log: ReplayLog
 
 
@@ -79,7 +83,7 @@ class PathEndToEnd:
     energy_claims_altered: Annotated[int, "frames whose energy claim differs on arrival"]
     min_margin_j: Annotated[tuple[float, ...], "E_in at the sender minus E_out at the receiver"]
     final_margin_j: Annotated[tuple[float, ...], "the energy still in the path at the end"]
-    passive: bool
+    passive: Annotated[bool | None, "null (unknown): a log dropped records"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,7 +94,7 @@ class ReplayReport:
 
     sides: dict[str, SideReport]
     paths: Annotated[dict[str, PathEndToEnd], "empty with one log"]
-    passive: bool
+    passive: Annotated[bool | None, "null (unknown): no margin < 0, but a log dropped records"]
     recode: Annotated[tuple[RecodeResult, ...], "--recode: each log's wave through a codec"] = ()
 
 
@@ -192,7 +196,8 @@ def side_report(log: LogData) -> SideReport:
     enc_in = log.energy.array("enc_in_j")
     dec_out = log.energy.array("dec_out_j")
     rejected = sum(statuses[s] for s in RECEIVE_STATUSES if not s.accepted)
-    passive = bool((tx_margin >= 0).all() and (rx_margin >= 0).all())
+    dropped = max((w["dropped"] for w in log.writer), default=0)
+    passive = verdict(bool((tx_margin >= 0).all() and (rx_margin >= 0).all()), dropped)
     cr = get_codec(str(config["codec"])).compression_ratio(k)
     tx = TxPath(
         "tx",
@@ -301,8 +306,28 @@ def path_report(sender: LogData, receiver: LogData) -> PathEndToEnd:
         energy_claims_altered=int(mismatched),
         min_margin_j=tuple(margin.tolist()),
         final_margin_j=tuple(final.tolist()),
-        passive=bool((margin >= 0).all()) and mismatched == 0,
+        passive=verdict(bool((margin >= 0).all()) and mismatched == 0, _dropped(sender, receiver)),
     )
+
+
+def _dropped(*logs: LogData) -> int:
+    """Records the logs' writers dropped (their ticks are missing from the logs)."""
+    return sum(max((w["dropped"] for w in log.writer), default=0) for log in logs)
+
+
+def verdict(holds: bool, dropped: int) -> bool | None:
+    """A passivity verdict: False if a logged margin is < 0; unknown (None) if none is but the
+    log dropped records (a negative margin may be in what is missing); else True."""
+    if not holds:
+        return False
+    return None if dropped else True
+
+
+def combined(verdicts: list[bool | None]) -> bool | None:
+    """All of several verdicts: False if any is, unknown if any is, else True."""
+    if any(v is False for v in verdicts):
+        return False
+    return None if any(v is None for v in verdicts) else True
 
 
 def _end_to_end_margin(
@@ -342,5 +367,5 @@ def run_report(logs: list[LogData]) -> ReplayReport:
         raise ValueError(f"two logs must be one operator's and one teleoperator's (got {roles})")
     op, to = by_role["operator"], by_role["teleoperator"]
     paths = {"command": path_report(op, to), "reflection": path_report(to, op)}
-    passive = all(s.passive for s in sides.values()) and all(p.passive for p in paths.values())
+    passive = combined([s.passive for s in sides.values()] + [p.passive for p in paths.values()])
     return ReplayReport(sides, paths, passive)

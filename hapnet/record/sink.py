@@ -46,6 +46,10 @@ def unique_paths(paths: list[Path]) -> list[Path]:
         n += 1
 
 
+LOG_MODE = 0o600
+"""A log holds the motion and force of a person's hand: its owner's only (as the key file)."""
+
+
 class McapSink:
     """A non-blocking, bounded pipe of record batches into a writer (normally a process)."""
 
@@ -72,7 +76,8 @@ class McapSink:
     def open(cls, path: Path | None, config: Record, foxglove: str | None = None) -> McapSink:
         """Start a writer process: on a new file at ``path`` (it must not exist: never
         overwrite), and/or serving the records live on ``foxglove`` (``HOST:PORT``)."""
-        file_fd = -1 if path is None else os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL
+        file_fd = -1 if path is None else os.open(path, flags, LOG_MODE)
         command = [
             sys.executable,
             "-m",
@@ -147,7 +152,9 @@ class McapSink:
             except BlockingIOError:
                 return
             except OSError as exc:  # BrokenPipeError: the writer died
-                self.failure = f"the log writer stopped ({type(exc).__name__})"
+                self.failure = (
+                    self._writer_reason() or f"the log writer stopped ({type(exc).__name__})"
+                )
                 self.dropped += sum(records for _, records in self._frames)
                 self._buffer.clear()
                 self._frames.clear()
@@ -159,6 +166,21 @@ class McapSink:
                 n -= taken
                 if self._frames[0][0] == 0:
                     self._frames.popleft()
+
+    def _writer_reason(self) -> str:
+        """Why the writer stopped, as it said in its last line (``No space left on device``),
+        once it has exited; "" if it did not say (killed)."""
+        process = self._process
+        if process is None or process.poll() is None or process.stdout is None:
+            return ""
+        try:
+            last = process.stdout.read().decode(errors="replace").strip().splitlines()[-1]
+            counts = json.loads(last)
+            self._written, self._errors = int(counts["written"]), int(counts["errors"])
+        except (OSError, ValueError, IndexError, KeyError, TypeError):
+            return f"the log writer exited with code {process.returncode}"
+        reason = counts.get("failure")
+        return f"the log stopped: {reason}" if reason else ""
 
     def close(self, log_time_ns: int = 0) -> None:
         """Hand over the rest (blocking), end the input, and wait for the writer (idempotent)."""
@@ -176,13 +198,19 @@ class McapSink:
         assert self._process.stdin is not None and self._process.stdout is not None
         with contextlib.suppress(OSError):
             self._process.stdin.close()  # end of input: the writer finishes the file
+        if self.failure:  # its last line was read when it stopped
+            self._process.wait()
+            return
         output = self._process.stdout.read()
         code = self._process.wait()
         try:
             counts = json.loads(output.decode().strip().splitlines()[-1])
             self._written, self._errors = int(counts["written"]), int(counts["errors"])
         except (ValueError, IndexError, KeyError):
-            self.failure = self.failure or f"the log writer exited with code {code}"
+            self.failure = f"the log writer exited with code {code}"
+            return
+        if counts.get("failure"):
+            self.failure = f"the log stopped: {counts['failure']}"
 
     def summary(self) -> LogSummary:
         """For the daemon's exit summary: messages written and dropped, and any failure."""

@@ -20,6 +20,7 @@ records.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import select
@@ -193,8 +194,30 @@ class LogWriter:
             self._live.stop()
 
 
+class WriterFailedError(Exception):
+    """The file could not be written (``No space left on device``...): the writer stops."""
+
+    def __init__(self, writer: LogWriter | None, reason: str) -> None:
+        super().__init__(reason)
+        self.writer = writer
+        self.reason = reason
+
+
 def serve(source_fd: int, writer_factory: Any) -> LogWriter:
-    """Copy frames from ``source_fd`` into the writer until end of input; return the writer."""
+    """Copy frames from ``source_fd`` into the writer until end of input; return the writer.
+    Raises :class:`WriterFailedError` when the file cannot be written (the disk is full)."""
+    _CURRENT[0] = None
+    try:
+        return _serve(source_fd, writer_factory)
+    except OSError as exc:
+        raise WriterFailedError(_CURRENT[0], exc.strerror or str(exc)) from None
+
+
+_CURRENT: list[LogWriter | None] = [None]
+"""The writer being served (for the counts of a failure report)."""
+
+
+def _serve(source_fd: int, writer_factory: Any) -> LogWriter:
     buffer = bytearray()
     writer: LogWriter | None = None
     next_flush = time.monotonic() + FLUSH_INTERVAL_S
@@ -205,7 +228,7 @@ def serve(source_fd: int, writer_factory: Any) -> LogWriter:
             buffer += data
             for frame in unpack_frames(buffer):
                 if writer is None:
-                    writer = writer_factory(frame[0])
+                    writer = _CURRENT[0] = writer_factory(frame[0])
                     writer.write(frame[1:])
                 else:
                     writer.write(frame)
@@ -237,9 +260,26 @@ def main(argv: list[str]) -> int:
             print(f"error: cannot serve --foxglove {argv[2]}: {exc}", flush=True)
             return 1
     print("ready", flush=True)  # imports done: the daemon starts ticking only after this
-    writer = serve(sys.stdin.fileno(), lambda config: LogWriter(stream, config, live=live))
-    print(json.dumps({"written": writer.written, "errors": writer.errors}), flush=True)
+    try:
+        writer = serve(sys.stdin.fileno(), lambda config: LogWriter(stream, config, live=live))
+    except WriterFailedError as failed:
+        # The daemon goes on without its log; it reads this line when its next write finds the
+        # pipe closed, and says why in one headline. No traceback.
+        done = failed.writer
+        _report({"written": done.written if done else 0, "errors": done.errors if done else 0,
+                 "failure": failed.reason})  # fmt: skip
+        return 3
+    _report({"written": writer.written, "errors": writer.errors})
     return 0
+
+
+def _report(counts: dict[str, Any]) -> None:
+    """The last line for the daemon; quietly nothing if it is gone (a broken pipe at exit)."""
+    try:
+        print(json.dumps(counts), flush=True)
+    except (BrokenPipeError, OSError):
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115  # the interpreter's own flush
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
-"""hapnet datagrams, version 2 (PROTOCOL.md documents the bytes).
+"""hapnet datagrams, version 3 (PROTOCOL.md documents the bytes).
 
-Every datagram starts with ``version`` (2) and ``type``; then:
+Every datagram starts with ``version`` (3) and ``type``; then:
 
 * ``HELLO`` (1) and ``RESPONSE`` (2): a 4-byte hello id, the Noise ``NNpsk0`` message
   (:mod:`hapnet.wire.noise`), whose payload is a msgpack :class:`HandshakePayload`, and ``mac1``:
@@ -8,7 +8,9 @@ Every datagram starts with ``version`` (2) and ``type``; then:
   so a forged handshake message is refused for the cost of one hash, before any Noise work.
 * ``DATA`` (3): a 4-byte session id and an 8-byte sequence number in the clear, then the msgpack
   frame body sealed with ChaCha20-Poly1305 under the direction's session key, with the sequence
-  number as the nonce and the 14 header bytes as associated data.
+  number as the nonce and the 14 header bytes as associated data. Besides the frame, the body
+  carries what the peer needs to judge the link from its own side (:class:`LinkFlags`, and the
+  newest sequence number received from it): version 3's addition to version 2.
 
 Decoding is strict and cheap first: size, version and type, then (in the session layer) the
 session lookup, then the AEAD, and only then msgpack with exact types, ranges, lengths, finite
@@ -25,7 +27,7 @@ import hmac
 import math
 import struct
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 
 import msgpack
 import numpy as np
@@ -39,7 +41,7 @@ from hapnet.core.mm.budget import Budget
 from hapnet.errors import WireError
 from hapnet.wire.noise import AEAD_TAG_BYTES, DH_BYTES, nonce
 
-VERSION = 2
+VERSION = 3
 KEY_BYTES = 32
 TAG_BYTES = AEAD_TAG_BYTES
 MAX_DATAGRAM_BYTES = 1400
@@ -47,19 +49,40 @@ MAX_DATAGRAM_BYTES = 1400
 UDP_IP_HEADER_BYTES = 28
 """IPv4 (20) and UDP (8) headers: what a datagram costs on the wire beyond its payload."""
 MAX_DOF = 64
-PROLOGUE = b"hapnet wire v2"
+PROLOGUE = b"hapnet wire v3"
 """Mixed into every handshake (Noise's prologue): a peer of another protocol never agrees."""
 _V1_FIRST_BYTE = 0x9E
 """Version 1 datagrams were a bare msgpack array of 14 fields."""
 _U32 = (1 << 32) - 1
 _U63 = (1 << 63) - 1
-_BODY_FIELDS = 10
+_BODY_FIELDS = 12
 _DATA_HEADER = struct.Struct(">BBIQ")
 _HANDSHAKE_HEADER = struct.Struct(">BBI")
 DATA_HEADER_BYTES = _DATA_HEADER.size
 HANDSHAKE_HEADER_BYTES = _HANDSHAKE_HEADER.size
 MAC1_BYTES = 16
-_MAC1_PERSON = b"hapnet-v2-mac1"
+_MAC1_PERSON = b"hapnet-v3-mac1"
+
+
+class LinkFlags(IntFlag):
+    """What a DATA datagram says about its sender's side of the link (field 10 of the body).
+
+    The sender sets them from its own state only, never from the peer's flags, so two sides
+    that each go safe because the other said so cannot hold each other there: a side keeps
+    sending DATA in its safe state, so its peer hears it and clears ``DEAF``.
+    """
+
+    DEAF = 1
+    """The sender hears nothing from this peer: no authentic DATA of the session within its
+    watchdog time (or none yet). Its device is then in its safe state."""
+    SAFE = 2
+    """The sender's device is in its safe state for a reason of its own (its watchdog, a device
+    fault): it does not follow or display what this peer sends."""
+    CLOSING = 4
+    """The sender is stopping: this is its last datagram, and the silence after it is expected."""
+
+
+_FLAG_BITS = int(LinkFlags.DEAF | LinkFlags.SAFE | LinkFlags.CLOSING)
 
 
 class MessageType(IntEnum):
@@ -171,6 +194,11 @@ class Datagram:
     """The last ``send_ns`` the sender received from us (0: none yet)."""
     hold_ns: int
     """How long the sender held that echo before this send, for the round-trip estimate."""
+    flags: int = 0
+    """:class:`LinkFlags`: the sender's side of the link."""
+    ack_seq: int = 0
+    """The newest sequence number the sender has received from us this session, plus one
+    (0: none yet): whether, and how far, the peer hears this side."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,7 +237,7 @@ def peek(data: bytes) -> Header:
     if version != VERSION:
         if version == _V1_FIRST_BYTE:
             raise WireError(
-                "a wire v1 datagram (hapnet before the handshake); this build speaks v2",
+                f"a wire v1 datagram (hapnet before the handshake); this build speaks v{VERSION}",
                 "bad_version",
             )
         if 1 <= version < 16 and kind in set(MessageType):
@@ -270,6 +298,8 @@ def body(datagram: Datagram) -> bytes:
             datagram.send_ns,
             datagram.echo_ns,
             datagram.hold_ns,
+            datagram.flags,
+            datagram.ack_seq,
         ],
         use_bin_type=True,
     )
@@ -283,8 +313,9 @@ def sealed_size(datagram: Datagram) -> int:
 
 # A frame's datagram sized without a session: the simulator and ``replay --recode`` use it. The
 # two timestamps take their widest msgpack form (a real monotonic clock in ns needs 9 bytes; a
-# simulated clock starting at 0 would not), the hold time the 5-byte form (the session id and
-# sequence number are a fixed 12-byte header): a rate judged against a hard cap should err high.
+# simulated clock starting at 0 would not), the hold time and the acknowledged sequence number
+# the 5-byte form (the session id and sequence number are a fixed 12-byte header): a rate judged
+# against a hard cap should err high.
 _WIDEST_CLOCK_NS = 1 << 62
 _U32 = (1 << 32) - 1
 
@@ -335,7 +366,16 @@ def _msgpack_uint_width(value: int) -> int:
 def packed_datagram_bytes(frame: Frame, codec_wire_id: int, k: int) -> int:
     """:func:`datagram_bytes` by packing the datagram."""
     datagram = Datagram(
-        0xFFFFFFFF, _U32, codec_wire_id, k, frame, _WIDEST_CLOCK_NS, _WIDEST_CLOCK_NS, _U32
+        0xFFFFFFFF,
+        _U32,
+        codec_wire_id,
+        k,
+        frame,
+        _WIDEST_CLOCK_NS,
+        _WIDEST_CLOCK_NS,
+        _U32,
+        _FLAG_BITS,
+        _U32,
     )
     return sealed_size(datagram) + UDP_IP_HEADER_BYTES
 
@@ -388,8 +428,12 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     send_ns = _int(fields[7], "send_ns", 0, _U63)
     echo_ns = _int(fields[8], "echo_ns", 0, _U63)
     hold_ns = _int(fields[9], "hold_ns", 0, _U63)
+    flags = _int(fields[10], "flags", 0, 255)
+    if flags & ~_FLAG_BITS:
+        raise WireError(f"flags {flags:#04x}: unknown bits")
+    ack_seq = _int(fields[11], "ack_seq", 0, _U63)
     frame = Frame(first_sample, values.reshape(width, dof), energy, modes)
-    return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns)
+    return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns, flags, ack_seq)
 
 
 def _unpack(data: bytes, count: int) -> list[object]:

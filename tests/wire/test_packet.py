@@ -1,4 +1,4 @@
-"""Wire v2: golden bytes of every message type, round trips, and "any bytes decode or raise
+"""Wire v3: golden bytes of every message type, round trips, and "any bytes decode or raise
 WireError, nothing else" (with sealed nonsense that reaches every field check)."""
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from hapnet.wire import (
     PROLOGUE,
     Datagram,
     HandshakePayload,
+    LinkFlags,
     LinkParams,
     MessageType,
     ReplayWindow,
@@ -48,10 +49,15 @@ CIPHER = ChaCha20Poly1305(KEY)
 # E_in 1.25 J, mode ELS, seq 7, session 0x1234abcd, sent at 1 ms, no echo yet, sealed under the
 # direction key 00 01 … 1f.
 GOLDEN_DATA = bytes.fromhex(
+    "03031234abcd00000000000000076d1b8642232c728962364e33fc682f5e3a9da241f1ed09f1955e32e529e9d8"
+    "5e502d9619ca4ec73cdd4334ffa1252ac9c6b00801e8"
+)
+# The same example in wire v2 (a body of 10 fields, no link flags or ack): what v3 must refuse.
+GOLDEN_V2 = bytes.fromhex(
     "02031234abcd00000000000000076b1b8642232c728962364e33fc682f5e3a9da241f1ed09f1955e32e529e9d8"
     "5e502d9637a8cf5cdec16caea78a3cb2681b8cd3"
 )
-# The same example in wire v1 (msgpack array + keyed BLAKE2b): what a v2 receiver must refuse.
+# The same example in wire v1 (msgpack array + keyed BLAKE2b): what a v3 receiver must refuse.
 GOLDEN_V1 = bytes.fromhex(
     "9e0101ce1234abcd0714020a01c408000000000000e03fc408000000000000f43fc40102ce000f4240"
     "00008a3496264026295bff4b080616c4b246"
@@ -59,30 +65,30 @@ GOLDEN_V1 = bytes.fromhex(
 # An edslin frame (codec 5): budget k = 11, value 0.5 and slope -0.01 √W per sample, starting at
 # sample 23 (event frames start anywhere), E_in 1.25 J, mode EVENT; otherwise as above.
 GOLDEN_DATA_EDSLIN = bytes.fromhex(
-    "02031234abcd00000000000000076b188143232c6a8962364e33fc682fe12633e5a08b69b6c1a29a33e7e7e9d7"
-    "e82fe9971c04e7fc5bf91841a8f9853129d2956653dceb41dca3b674"
+    "03031234abcd00000000000000076d188143232c6a8962364e33fc682fe12633e5a08b69b6c1a29a33e7e7e9d7"
+    "e82fe9971c04e7fc5bf91841e854e7f45f366692afff63a65375f2bebeb7"
 )
 # An mm model frame (codec 6, reflection path): byte budget k = 18, the wall at 19.5 mm, K̂ 250
 # N/m, B̂ 5 N·s/m (three values per DoF), from sample 23, E_in 0 (no power variables), mode MODEL;
 # otherwise as above.
 GOLDEN_DATA_MM = bytes.fromhex(
-    "02031234abcd00000000000000076b18825a232c62a2e52097fd0b1b2f9a329da241b1824905aa9a33e7e7fd97"
-    "d8182d9619cae7f319b9dc40e09ae47558946727f77c0b2b4a5b81d27619af7ecf7ffd8f"
+    "03031234abcd00000000000000076d18825a232c62a2e52097fd0b1b2f9a329da241b1824905aa9a33e7e7fd97"
+    "d8182d9619cae7f319b9dc40e09ae47558946727ee09851eac05e4a7b635a2f89a21942cac7a"
 )
 # The handshake of PROTOCOL.md: PSK 00 01 … 1f, hello id 0x0badcafe, eDS k = 10, 1 DoF, b = 40,
 # 1 kHz; initiator ephemeral seed 20 20 … 20, responder's 40 40 … 40; timestamps 1.7e18 ns and
 # 1 ms later.
-PARAMS = LinkParams(2, 2, 10, 1, 40.0, 1000.0)
+PARAMS = LinkParams(3, 2, 10, 1, 40.0, 1000.0)
 HELLO_TS, RESPONSE_TS = 1_700_000_000_000_000_000, 1_700_000_000_001_000_000
 GOLDEN_HELLO = bytes.fromhex(
-    "02010badcafe06453fcd9cef5a1f53acc4f942104c0c8e9e27d5c7b37f5507cdcd16281059635358e6977f7e4a"
-    "354d722ae7a048d9194f973f5271820e1394d0c345ffa6bbd8cadac04eda39da7950d0a26c8bbad19822"
-    "1ad584efc37f22aa14530ad4006d1d90"
+    "03010badcafe06453fcd9cef5a1f53acc4f942104c0c8e9e27d5c7b37f5507cdcd16281059635358e7977f7e4a"
+    "354d722ae7a048d9194f973f5271820e1394d0c345ffa6bbd8caac4ab281e6ce5b8895ce3325fc8758c9a7dd8f"
+    "35e1f990bcb4496a0872aa0203"
 )
 GOLDEN_RESPONSE = bytes.fromhex(
-    "02020badcafed7b5e81d336e578b13b8d706e82d061e3038c96bce66cdcf50d566b96ddbba104db8e671c6a6c8"
-    "79bfd8fb19d6c757c271f435259b4e0e40c6e91d06b3f7ae8dd96fd4f88cb24b5b82b520ac2c0a1722f3"
-    "e9a8a6361da8a537b0a30a85b602b3a9"
+    "03020badcafed7b5e81d336e578b13b8d706e82d061e3038c96bce66cdcf50d566b96ddbba104db8e771c6a6c8"
+    "79bfd8fb19d6c757c271f435259b4e0e40c6e91d06b3f7ae8dd905e73fd42280309d0e6e5524c8ae09e9f7b756"
+    "1e8f2c2aa36bcfa558f6316307"
 )
 MAC1_KEY = mac1_key(KEY)
 GOLDEN_KEYS = (
@@ -98,7 +104,7 @@ def example() -> Datagram:
 
 def test_golden_bytes_data() -> None:
     assert seal(example(), CIPHER) == GOLDEN_DATA
-    assert sealed_size(example()) == len(GOLDEN_DATA) == 65
+    assert sealed_size(example()) == len(GOLDEN_DATA) == 67
     header = peek(GOLDEN_DATA)
     assert (header.type, header.index, header.seq) == (MessageType.DATA, 0x1234ABCD, 7)
     decoded = open_data(GOLDEN_DATA, header, CIPHER)
@@ -138,7 +144,7 @@ def test_golden_bytes_handshake() -> None:
     hello_payload = HandshakePayload("operator", PARAMS, HELLO_TS).pack()
     initiator, first = Initiator.write_first(KEY, PROLOGUE, bytes([0x20]) * 32, hello_payload)
     assert handshake_message(MessageType.HELLO, 0x0BADCAFE, first, MAC1_KEY) == GOLDEN_HELLO
-    assert MAC1_KEY.hex() == "662647da05b80a245040de5e0052e185800c111ccfe122df973984a34113812b"
+    assert MAC1_KEY.hex() == "08d2d4688325bea9491821231f9f85feaa658de5ba15f9a304b8b80a615803f6"
     responder, raw = Responder.read_first(KEY, PROLOGUE, noise_part(GOLDEN_HELLO, MAC1_KEY))
     assert HandshakePayload.unpack(raw) == HandshakePayload("operator", PARAMS, HELLO_TS)
     reply = HandshakePayload("teleoperator", PARAMS, RESPONSE_TS).pack()
@@ -166,9 +172,29 @@ def test_a_v1_datagram_is_refused_with_its_reason() -> None:
     with pytest.raises(WireError, match="wire v1") as info:
         peek(GOLDEN_V1)
     assert info.value.reason == "bad_version"
-    with pytest.raises(WireError, match="wire version 3") as info:
-        peek(bytes([3]) + GOLDEN_DATA[1:])
+    with pytest.raises(WireError, match="wire version 4; this build speaks 3") as info:
+        peek(bytes([4]) + GOLDEN_DATA[1:])
     assert info.value.reason == "bad_version"
+
+
+def test_a_v2_datagram_is_refused_with_its_version() -> None:
+    with pytest.raises(WireError, match="wire version 2; this build speaks 3") as info:
+        peek(GOLDEN_V2)
+    assert info.value.reason == "bad_version"
+
+
+def test_the_link_flags_and_ack_round_trip_and_unknown_bits_are_malformed() -> None:
+    frame = example().frame
+    flags = int(LinkFlags.DEAF | LinkFlags.CLOSING)
+    sealed = seal(Datagram(1, 9, 2, 10, frame, 5, 4, 3, flags, 1234), CIPHER)
+    back = open_data(sealed, peek(sealed), CIPHER)
+    assert (back.flags, back.ack_seq) == (flags, 1234)
+    fields = _valid_fields()
+    fields[10] = 8  # a bit no version-3 sender sets
+    bad = _seal_fields(fields)
+    with pytest.raises(WireError, match="unknown bits") as info:
+        open_data(bad, peek(bad), CIPHER)
+    assert info.value.reason == "malformed"
 
 
 @pytest.mark.parametrize(("wire_id", "values"), [(2, 1), (1, 1)])
@@ -281,7 +307,7 @@ NONSENSE = st.one_of(
 
 
 @settings(max_examples=400)
-@given(position=st.integers(0, 9), value=NONSENSE, data=st.data())
+@given(position=st.integers(0, 11), value=NONSENSE, data=st.data())
 def test_well_sealed_nonsense_is_malformed(
     position: int, value: object, data: st.DataObject
 ) -> None:
@@ -290,7 +316,7 @@ def test_well_sealed_nonsense_is_malformed(
     fields = _valid_fields()
     fields[position] = value
     if data.draw(st.booleans(), label="resize"):
-        fields = fields[: data.draw(st.integers(0, 9))] + data.draw(st.lists(NONSENSE, max_size=3))
+        fields = fields[: data.draw(st.integers(0, 11))] + data.draw(st.lists(NONSENSE, max_size=3))
     sealed = _seal_fields(fields)
     try:
         open_data(sealed, peek(sealed), CIPHER)
@@ -302,7 +328,7 @@ def test_the_nonsense_strategy_reaches_every_field_check() -> None:
     # Each position, given a wrong value, fails with its own field's name: the strategy above
     # gets past the field count and reaches each check.
     names = ["first_sample", "codec", "k", "dof", "values", "energy_in_j", "modes", "send_ns",
-             "echo_ns", "hold_ns"]  # fmt: skip
+             "echo_ns", "hold_ns", "flags", "ack_seq"]  # fmt: skip
     for position, name in enumerate(names):
         fields = _valid_fields()
         fields[position] = None  # msgpack nil: decodes, then fails its own field check
@@ -347,13 +373,13 @@ def test_handshake_payload_decode_is_strict(payload: bytes) -> None:
 
 
 def test_mismatch_names_every_differing_field() -> None:
-    theirs = LinkParams(2, 1, 20, 2, 40.0, 1000.0)
+    theirs = LinkParams(3, 1, 20, 2, 40.0, 1000.0)
     assert mismatch(PARAMS, PARAMS) is None
     assert mismatch(PARAMS, theirs) == (
         "peer has codec = ids; this side codec = eds; peer has k = 20; this side k = 10; "
         "peer has dof = 2; this side dof = 1"
     )
-    assert mismatch(PARAMS, LinkParams(2, 2, 10, 1, 80.0, 1000.0)) == (
+    assert mismatch(PARAMS, LinkParams(3, 2, 10, 1, 80.0, 1000.0)) == (
         "peer has b = 80; this side b = 40"
     )
 
