@@ -258,7 +258,7 @@ def _service(
     dead_ns = (
         None if config.exit_on_dead_link_s is None else round(config.exit_on_dead_link_s * 1e9)
     )
-    return Service(endpoint, _device(config), listen, ticks, dead_link_ns=dead_ns)
+    return Service(endpoint, _device(config), listen, ticks, dead_link_ns=dead_ns, say_link=True)
 
 
 def _start_ticks(config: DaemonConfig) -> TickLoop:
@@ -308,7 +308,7 @@ def _daemon(
             raise click.UsageError("--key-file is required (create one with hapnet keygen)")
         key = load_key_file(config.key_file)
     except HapnetError as exc:
-        raise command_error(exc, overrides, config_file) from exc
+        raise command_error(exc, {**overrides, "key_file": key_file}, config_file) from exc
     try:
         addresses, peer_name = _addresses(config)
     except ResolveError as exc:

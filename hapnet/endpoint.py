@@ -737,6 +737,12 @@ class Endpoint:
         if self._last_frame is not None:
             self._send(self._last_frame, now_ns, closing=True)
 
+    def take_sent(self) -> Sequence[tuple[Datagram, bytes]]:
+        """DATA datagrams sealed since the last tick and not yet reported (:meth:`close`'s
+        goodbye), for the log."""
+        sent, self._sent = self._sent, []
+        return sent
+
     # --- outputs -----------------------------------------------------------------------------
 
     def datagrams_to_send(self) -> list[tuple[bytes, Address]]:

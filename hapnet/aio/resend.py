@@ -49,14 +49,18 @@ def logged_frames(log: LogData) -> list[LoggedFrame]:
     if any(m is None for m in tx.get("modes", [])):
         raise ResendError(f"{log.path} predates wire v2 (its frames have no modes): not resendable")
     frames = []
-    for time_ns, first, values, energy, modes in zip(
+    closing = tx.get("closing", [False] * len(log.tx.time_ns))
+    for time_ns, first, values, energy, modes, bye in zip(
         log.tx.time_ns,
         tx.get("first_sample", []),
         tx.get("values", []),
         tx.get("energy_in_j", []),
         tx.get("modes", []),
+        closing,
         strict=True,
     ):
+        if bye:  # the sender's goodbye: the resender says its own
+            continue
         frame = Frame(
             int(first),
             np.asarray(values, dtype=np.float64).reshape(-1, dof),

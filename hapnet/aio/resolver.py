@@ -49,7 +49,9 @@ def literal_address(host: str) -> bool:
         pass
     looks_v4 = all(part.isdigit() for part in host.split(".")) and host.count(".") == 3
     if ":" in host or looks_v4:
-        raise ConfigError("peer", host, "an IPv4 or IPv6 address, or a host name")
+        raise ConfigError(
+            "peer", host, "an IPv4 or IPv6 address, or a host name", "is not an address"
+        )
     return False
 
 

@@ -161,6 +161,8 @@ class Service:
     failure: str | None = None
     """Why the daemon stopped before its time (the operator's refused handshake, a dead link
     under ``dead_link_ns``), if it did."""
+    say_link: bool = False
+    """Print a line on stderr when the link changes (the daemons; not the embedding API)."""
     dead_link_ns: int | None = None
     """Stop with a failure once the link has not carried data both ways this long
     (``--exit-on-dead-link``; None: never)."""
@@ -330,6 +332,17 @@ class Service:
             self.event_counts[type(event).__name__] += 1
             if self.recorder is not None:
                 self._pending.append(self.recorder.event(event, now_ns))
+            if isinstance(event, events.LinkChanged) and self.say_link:
+                self._say_link(event)
+
+    def _say_link(self, event: events.LinkChanged) -> None:
+        """A line on stderr (the journal, under systemd) each time the link changes: a few a
+        run, at most one per watchdog time however it flaps."""
+        peer = self.endpoint.session.current
+        where = "" if peer is None or peer.peer is None else f" ({peer.peer[0]}:{peer.peer[1]})"
+        with contextlib.suppress(OSError):
+            print(f"{self.endpoint.config.role}: link {event.state}{where}: {event.reason}",
+                  file=sys.stderr, flush=True)  # fmt: skip
 
     def close(self) -> None:
         """Close the socket, then the log (what is still queued is written first); once."""
@@ -338,7 +351,11 @@ class Service:
         self._closed = True
         if self.sock is not None:
             # The goodbye: the peer then knows its silence from here on is a stop, not a fault.
-            self.endpoint.close(time.monotonic_ns())
+            now = time.monotonic_ns()
+            self.endpoint.close(now)
+            goodbye = self.endpoint.take_sent()
+            if self.recorder is not None and self.sink is not None and goodbye:
+                self._pending.extend(self.recorder.sent(goodbye, now))  # every packet is logged
             self._send_all()
             self.sock.close()
         close_device = getattr(self.device, "close", None)

@@ -115,6 +115,8 @@ def _dispatch(log: LogData, topic: str, time_ns: int, message: dict[str, Any]) -
         log.tx.add(time_ns, message, (*_TX_FIELDS, "values", "energy_in_j"))
         # Logs before wire v2 have no modes; replay --send needs them and says so.
         log.tx.values.setdefault("modes", []).append(message.get("modes"))
+        # Logs before wire v3 have no goodbye (no "closing").
+        log.tx.values.setdefault("closing", []).append(bool(message.get("closing", False)))
     elif topic == "/hapnet/rx":
         log.rx.add(time_ns, message, (*_RX_FIELDS, "status", "energy_in_j"))
     elif topic == "/hapnet/stats":

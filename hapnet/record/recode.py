@@ -144,9 +144,15 @@ def _reproduces(log: LogData, x: FloatArray) -> Reproduction:
     for start, end in zip(starts, [*starts[1:], x.shape[0]], strict=True):
         encoder = spec.make_encoder(int(config["k"]), x.shape[1:], 1.0 / float(config["fs_hz"]))
         frames += [e.frame for e in encoder.push(x[start:end])]
-    logged = list(
-        zip(log.tx.values.get("first_sample", []), log.tx.values.get("values", []), strict=True)
-    )
+    tx = log.tx.values
+    closing = tx.get("closing", [False] * len(tx.get("first_sample", [])))
+    logged = [  # the goodbye repeats the last frame: it is no frame of the signal
+        (first, values)
+        for first, values, bye in zip(
+            tx.get("first_sample", []), tx.get("values", []), closing, strict=True
+        )
+        if not bye
+    ]
     same = sum(
         1
         for frame, (first, values) in zip(frames, logged, strict=False)

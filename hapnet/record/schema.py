@@ -61,6 +61,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "size_bytes": _doc(_INT, "UDP payload bytes"),
             "wire_bytes": _doc(_INT, f"with IPv4 and UDP headers (+{UDP_IP_HEADER_BYTES})"),
             "datagram": _doc(_B64, "the exact datagram (sealed: no key is ever logged), base64"),
+            "closing": _doc(_BOOL, "the goodbye: the last frame once more, marked CLOSING"),
         },
     ),
     "/hapnet/rx": _object(
@@ -145,6 +146,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "hapnet.Stats",
         {
             "tick": _INT,
+            "link": _doc(_STR, "both_ways, one_way_in, one_way_out or down (PROTOCOL.md)"),
+            "peer_safe": _doc(_BOOL, "the peer said its device is in its safe state"),
+            "safe": _doc(_BOOL, "this side's device is in its safe state"),
+            "roams": _doc(_INT, "times the peer moved to a new address"),
             "sent": _INT,
             "received": _INT,
             "statuses": _STATUSES,
@@ -215,6 +220,7 @@ _EVENT_LEVELS = {
     "TickOverrun": WARNING,
     "ClockSlipped": WARNING,
     "PeerRestarted": WARNING,
+    "LinkChanged": WARNING,
 }
 """What a user should notice (the rest is the session's ordinary progress, INFO)."""
 

@@ -26,7 +26,7 @@ pure (explicit times, no I/O), so the shell only hands its output to the sink.
 from __future__ import annotations
 
 import base64
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,7 +37,7 @@ from hapnet.core.energy import FloatArray
 from hapnet.endpoint import Endpoint, Receipt, TickResult, WavePort
 from hapnet.record.records import Record
 from hapnet.status import RECEIVE_STATUSES
-from hapnet.wire import UDP_IP_HEADER_BYTES, MessageType
+from hapnet.wire import UDP_IP_HEADER_BYTES, Datagram, LinkFlags, MessageType
 
 Message = dict[str, Any]
 
@@ -80,6 +80,10 @@ def describe(event: events.Event) -> str:
             return f"ledger scaled the output down on {channels} channel(s)"
         case events.PlayoutStarted(offset_ticks=offset):
             return f"playout started with offset {offset} ticks"
+        case events.LinkChanged(state=state, reason=reason):
+            return f"link {state}: {reason}"
+        case events.PeerRoamed(old=old, new=new):
+            return f"the peer moved from {old or '?'} to {new}: sending there"
     return type(event).__name__
 
 
@@ -164,16 +168,11 @@ class Recorder:
         message = {"tick": event.tick, "kind": type(event).__name__, "reason": describe(event)}
         return ("/hapnet/events", now_ns + self.clock_offset_ns, message)
 
-    def ticked(
-        self, now_ns: int, lateness_ns: int, device: WavePort, result: TickResult
-    ) -> list[Record]:
-        """The records of the tick the endpoint just ran (its tick counter already advanced)."""
-        ep = self.endpoint
-        tick = ep.ticks - 1
+    def sent(self, sent: Sequence[tuple[Datagram, bytes]], now_ns: int) -> list[Record]:
+        """The ``/hapnet/tx`` records of DATA datagrams sent (a tick's, or the goodbye)."""
         at = now_ns + self.clock_offset_ns
-        offset = ep.playout_offset_ticks
-        codec = ep.spec.name
-        records: list[Record] = [
+        codec = self.endpoint.spec.name
+        return [
             (
                 "/hapnet/tx",
                 at,
@@ -189,10 +188,21 @@ class Recorder:
                     "size_bytes": len(data),
                     "wire_bytes": len(data) + UDP_IP_HEADER_BYTES,
                     "datagram": _b64(data),
+                    "closing": bool(datagram.flags & LinkFlags.CLOSING),
                 },
             )
-            for datagram, data in result.sent
+            for datagram, data in sent
         ]
+
+    def ticked(
+        self, now_ns: int, lateness_ns: int, device: WavePort, result: TickResult
+    ) -> list[Record]:
+        """The records of the tick the endpoint just ran (its tick counter already advanced)."""
+        ep = self.endpoint
+        tick = ep.ticks - 1
+        at = now_ns + self.clock_offset_ns
+        offset = ep.playout_offset_ticks
+        records = self.sent(result.sent, now_ns)
         records.append(
             (
                 "/hapnet/energy",
@@ -259,6 +269,10 @@ class Recorder:
         offset = ep.playout_offset_ticks
         message: Message = {
             "tick": tick,
+            "link": str(ep.link_state),
+            "peer_safe": ep.link.peer_safe,
+            "safe": ep.safe,
+            "roams": ep.session.roams,
             "sent": ep.tx.datagrams,
             "received": ep.rx.datagrams,
             "statuses": {status: ep.statuses[status] for status in RECEIVE_STATUSES},

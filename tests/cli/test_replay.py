@@ -297,7 +297,8 @@ def test_a_frozen_writer_never_stalls_the_control_loop(tmp_path: Path, key_file:
     time.sleep(2.0)
     os.kill(writer, signal.SIGCONT)
     out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
+    assert proc.returncode == 1, err  # no teleoperator: the link never carried data both ways
+    assert "the link never carried data both ways" in err
     summary = load_result(out)
     assert summary["ticks"] == 4000, "the loop kept its rate"
     assert summary["log"]["dropped"] == 0, "2 s fit in the pipe and the buffer"

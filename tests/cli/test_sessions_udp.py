@@ -196,23 +196,15 @@ def test_ipv6_peers(key_file: Path) -> None:
     assert to_summary["events"]["SessionEstablished"] == 1
 
 
-def test_a_peer_name_that_does_not_resolve_exits_naming_the_flag(
-    key_file: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    # No DNS query leaves this machine: the resolver is replaced, as a failing one would answer.
-    def no_such_name(host: str, *args: object, **kwargs: object) -> list[Any]:
-        if host == "teleoperator.example":
-            raise socket.gaierror(socket.EAI_NONAME, "Name or service not known")
-        return real(host, *args, **kwargs)  # type: ignore[arg-type]
-
-    real = socket.getaddrinfo
-    monkeypatch.setattr(socket, "getaddrinfo", no_such_name)
-    args = ["operator", "--key-file", str(key_file), "--peer", "teleoperator.example:47100",
+def test_a_malformed_peer_address_is_a_usage_error_naming_the_flag(key_file: Path) -> None:
+    # Written as an address and not one: a typo, never a name to retry (names are retried:
+    # tests/cli/test_supervised.py).
+    args = ["operator", "--key-file", str(key_file), "--peer", "10.0.0.300:47100",
             "--seconds", "1"]  # fmt: skip
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 2
-    assert "--peer teleoperator.example:47100: cannot resolve" in result.output
-    assert "Name or service not known" in result.output and "Traceback" not in result.output
+    assert "--peer 10.0.0.300:47100 is not an address" in result.output
+    assert "an IPv4 or IPv6 address" in result.output and "Traceback" not in result.output
 
 
 def test_the_operator_needs_a_peer() -> None:
@@ -449,16 +441,16 @@ def test_replay_send_of_a_teleoperator_log_answers_the_operators_handshake(
     assert rx(summary)["rejected"] == 0 and frames - 10 <= rx(summary)["received"] <= frames
 
 
-def test_a_v1_peer_is_refused_with_a_reason(key_file: Path) -> None:
-    from tests.wire.test_packet import GOLDEN_V1
+def test_older_wire_versions_are_refused_with_a_reason(key_file: Path) -> None:
+    from tests.wire.test_packet import GOLDEN_V1, GOLDEN_V2
 
     port = free_port()
     to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "1")
     listening(to)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as old_peer:
-        for _ in range(3):
-            old_peer.sendto(GOLDEN_V1, ("127.0.0.1", port))
-    summary, err = finish(to)
+        for golden in (GOLDEN_V1, GOLDEN_V1, GOLDEN_V2):
+            old_peer.sendto(golden, ("127.0.0.1", port))
+    summary, err = finish(to, rc=1)  # and no operator of this version came: a failed run
     assert rx(summary)["statuses"]["bad_version"] == 3
     assert "3 datagram(s) of another wire version refused" in err
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import io
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +16,7 @@ from mcap.reader import make_reader
 
 from hapnet.record.reader import LogError, read_log
 from hapnet.record.records import Record
+from hapnet.record.recover import RecoverError, recover
 from hapnet.record.sink import McapSink, unique_paths
 from hapnet.record.writer import LogWriter, pack_frame, unpack_frames
 
@@ -222,3 +225,58 @@ def test_a_live_view_that_fails_costs_the_file_nothing() -> None:
     writer.write(_events(3))
     # The config, three events and their foxglove.Log twins: all in the file, none published.
     assert (writer.written, writer.errors, writer.live_errors) == (7, 0, 7)
+
+
+def test_recover_rewrites_a_cut_log_as_one_make_reader_reads(tmp_path: Path) -> None:
+    full = tmp_path / "full.mcap"
+    _write(full, 5)
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])  # SIGKILL mid-run: no summary, no footer
+    with cut.open("rb") as f, pytest.raises(Exception):  # noqa: B017
+        list(make_reader(f, validate_crcs=True).iter_messages())
+    found = recover(cut, tmp_path / "fixed.mcap")
+    assert not found.complete and found.cut
+    with (tmp_path / "fixed.mcap").open("rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        events = [json.loads(m[2].data) for m in reader.iter_messages(topics=["/hapnet/events"])]
+        summary = reader.get_summary()
+    assert summary is not None and summary.statistics is not None
+    streamed = [{k: v for k, v in e.items() if k != "time_ns"} for e in read_log(cut).events]
+    assert events == streamed, "every message before the cut, nothing invented"
+    assert len(events) >= 100
+    assert oct((tmp_path / "fixed.mcap").stat().st_mode & 0o777) == "0o600"
+    with pytest.raises(RecoverError, match="cannot create"):
+        recover(cut, tmp_path / "fixed.mcap")  # never overwrites
+    whole = recover(full, tmp_path / "again.mcap")
+    assert whole.complete and whole.messages == 1 + 250 + 250
+
+
+def test_recover_refuses_what_is_not_a_log_without_echoing_it(tmp_path: Path) -> None:
+    key = tmp_path / "link.key"
+    key.write_text("00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff\n")
+    with pytest.raises(RecoverError, match="not an MCAP log") as info:
+        recover(key, tmp_path / "out.mcap")
+    assert "0011" not in str(info.value)
+    with pytest.raises(LogError) as read:
+        read_log(key)
+    assert "(48, 48" not in str(read.value) and "0011" not in str(read.value)
+
+
+def test_a_full_disk_ends_the_writer_with_its_reason_and_no_traceback() -> None:
+    # /dev/full: every write fails with ENOSPC, as a full disk does.
+    fd = os.open("/dev/full", os.O_WRONLY)
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "hapnet.record.writer", str(fd)],
+            input=pack_frame([CONFIG]) + pack_frame(_events(500)),
+            capture_output=True,
+            pass_fds=(fd,),
+            timeout=60,
+        )
+    finally:
+        os.close(fd)
+    lines = done.stdout.decode().splitlines()
+    assert lines[0] == "ready" and done.returncode == 3
+    assert json.loads(lines[-1])["failure"] == "No space left on device"
+    assert b"Traceback" not in done.stderr, done.stderr

@@ -169,10 +169,10 @@ def test_bit_rate_uses_real_wire_sizes() -> None:
     encoder = get_codec("eds").make_encoder(10, (1,), 1e-3)
     frame = encoder.push(np.ones((10, 1)))[0].frame
     size = datagram_bytes(frame, 2, 10)
-    # PROTOCOL.md's 65-byte example (seq and session are a fixed header in wire v2) with
-    # send_ns 5 → 9 bytes (+4), echo_ns 1 → 9 (+8) and hold_ns 1 → 5 (+4), plus 28 bytes of
-    # IPv4 and UDP.
-    assert size == 65 + 4 + 8 + 4 + 28
+    # PROTOCOL.md's 67-byte example (seq and session are a fixed header in wire v3) with
+    # send_ns 5 → 9 bytes (+4), echo_ns 1 → 9 (+8), hold_ns 1 → 5 (+4) and ack_seq 1 → 5 (+4),
+    # plus 28 bytes of IPv4 and UDP.
+    assert size == 67 + 4 + 8 + 4 + 4 + 28
     assert result.command.bytes_sent >= 1000 * (size - 8)
     assert result.command.bitrate_bps == result.command.bytes_sent * 8 / 10.0
 
