@@ -74,6 +74,13 @@ from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkFlags, LinkP
 ROLES = ("operator", "teleoperator")
 
 
+RESUME_MAX_EXCESS_NS = 50_000_000
+"""A new session's first frame may have travelled at most this much longer than the last
+session's fastest to anchor without a warm-up (beyond it the transit is not known well enough)."""
+RESUME_SLACK_NS = 1_000_000
+"""And at most this much faster (a faster first frame means the path changed, or the clock)."""
+
+
 def _show(addr: Address | None) -> str:
     """``HOST:PORT`` (empty if not known)."""
     return "" if addr is None else f"{addr[0]}:{addr[1]}"
@@ -261,6 +268,8 @@ class Endpoint:
         """Ticks run late, back to back, to catch up."""
         self.skipped_ticks = 0
         """Ticks skipped: the device did not step; a zero wave (no energy) was sent for them."""
+        self.resumed_sessions = 0
+        """New sessions whose playout anchored from the last session's transit (no warm-up)."""
         self.stall_frames_dropped = 0
         """Frames of skipped ticks not sent after a stall longer than the watchdog (``skip``)."""
         self.socket_errors: Counter[str] = Counter()
@@ -275,6 +284,12 @@ class Endpoint:
         self._now_ns = 0
         """The time of the last tick or datagram (for news that carries no time of its own)."""
         self._last_frame: Frame | None = None
+        self._min_lead_ns: int | None = None
+        """This session's lowest ``send_ns`` against its sample timeline (the peer's clock)."""
+        self._min_transit_ns: int | None = None
+        """This session's lowest ``now − send_ns`` (the two clocks' offset plus the fastest
+        transit)."""
+        self._resume_transit_ns: int | None = None
         """The last frame sent (re-sent, marked ``CLOSING``, by :meth:`close`)."""
         self._closed = False
         self._sent: list[tuple[Datagram, bytes]] = []
@@ -362,8 +377,11 @@ class Endpoint:
             self.jitter.start_clock(self.t0_ns)
         self._seq_low: int | None = None
         self._seq_high = -1
-        self._min_lead_ns: int | None = None
-        self._min_transit_ns: int | None = None
+        # The last session's lowest transit on the peer's clock (now − send_ns): a new session
+        # of the same peer clock anchors its playout from it, without a warm-up.
+        self._resume_transit_ns = self._min_transit_ns
+        self._min_lead_ns = None
+        self._min_transit_ns = None
         self._session_received = 0
         self._peer_echo_ns = 0
         self.peer_energy_j = np.zeros((c.dof,))
@@ -486,6 +504,8 @@ class Endpoint:
             self.statuses[ReceiveStatus.OK] += 1
             return Receipt(ReceiveStatus.OK, datagram, -1, rtt)
         before = self.jitter.offset_ticks
+        if before is None and self._resume_transit_ns is not None:
+            self._resume(now_ns - datagram.send_ns - self._resume_transit_ns)
         outcome = self.jitter.receive(datagram.frame, now_ns, self.ticks)
         if before is None and self.jitter.offset_ticks is not None:
             self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
@@ -499,6 +519,16 @@ class Endpoint:
             status = _STORED_STATUS[outcome]
         self.statuses[status] += 1
         return Receipt(status, datagram, playout_tick, rtt)
+
+    def _resume(self, excess_ns: int) -> None:
+        """A new session's first frame travelled ``excess_ns`` longer than the last session's
+        fastest, on the same clock pair: anchor the playout at once (no 200 ms warm-up), when
+        that is plausible. A peer on another host (another monotonic clock) shows an excess of
+        seconds or a negative one, and gets the warm-up as any first session does."""
+        self._resume_transit_ns = None
+        if -RESUME_SLACK_NS <= excess_ns <= RESUME_MAX_EXCESS_NS:
+            self.jitter.resume(excess_ns)
+            self.resumed_sessions += 1
 
     def _delays(self, datagram: Datagram, now_ns: int) -> tuple[int, int]:
         """How much later than the fastest frame of the session this one was sent (the peer's
@@ -868,4 +898,5 @@ class Endpoint:
             margin_ms=self.config.margin_ms,
             buffering_ms=None if buffering is None else buffering / 1e6,
             stall_frames_dropped=self.stall_frames_dropped,
+            resumed_sessions=self.resumed_sessions,
         )

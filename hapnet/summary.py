@@ -177,6 +177,7 @@ class LinkSummary:
         float | None, "playout offset minus the lowest transit: the delay the buffer adds"
     ]
     stall_frames_dropped: Annotated[int, "frames of skipped ticks not sent after a long stall"]
+    resumed_sessions: Annotated[int, "new sessions anchored from the last one's transit"]
 
 
 @dataclass(frozen=True, slots=True)

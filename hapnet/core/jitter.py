@@ -80,6 +80,13 @@ class JitterBuffer:
     """The sign of the last window's drift beyond a tick (0: none): a slip needs two in a row."""
     _first_arrival_ns: int | None = field(init=False, default=None)
     _warmup_min_ns: int | None = field(init=False, default=None)
+    _resume_excess_ns: int | None = field(init=False, default=None)
+
+    def resume(self, excess_ns: int) -> None:
+        """The next frame is known to travel ``excess_ns`` beyond the link's lowest transit (a
+        new session of a peer whose clock this side already knows: :meth:`Endpoint` measures
+        it against the last session's lowest transit): anchor at that frame, with no warm-up."""
+        self._resume_excess_ns = max(0, excess_ns)
 
     def start_clock(self, t0_ns: int) -> None:
         """Anchor local tick 0 at ``t0_ns``; tick ``n`` is nominally at ``t0 + n·tick_ns``."""
@@ -94,6 +101,10 @@ class JitterBuffer:
         if self._t0_ns is None:
             raise AssertionError("start_clock() before the first receive")
         transit = self._transit_ns(frame, now_ns)
+        if self.offset_ticks is None and self._resume_excess_ns is not None:
+            self._warmup_min_ns = transit - self._resume_excess_ns
+            self._resume_excess_ns = None
+            self._anchor(next_tick)
         if self.offset_ticks is None:
             if self._first_arrival_ns is None:
                 self._first_arrival_ns = now_ns

@@ -471,3 +471,43 @@ def test_skipped_ticks_keep_the_sample_timeline(skip: bool) -> None:
         assert pair.op.ticks == 2600 and late > 150
     assert min(min(m) for m in pair.command_margin) >= 0
     assert pair.to.jitter.decoder.ledger.available_j.min() >= 0
+
+
+def test_a_new_session_of_a_known_peer_clock_plays_without_a_second_warm_up() -> None:
+    # The teleoperator restarts (same host, same monotonic clock): the operator's receive state
+    # for the new session anchors its playout from the last session's lowest transit, so force
+    # display is back one frame after the new session's first DATA, not 200 ms later.
+    pair = run_pair(make_pair("eds", 10), 1000)
+    restart = len(pair.op_wave_in)
+    pair.to = Endpoint(pair.to.config, KEY, entropy(99))
+    run_pair(pair, 1500, start_tick=restart)
+    started, receiving = [], []
+    while (event := pair.op.next_event()) is not None:
+        if isinstance(event, events.PlayoutStarted):
+            started.append(event.tick)
+        if isinstance(event, events.SessionReceiving):
+            receiving.append(event.tick)
+    assert pair.op.sessions == 2 and pair.op.resumed_sessions == 1
+    assert len(started) == 2 and len(receiving) == 2
+    assert started[1] - receiving[1] <= 1, (started, receiving)
+    assert pair.to.resumed_sessions == 0, "a fresh process knows no clock: it warms up"
+    assert np.all(np.array(pair.reflection_margin[receiving[1] + 1 :]) >= 0)
+
+
+@pytest.mark.parametrize(
+    ("excess_ms", "resumed"),
+    [
+        (0.0, True),
+        (49.0, True),
+        (-0.5, True),
+        (51.0, False),
+        (-2.0, False),
+        (3.6e6, False),
+    ],  # fmt: skip
+)
+def test_only_a_plausible_transit_resumes_the_anchor(excess_ms: float, resumed: bool) -> None:
+    # A first frame seconds (another host's clock) or milliseconds faster (another path) than
+    # the last session's fastest: not the same clock pair, so the warm-up measures it afresh.
+    endpoint = make_pair("eds", 10).op
+    endpoint._resume(round(excess_ms * 1e6))
+    assert endpoint.resumed_sessions == int(resumed)
