@@ -32,6 +32,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -113,15 +114,17 @@ def pair(key: Path, relay: NatRelay, *to_args: str) -> tuple[Watched, Watched]:
 
 
 def rx(side: dict[str, Any]) -> dict[str, Any]:
-    return side["reflection"] if side["role"] == "operator" else side["command"]
+    path: dict[str, Any] = side["reflection"] if side["role"] == "operator" else side["command"]
+    return path
 
 
 def margin(side: dict[str, Any]) -> float:
-    return min(min(side["command"]["min_margin_j"]), min(side["reflection"]["min_margin_j"]))
+    paths = (side["command"]["min_margin_j"], side["reflection"]["min_margin_j"])
+    return float(min(min(p) for p in paths))
 
 
 def moves(key: Path) -> list[str]:
-    cases = [
+    cases: list[tuple[str, Callable[[NatRelay], None], tuple[str, ...]]] = [
         ("NAT rebinding, no --peer", lambda r: r.rebind_outward(), ()),
         ("NAT rebinding, --peer host", lambda r: r.rebind_outward(), ("--peer", "127.0.0.1:1")),
         ("operator's address changes", lambda r: r.rebind_outward("127.0.0.2"), ()),

@@ -503,7 +503,7 @@ def test_a_new_session_of_a_known_peer_clock_plays_without_a_second_warm_up() ->
         (51.0, False),
         (-2.0, False),
         (3.6e6, False),
-    ],  # fmt: skip
+    ],
 )
 def test_only_a_plausible_transit_resumes_the_anchor(excess_ms: float, resumed: bool) -> None:
     # A first frame seconds (another host's clock) or milliseconds faster (another path) than
