@@ -245,7 +245,6 @@ class Endpoint:
         self.late_transit_max_ns = 0
         """The most a network-late frame travelled beyond the lowest transit: the margin that
         would have held every one of them."""
-        self._late_delays = (0, 0)
         self.device_safe = False
         """The device reported a fault of its own at the last tick (``faulted``)."""
         self.tx = PathCounters()
@@ -481,7 +480,7 @@ class Endpoint:
                 self._events.append(events.HandshakeRefused(self.ticks, news.reason))
 
     def _accept(self, datagram: Datagram, size: int, now_ns: int) -> Receipt:
-        self._late_delays = self._delays(datagram, now_ns)
+        delays = self._delays(datagram, now_ns)
         newest = datagram.seq > self._seq_high
         self.link.heard(now_ns, datagram.flags if newest else None)
         if datagram.seq < self._seq_high:
@@ -514,7 +513,7 @@ class Endpoint:
         if outcome is ReceiveOutcome.LATE:
             status = ReceiveStatus.LATE
             self._events.append(events.FrameLate(self.ticks, datagram.frame.first_sample))
-            self._blame_late(datagram, now_ns)
+            self._blame_late(*delays)
         else:
             status = _STORED_STATUS[outcome]
         self.statuses[status] += 1
@@ -542,10 +541,9 @@ class Endpoint:
         self._min_transit_ns = transit if low is None else min(low, transit)
         return lead - self._min_lead_ns, transit - self._min_transit_ns
 
-    def _blame_late(self, datagram: Datagram, now_ns: int) -> None:
+    def _blame_late(self, sent_late_ns: int, travelled_ns: int) -> None:
         """A late frame is the network's when it travelled longer than the margin holds, else
         the peer's loop's (it was sent late): counted apart, so a headline names the cause."""
-        sent_late_ns, travelled_ns = self._late_delays
         if travelled_ns >= sent_late_ns:
             self.late_network += 1
             self.late_transit_max_ns = max(self.late_transit_max_ns, travelled_ns)

@@ -20,11 +20,13 @@ clock.
 from __future__ import annotations
 
 import os
+import socket
 import time
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from hapnet.aio.resolver import PeerResolver, literal_address
 from hapnet.aio.service import CLOCK_OFFSET_NS, Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, RECEIVE_BUDGET_FRACTION
 from hapnet.config import DaemonConfig, parse_address
@@ -57,6 +59,7 @@ class Link:
         self._key = key
         self._log = None if log is None else unique_paths([Path(log)])[0]
         self.service: Service | None = None
+        self._resolver: PeerResolver | None = None
         self.summary: DaemonSummary | None = None
         """The exit summary, once closed."""
 
@@ -74,9 +77,19 @@ class Link:
         """Bind the socket (and open the log); the bound address."""
         c = self.config
         peer = None if c.peer is None else parse_address("peer", c.peer)
-        endpoint = Endpoint(c.endpoint(), self._key, os.urandom, peer, CLOCK_OFFSET_NS)
+        name = peer is not None and not literal_address(peer[0])
+        endpoint = Endpoint(
+            c.endpoint(), self._key, os.urandom, None if name else peer, CLOCK_OFFSET_NS
+        )
         service = Service(endpoint, self._port(), parse_address("listen", c.listen))
         bound = service.open()
+        if name and peer is not None:  # a host name: resolved now, and again over time
+            if c.role == "teleoperator":
+                endpoint.set_allowed_hosts(frozenset())
+            family = socket.AF_INET6 if ":" in bound[0] else socket.AF_INET
+            self._resolver = PeerResolver(endpoint, "peer", peer[0], peer[1], family)
+            self._resolver.resolve_once()
+            self._resolver.start()
         if self._log is not None or c.foxglove is not None:  # the log and/or the live view
             try:
                 if self._log is not None:
@@ -119,6 +132,8 @@ class Link:
     def close(self) -> DaemonSummary:
         """Close the socket, the device and the log; the exit summary (also :attr:`summary`)."""
         assert self.service is not None, "open() first"
+        if self._resolver is not None:
+            self._resolver.stop()
         self.service.close()
         self.summary = self.service.summary()
         return self.summary

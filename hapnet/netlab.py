@@ -297,7 +297,7 @@ def run_pair(lab: Lab, key_file: str, run: PairRun) -> dict[str, object]:
     port = 47100
     common = [
         "--codec", run.codec, "--k", str(run.k), "--key-file", key_file, "--json",
-        "--margin-ms", _num(run.margin_ms), "--seconds", _num(run.seconds),
+        "--margin-ms", _num(run.margin_ms),
     ]  # fmt: skip
 
     def log(role: str) -> list[str]:
@@ -319,14 +319,19 @@ def run_pair(lab: Lab, key_file: str, run: PairRun) -> dict[str, object]:
     else:
         op_listen, op_peer = f"{lab.op_ip}:{port}", f"{lab.to_ip}:{port}"
         to_args += ["--peer", op_listen]
-    # Both start together (Python's start-up is most of the gap between them).
+    # The teleoperator listens before the operator starts, and runs until the operator's run of
+    # --seconds is over (then SIGTERM): on a busy machine a start-up can take seconds, and an
+    # operator started beside it spent a short run handshaking with nobody (such a run now
+    # fails, as it should, instead of passing with nothing measured).
     to = lab.spawn(lab.to_ns, [*to_args, *common, *log("teleoperator")])
-    op_args = ["operator", "--listen", op_listen, "--peer", op_peer]
-    op = lab.spawn(lab.op_ns, [*exe, *op_args, *common, *log("operator")])
     _wait_line(to, "listening on")
+    op_args = ["operator", "--listen", op_listen, "--peer", op_peer, "--seconds", _num(run.seconds)]
+    op = lab.spawn(lab.op_ns, [*exe, *op_args, *common, *log("operator")])
     _wait_line(op, "listening on")
     result: dict[str, object] = {"profile": lab.profile.name, "notes": list(lab.notes)}
     for role, proc in (("operator", op), ("teleoperator", to)):
+        if role == "teleoperator":
+            proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=run.seconds + 60)
         if proc.returncode != 0:
             raise LabError(f"{role} exited with {proc.returncode}: {err[-2000:]}")

@@ -21,6 +21,7 @@ import pytest
 from click.testing import CliRunner
 from hapnet.cli.main import main
 
+from hapnet.record.reader import read_log
 from hapnet.wire import MessageType
 from tests.cli.test_daemons import EXE, free_port
 from tests.results import load_result
@@ -155,11 +156,13 @@ def relayed_pair(
 
 def test_host_name_peers_work_and_nothing_escapes_a_send(key_file: Path) -> None:
     a, b = free_port(), free_port()
-    to = daemon("teleoperator", key_file, "--listen", f"localhost:{a}", "--peer",
-                f"localhost:{b}", "--seconds", "2")  # fmt: skip
+    to = daemon(
+        "teleoperator", key_file, "--listen", f"localhost:{a}", "--peer", f"localhost:{b}"
+    )  # fmt: skip  (stopped once the operator's run is over)
     op = daemon("operator", key_file, "--listen", f"localhost:{b}", "--peer", f"localhost:{a}",
                 "--seconds", "2")  # fmt: skip
     op_summary, err = finish(op)
+    to.send_signal(signal.SIGTERM)
     to_summary, _ = finish(to)
     assert len(err) < 2000, "no flood of tracebacks"
     for summary in (op_summary, to_summary):
@@ -184,11 +187,12 @@ def test_ipv6_peers(key_file: Path) -> None:
     with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as probe:
         probe.bind(("::1", 0))
         port = probe.getsockname()[1]
-    to = daemon("teleoperator", key_file, "--listen", f"[::1]:{port}", "--seconds", "2")
+    to = daemon("teleoperator", key_file, "--listen", f"[::1]:{port}")
     listening(to)
     op = daemon("operator", key_file, "--listen", "[::1]:0", "--peer", f"[::1]:{port}",
                 "--seconds", "1.5")  # fmt: skip
     op_summary, _ = finish(op)
+    to.send_signal(signal.SIGTERM)  # after the operator's run, however late it started
     to_summary, _ = finish(to)
     for summary in (op_summary, to_summary):
         assert_healthy(summary)
@@ -360,11 +364,12 @@ def test_a_mismatch_is_refused_by_name_on_both_sides(
     key_file: Path, op_args: list[str], op_says: str, to_says: str
 ) -> None:
     port = free_port()
-    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "2")
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
     listening(to)
     op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--seconds", "20", *op_args)
     op_summary, op_err = finish(op, rc=1)
     assert op_summary["ticks"] < 20_000, "the operator stops at once, not after --seconds"
+    to.send_signal(signal.SIGTERM)  # it keeps serving (a corrected operator may come)
     to_summary, to_err = finish(to, rc=1)
     assert op_says in op_err and to_says in to_err
     assert op_summary["session"]["refused"] == op_says
@@ -372,14 +377,31 @@ def test_a_mismatch_is_refused_by_name_on_both_sides(
     assert op_summary["session"]["sessions"] == to_summary["session"]["sessions"] == 0
 
 
+def _until(proc: subprocess.Popen[str], marker: str) -> None:
+    """Read the daemon's stderr until a line with ``marker`` (a state it reports)."""
+    assert proc.stderr is not None
+    seen = ""
+    while marker not in seen:
+        line = proc.stderr.readline()
+        assert line, f"exited before '{marker}': {seen}"
+        seen += line
+
+
 def test_a_restarted_teleoperator_is_back_within_a_second(key_file: Path) -> None:
+    # Each step waits for the state it needs (a link line), not for a window a slow start eats.
     port = free_port()
-    op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--seconds", "6")
-    first = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "2")
+    op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}")
+    first = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
+    _until(op, "link both_ways")
+    first.send_signal(signal.SIGTERM)
     finish(first)
-    second = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "2")
-    second_summary, _ = finish(second)
+    _until(op, "link down")  # the goodbye
+    second = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
+    _until(op, "link both_ways")
+    op.send_signal(signal.SIGTERM)
     op_summary, _ = finish(op)
+    second.send_signal(signal.SIGTERM)
+    second_summary, _ = finish(second)
     assert op_summary["session"]["sessions"] == 2
     assert_healthy(second_summary)
     assert "PeerRestarted" in op_summary["events"]
@@ -407,7 +429,10 @@ def test_replay_send_runs_a_fresh_handshake_and_old_bytes_are_refused(
     time.sleep(0.3)  # the last datagrams' way through loopback
     to.send_signal(signal.SIGTERM)
     summary, _ = finish(to)
-    assert f"sent {len(old_data)} frames" in done.stderr
+    # Every logged frame but the old run's goodbye (its last frame once more, marked closing).
+    resendable = read_log(tmp_path / "old" / "operator.mcap").tx.values["closing"].count(False)
+    assert resendable == len(old_data) - 1
+    assert f"sent {resendable} frames" in done.stderr
     assert rx(summary)["statuses"]["unknown_session"] == 30, "old bytes: refused"
     # Re-sealed frames: none refused (the 30 are the old bytes); all but, at most, the last few
     # that were still on their way when SIGTERM came were received.
@@ -434,9 +459,8 @@ def test_replay_send_of_a_teleoperator_log_answers_the_operators_handshake(
     time.sleep(0.3)
     op.send_signal(signal.SIGTERM)
     summary, _ = finish(op)
-    from hapnet.record.reader import read_log
 
-    frames = len(read_log(log).tx)
+    frames = read_log(log).tx.values["closing"].count(False)  # all but the goodbye
     assert f"sent {frames} frames" in err
     assert rx(summary)["rejected"] == 0 and frames - 10 <= rx(summary)["received"] <= frames
 

@@ -39,9 +39,12 @@ def test_a_daemon_says_ready_and_pings_the_watchdog_from_its_tick_thread(
         assert messages[1:] == ["WATCHDOG=1"] * 3
         proc.send_signal(signal.SIGSTOP)  # a hung tick thread: the pings stop
         sock.settimeout(0.5)
+        queued = 0
         with pytest.raises(TimeoutError):
-            while True:
-                assert sock.recv(256) == b"WATCHDOG=1"  # at most those already sent
+            while True:  # those sent before the stop may still be queued: a few, then silence
+                assert sock.recv(256) == b"WATCHDOG=1"
+                queued += 1
+                assert queued < 10, "pings went on while the daemon was stopped"
     finally:
         proc.send_signal(signal.SIGCONT)
         proc.send_signal(signal.SIGTERM)

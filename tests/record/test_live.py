@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import signal
 import socket
 import struct
 import subprocess
@@ -62,7 +63,9 @@ async def _watch(
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
         got: dict[str, list[dict[str, Any]]] = {t: [] for t in TOPICS}
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        # Until every topic has been seen (a busy machine may be slow), or a minute passed.
+        while time.monotonic() < end or not all(got.values()):
+            assert time.monotonic() < end + 60, {t: len(v) for t, v in got.items()}
             try:
                 data = await asyncio.wait_for(ws.recv(), 1)
             except TimeoutError:
@@ -76,13 +79,24 @@ async def _watch(
 def test_a_client_subscribes_to_a_running_daemon() -> None:
     port = _free_tcp_port()
     daemon = subprocess.Popen(
-        [*EXE, "loopback", "--seconds", "6", "--foxglove", f"127.0.0.1:{port}",
-         "--realtime", "off"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            *EXE,
+            "loopback",
+            "--seconds",
+            "120",
+            "--foxglove",
+            f"127.0.0.1:{port}",
+            "--realtime",
+            "off",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip  (stopped by SIGTERM once the viewer has what it needs)
     try:
         channels, got = asyncio.run(_watch(f"ws://127.0.0.1:{port}", 2.5))
     finally:
+        daemon.send_signal(signal.SIGTERM)
         _, err = daemon.communicate(timeout=60)
     assert daemon.returncode == 0, err
     assert f"serving live on ws://127.0.0.1:{port}" in err
