@@ -66,13 +66,10 @@ class ResolveError(HapnetError):
     """A ``--listen`` or ``--peer`` host name that does not resolve (the message names the flag)."""
 
 
-def resolve(flag: str, host: str, port: int, family: int = 0) -> tuple[int, Address]:
-    """Resolve ``host`` once (IPv4 or IPv6, ``getaddrinfo``): the socket family and address.
-
-    ``family`` 0 takes the first answer; otherwise only that family (IPv4 peers of an IPv6 socket
-    as mapped addresses). A name that does not resolve raises :class:`ResolveError` naming
-    ``flag``, so the daemon exits at start instead of failing every send.
-    """
+def _lookup(flag: str, host: str, port: int, family: int) -> list[tuple[int, Address]]:
+    """``getaddrinfo`` for a UDP socket of ``family`` (0: any; IPv4 answers mapped for an IPv6
+    socket): every (family, address) answer in the resolver's order, or ResolveError naming
+    ``flag`` and why."""
     flags = socket.AI_V4MAPPED if family == socket.AF_INET6 else 0
     shown = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
     try:
@@ -84,29 +81,28 @@ def resolve(flag: str, host: str, port: int, family: int = 0) -> tuple[int, Addr
         raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} ({reason})") from None
     if not infos:
         raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} (no address)")
-    found_family, _, _, _, sockaddr = infos[0]
-    return int(found_family), (str(sockaddr[0]), int(sockaddr[1]))
+    return [(int(info[0]), (str(info[4][0]), int(info[4][1]))) for info in infos]
+
+
+def resolve(flag: str, host: str, port: int, family: int = 0) -> tuple[int, Address]:
+    """Resolve ``host`` once (IPv4 or IPv6, ``getaddrinfo``): the socket family and address.
+
+    ``family`` 0 takes the first answer; otherwise only that family (IPv4 peers of an IPv6 socket
+    as mapped addresses). A name that does not resolve raises :class:`ResolveError` naming
+    ``flag``, so the daemon exits at start instead of failing every send.
+    """
+    return _lookup(flag, host, port, family)[0]
 
 
 def resolve_all(flag: str, host: str, port: int, family: int = 0) -> list[Address]:
     """Every address ``host`` resolves to (in the resolver's order, without repeats), as
     :func:`resolve` resolves the first; IPv4 answers for an IPv6 socket as mapped addresses."""
-    flags = socket.AI_V4MAPPED if family == socket.AF_INET6 else 0
-    shown = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
-    try:
-        infos = socket.getaddrinfo(host, port, family, socket.SOCK_DGRAM, 0, flags)
-    except (socket.gaierror, UnicodeError) as exc:
-        reason = (exc.strerror if isinstance(exc, socket.gaierror) else None) or str(exc)
-        raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} ({reason})") from None
     found: list[Address] = []
-    for *_, sockaddr in infos:
-        address = (str(sockaddr[0]), int(sockaddr[1]))
+    for _, address in _lookup(flag, host, port, family):
         if family == socket.AF_INET6 and ":" not in address[0]:
             address = (f"::ffff:{address[0]}", address[1])
         if address not in found:
             found.append(address)
-    if not found:
-        raise ResolveError(f"{flag} {shown}: cannot resolve {host!r} (no address)")
     return found
 
 
