@@ -423,7 +423,10 @@ def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
     Exchanges compressed waves with its peer over UDP at one datagram per k ticks per path,
     and prints a summary at exit. Options override the --config file. The operator starts an
     authenticated handshake (Noise NNpsk0 with the key file) to --peer; the teleoperator answers
-    it, and learns the operator's address from it unless --peer is set.
+    it and learns the operator's address from it (with --peer, only that host may). Both sides
+    follow the peer's newest authentic datagram to a new address, say in every datagram whether
+    they hear the other, and hold their device safe when the link is not both ways; a line on
+    stderr reports each change of the link.
 
     Both sides must agree on --codec, --k, --dof, --b and the rate: a peer that differs is refused
     by name ("peer has k = 20; this side k = 10"). Exit status: 0 ok; 1 a runtime failure (a
