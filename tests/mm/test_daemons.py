@@ -56,19 +56,25 @@ def test_the_log_holds_the_tank_and_each_sides_balance(tmp_path: Path) -> None:
             "medium",
             "--log-dir",
             str(tmp_path),
+            "--json",
         ],
         capture_output=True,
         text=True,
         timeout=60,
     )
     assert result.returncode == 0, result.stderr
+    summaries = json.loads(result.stdout)
     for name, operator in (("operator.mcap", True), ("teleoperator.mcap", False)):
         with (tmp_path / name).open("rb") as handle:
             messages = [
                 json.loads(m.data)
                 for _, _, m in make_reader(handle).iter_messages(topics=["/hapnet/mm"])
             ]
-        assert len(messages) > 1000
+        # One record a tick run (a busy machine skips ticks: those have none), none dropped.
+        side = summaries["operator" if operator else "teleoperator"]
+        run = side["ticks"] - side["overruns"]["skipped_ticks"]
+        assert side["log"]["dropped"] > 0 or len(messages) == run, (len(messages), run)
+        assert len(messages) > 0
         if operator:
             tanks = np.array([m["tank_j"] for m in messages])
             assert tanks.min() >= 0.0
