@@ -17,7 +17,7 @@ import click
 from hapnet.aio.notify import Notifier
 from hapnet.aio.realtime import DEFAULT_PRIORITY, MODES, RealtimeRefusedError, RealtimeState
 from hapnet.aio.resolver import PeerResolver, literal_address
-from hapnet.aio.run import run, serve
+from hapnet.aio.run import hold_stop_signals, run, serve
 from hapnet.aio.service import (
     CLOCK_OFFSET_NS,
     ResolveError,
@@ -325,6 +325,7 @@ def _daemon(
         service = _service(config, key, addresses)
     except HapnetError as exc:  # a device that does not load or open
         raise command_error(exc, overrides, config_file) from exc
+    hold_stop_signals()  # from here a SIGTERM stops the run cleanly, whenever it comes
     try:
         bound = service.open()
     except OSError as exc:
@@ -537,6 +538,7 @@ def loopback(
             except HapnetError as exc:
                 raise command_error(exc, overrides) from exc
         op, to = services
+        hold_stop_signals()
         try:
             op.endpoint.set_peer(to.open())
             to.endpoint.set_peer(op.open())

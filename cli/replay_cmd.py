@@ -129,7 +129,9 @@ def format_recode(result: RecodeResult) -> str:
         lines.append(f"{label:26}{get(a)!s:>16}{get(b)!s:>16}")
     lines.append(
         f"re-encoding reproduces the log: {check.identical}/{check.frames_logged} frames "
-        f"identical ({check.frames_recomputed} recomputed)"
+        f"identical ({check.frames_recomputed} recomputed"
+        + (f", {check.unsent} not sent after a stall" if check.unsent else "")
+        + ")"
     )
     return "\n".join(lines)
 

@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import signal
 import sys
+import threading
 from collections.abc import Awaitable, Callable
 from typing import Any, TypeVar
 
@@ -26,6 +27,25 @@ def run(main: Callable[[], Awaitable[T]]) -> T:
         factory = None
     with asyncio.Runner(loop_factory=factory) as runner:
         return runner.run(main())  # type: ignore[arg-type]
+
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_stop_before_serve = threading.Event()
+
+
+def hold_stop_signals() -> None:
+    """Until :func:`serve` takes them over, SIGINT and SIGTERM only set a flag that it honours
+    at once.
+
+    A supervisor (or a test) may signal as soon as the daemon prints "listening", before the
+    event loop runs; the default action would end the process without its goodbye, summary or
+    log index (CI saw exit -15 that way)."""
+
+    def note(signum: int, frame: object) -> None:
+        _stop_before_serve.set()
+
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, note)
 
 
 _INTERNAL_ERRORS_SHOWN = 3
@@ -63,9 +83,11 @@ async def serve(services: list[Service], ticks: TickLoop) -> int:
     errors = [0]
     loop.set_exception_handler(_exception_handler(errors))
     stop = asyncio.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in _STOP_SIGNALS:
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
+    if _stop_before_serve.is_set():  # signalled between hold_stop_signals() and here
+        stop.set()
     finished = asyncio.Event()
 
     def on_finished() -> None:  # on the tick thread: one hop to the loop, once per run
@@ -90,7 +112,7 @@ async def serve(services: list[Service], ticks: TickLoop) -> int:
             service.realtime = state
             service.gc_pause_us = gc_pause
             service.close()
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in _STOP_SIGNALS:
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 loop.remove_signal_handler(sig)
     return errors[0]

@@ -9,8 +9,9 @@ ideal channel: no delay, loss or jitter, so the figures isolate the codec.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 
@@ -60,6 +61,10 @@ class Reproduction:
     frames_logged: int
     frames_recomputed: int
     identical: int
+    """Logged frames equal to the recomputed frame of the same session and first sample."""
+    unsent: int
+    """Recomputed frames the log lacks: after a stall longer than the watchdog only the newest
+    frame is sent (``Endpoint.skip``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,34 +136,47 @@ def session_starts(log: LogData) -> list[int]:
     """Ticks at which a session was established: the encoder starts afresh at each (the
     ``SessionEstablished`` events; a session that completes between ticks is stamped with the
     next tick, the first whose wave the new encoder takes)."""
-    return [int(e["tick"]) for e in log.events if e.get("kind") == "SessionEstablished"]
+    return [int(e["tick"]) for e in _established(log)]
+
+
+def _established(log: LogData) -> list[dict[str, Any]]:
+    return [e for e in log.events if e.get("kind") == "SessionEstablished"]
 
 
 def _reproduces(log: LogData, x: FloatArray) -> Reproduction:
     """Re-encode with the logged codec, afresh from each session's start as the endpoint does,
-    and compare frame by frame with ``/hapnet/tx``."""
+    and compare each logged ``/hapnet/tx`` frame with the recomputed frame of the same session
+    and first sample.
+
+    Matched by key, not by position: after a stall longer than the watchdog the endpoint sends
+    only the newest of the frames the stall completed (``Endpoint.skip``), so the log may lack
+    frames the encoder made; those are counted as ``unsent``, and every frame that was sent must
+    still be identical. A frame belongs to the last session established at or before its log
+    time (a tick's records share its time)."""
     config = log.config
     spec = get_codec(str(config["codec"]))
-    starts = session_starts(log)
-    frames = []
-    for start, end in zip(starts, [*starts[1:], x.shape[0]], strict=True):
+    established = _established(log)
+    starts = [int(e["tick"]) for e in established]
+    recomputed: dict[tuple[int, int], list[float]] = {}
+    for session, (start, end) in enumerate(zip(starts, [*starts[1:], x.shape[0]], strict=True)):
         encoder = spec.make_encoder(int(config["k"]), x.shape[1:], 1.0 / float(config["fs_hz"]))
-        frames += [e.frame for e in encoder.push(x[start:end])]
+        for emission in encoder.push(x[start:end]):
+            key = (session, int(emission.frame.first_sample))
+            recomputed[key] = np.ravel(emission.frame.values).tolist()
+    established_ns = [int(e["time_ns"]) for e in established]
     tx = log.tx.values
-    closing = tx.get("closing", [False] * len(tx.get("first_sample", [])))
+    firsts = tx.get("first_sample", [])
+    closing = tx.get("closing", [False] * len(firsts))
     logged = [  # the goodbye repeats the last frame: it is no frame of the signal
-        (first, values)
-        for first, values, bye in zip(
-            tx.get("first_sample", []), tx.get("values", []), closing, strict=True
+        ((bisect.bisect_right(established_ns, time_ns) - 1, int(first)), values)
+        for time_ns, first, values, bye in zip(
+            log.tx.time_ns, firsts, tx.get("values", []), closing, strict=True
         )
         if not bye
     ]
-    same = sum(
-        1
-        for frame, (first, values) in zip(frames, logged, strict=False)
-        if frame.first_sample == first and np.ravel(frame.values).tolist() == values
-    )
-    return Reproduction(len(logged), len(frames), same)
+    same = sum(1 for key, values in logged if recomputed.get(key) == values)
+    unsent = len(recomputed.keys() - {key for key, _ in logged})
+    return Reproduction(len(logged), len(recomputed), same, unsent)
 
 
 def encoder_input(log: LogData) -> FloatArray:

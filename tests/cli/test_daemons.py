@@ -7,7 +7,6 @@ import shutil
 import signal
 import socket
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -17,6 +16,7 @@ from hapnet.cli.main import main
 from hapnet.config import load_config
 from hapnet.errors import ConfigError, HapnetError
 from hapnet.keys import load_key_file
+from tests.procs import listening
 from tests.results import load_result
 
 EXE = shutil.which("hapnet") or "hapnet"
@@ -97,15 +97,15 @@ def start_operator(key_file: Path, *args: str) -> subprocess.Popen[str]:
 
 
 def test_sigterm_stops_cleanly_with_a_summary(key_file: Path) -> None:
+    # Signalled the moment it says it listens: before its event loop runs, which is where a
+    # supervisor's SIGTERM can land too (CI once saw the default action kill it there, -15).
     proc = start_operator(key_file)
-    time.sleep(1.5)
+    listening(proc)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
     summary = load_result(out)
-    # It ran and counted its ticks; how many depends on how long a busy machine took to start
-    # it (CI saw 269 after 1.5 s), so no more than that is asserted.
-    assert summary["ticks"] > 0
+    assert summary["ticks"] >= 0
     assert summary["watchdog_trips"] == 0  # never had a peer: safe from the start, no trip
 
 

@@ -70,5 +70,12 @@ def test_daemons_and_replay_recode(tmp_path: Path) -> None:
     recode = load_result(done.stdout)["recode"][0]
     check = recode["reproduces_log"]
     assert check["frames_logged"] > 0
-    assert check["identical"] == check["frames_logged"] == check["frames_recomputed"]
+    # Every frame sent is the recomputed one; a stall longer than the watchdog on a busy
+    # machine sends only the newest of its frames, and those left out are counted as unsent.
+    assert check["identical"] == check["frames_logged"]
+    assert check["frames_recomputed"] == check["frames_logged"] + check["unsent"]
+    operator = both["operator"]
+    if operator["log"]["dropped"] == 0:  # a writer that kept up logged every frame sent
+        # (a stall before the first session drops frames that no session would have carried)
+        assert check["unsent"] <= operator["link"]["stall_frames_dropped"]
     assert recode["recoded"]["codec"] == "edslin" and min(recode["recoded"]["min_margin_j"]) >= 0

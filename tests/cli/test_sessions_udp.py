@@ -24,6 +24,7 @@ from hapnet.cli.main import main
 from hapnet.record.reader import read_log
 from hapnet.wire import MessageType
 from tests.cli.test_daemons import EXE, free_port
+from tests.procs import listening
 from tests.results import load_result
 
 Addr = tuple[str, int]
@@ -36,17 +37,6 @@ def daemon(role: str, key_file: Path, *args: str) -> subprocess.Popen[str]:
         stderr=subprocess.PIPE,
         text=True,
     )
-
-
-def listening(proc: subprocess.Popen[str]) -> str:
-    """Wait for the daemon's "listening on" line (its socket is bound); returns stderr so far."""
-    assert proc.stderr is not None
-    seen = ""
-    while "listening on" not in seen:
-        line = proc.stderr.readline()
-        assert line, f"the daemon exited: {seen}"
-        seen += line
-    return seen
 
 
 def finish(proc: subprocess.Popen[str], rc: int = 0) -> tuple[dict[str, Any], str]:
