@@ -14,7 +14,8 @@ import pytest
 
 from tests.cli.natrelay import TO_OP, TO_TO, NatRelay
 from tests.cli.test_daemons import free_port
-from tests.cli.test_sessions_udp import daemon, finish, listening, rx, tx
+from tests.cli.test_sessions_udp import daemon, finish, rx, tx
+from tests.procs import listening
 
 SETTLE = 200
 """DATA datagrams each way before anything changes (2 s at k = 10): playout has started."""
