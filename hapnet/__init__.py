@@ -1,48 +1,85 @@
 """hapnet: passive, compressed haptic telepresence over real networks.
 
-The curated public API (DESIGN.md §9 rule 12); deeper imports are internals.
+The curated public API (DESIGN.md §9 rule 12); deeper imports are internals. Each name is
+imported on first use (PEP 562), so ``import hapnet`` (and the ``hapnet`` command's
+``--version`` and ``--help``) load no numpy; ``hapnet.Link`` brings the shell (sockets, the log
+writer) that the pure core must not load with the rest.
 """
 
+from __future__ import annotations
+
+import importlib
 from typing import TYPE_CHECKING
 
-from hapnet.core.codecs import (
-    CodecSpec,
-    Decoder,
-    Encoder,
-    Frame,
-    FrameMode,
-    HoldPolicy,
-    codec_names,
-    get_codec,
-    register_codec,
-)
-from hapnet.core.energy import EnergyLedger
-from hapnet.core.offline import CodecPath, CodecRun, run_codec
-from hapnet.core.wave import (
-    channel_power_w,
-    from_waves,
-    operator_force,
-    operator_wave_out,
-    teleop_velocity,
-    teleop_wave_out,
-    to_waves,
-)
-from hapnet.errors import ConfigError, HapnetError, InputError, SignalFileError, WireError
-
 if TYPE_CHECKING:
+    from hapnet.core.codecs import (
+        CodecSpec,
+        Decoder,
+        Encoder,
+        Frame,
+        FrameMode,
+        HoldPolicy,
+        codec_names,
+        get_codec,
+        register_codec,
+    )
+    from hapnet.core.energy import EnergyLedger
+    from hapnet.core.offline import CodecPath, CodecRun, run_codec
+    from hapnet.core.wave import (
+        channel_power_w,
+        from_waves,
+        operator_force,
+        operator_wave_out,
+        teleop_velocity,
+        teleop_wave_out,
+        to_waves,
+    )
+    from hapnet.errors import ConfigError, HapnetError, InputError, SignalFileError, WireError
     from hapnet.link import Link
 
 __version__ = "0.1.0"
 
+_HOMES = {
+    "hapnet.core.codecs": (
+        "CodecSpec",
+        "Decoder",
+        "Encoder",
+        "Frame",
+        "FrameMode",
+        "HoldPolicy",
+        "codec_names",
+        "get_codec",
+        "register_codec",
+    ),
+    "hapnet.core.energy": ("EnergyLedger",),
+    "hapnet.core.offline": ("CodecPath", "CodecRun", "run_codec"),
+    "hapnet.core.wave": (
+        "channel_power_w",
+        "from_waves",
+        "operator_force",
+        "operator_wave_out",
+        "teleop_velocity",
+        "teleop_wave_out",
+        "to_waves",
+    ),
+    "hapnet.errors": ("ConfigError", "HapnetError", "InputError", "SignalFileError", "WireError"),
+    "hapnet.link": ("Link",),
+}
+_HOME_OF = {name: module for module, names in _HOMES.items() for name in names}
+
 
 def __getattr__(name: str) -> object:
-    """``hapnet.Link`` (the embedding API, :mod:`hapnet.link`), imported on first use: it brings
-    the shell (sockets, the log writer) that the pure core must not load with ``import hapnet``."""
-    if name == "Link":
-        from hapnet.link import Link
+    """A public name, imported from its module on first use (and kept)."""
+    module = _HOME_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'hapnet' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
 
-        return Link
-    raise AttributeError(f"module 'hapnet' has no attribute {name!r}")
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
 
 
 __all__ = [

@@ -8,6 +8,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import click
 import pytest
 from hapnet.cli.main import main
 
@@ -53,7 +54,8 @@ def test_execstart_parses_as_a_hapnet_command(role: str, tmp_path: Path) -> None
     assert argv[0] == "/opt/hapnet/bin/hapnet" and argv[1] == role
     args = [a.replace("%d", str(tmp_path)).replace("%L", str(tmp_path)) for a in argv[2:]]
     args = [str(DEPLOY / f"{role}.toml") if a == f"/etc/hapnet/{role}.toml" else a for a in args]
-    command = main.commands[role]
+    command = main.get_command(click.Context(main), role)
+    assert command is not None
     context = command.make_context(role, args)  # parses and type-checks every option
     assert context.params["key_file"] == f"{tmp_path}/link.key"
     assert context.params["log"] == f"{tmp_path}/hapnet/{role}.mcap"
@@ -85,7 +87,7 @@ def test_example_configs_load(role: str) -> None:
 def test_deploy_readme_names_only_commands_that_exist() -> None:
     text = (DEPLOY / "README.md").read_text()
     for command in ("keygen", "operator", "teleoperator", "impair", "replay", "lab"):
-        assert f"hapnet {command}" in text and command in main.commands
+        assert f"hapnet {command}" in text and command in main.list_commands(click.Context(main))
     done = subprocess.run(
         [str(DEPLOY / "netem" / "hapnet-link"), "list"], capture_output=True, text=True, check=True
     )

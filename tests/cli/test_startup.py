@@ -1,0 +1,73 @@
+"""``hapnet --version`` and ``--help`` import nothing heavy, and the lazily listed commands are
+the commands that run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import click
+import pytest
+from hapnet.cli import main as cli_main
+
+PROBE = """
+import sys
+sys.argv = ["hapnet", *{args!r}]
+try:
+    from hapnet.cli.main import main
+    main()
+except SystemExit:
+    pass
+heavy = sorted(m for m in {heavy!r} if m in sys.modules)
+print("HEAVY", ",".join(heavy))
+"""
+HEAVY = ("numpy", "msgpack", "cryptography", "mcap", "hapnet.core", "hapnet.endpoint", "asyncio")
+
+
+@pytest.mark.parametrize("args", [["--version"], ["--help"], []])
+def test_version_and_help_import_nothing_heavy(args: list[str]) -> None:
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE.format(args=args, heavy=HEAVY)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "HEAVY ", done.stdout
+
+
+def test_each_listed_short_help_is_the_commands_own() -> None:
+    group = cli_main.main
+    context = click.Context(group)
+    for name, (_, _, short_help) in cli_main.COMMANDS.items():
+        command = group.get_command(context, name)
+        assert command is not None and command.name == name
+        assert command.get_short_help_str(limit=10_000) == short_help, name
+
+
+def test_the_help_listing_is_clicks_own() -> None:
+    """The listing from stored short help reads exactly as click's listing of the commands."""
+    lazy = cli_main.main
+    eager = click.Group(name="hapnet", context_settings=lazy.context_settings, help=lazy.help)
+    eager.params = lazy.params
+    context = click.Context(lazy)
+    for name in lazy.list_commands(context):
+        command = lazy.get_command(context, name)
+        assert command is not None
+        eager.add_command(command)
+    with click.Context(lazy, info_name="hapnet") as ctx:
+        lazy_text = lazy.get_help(ctx)
+    with click.Context(eager, info_name="hapnet") as ctx:
+        eager_text = eager.get_help(ctx)
+    assert lazy_text == eager_text
+    assert "operator" in lazy_text and "replay" in lazy_text
+
+
+def test_an_unknown_command_is_named() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "hapnet.cli.main", "operater"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and "No such command 'operater'" in done.stderr
