@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +9,7 @@ from click.testing import CliRunner
 from hapnet.cli.main import main
 
 from hapnet.health import health
-from tests.cli.test_daemons import EXE, free_port
+from tests.procs import free_port, run_pair, start, stop, wait_for_line
 from tests.results import load_result
 
 
@@ -104,24 +103,19 @@ def test_fail_on_late_refuses_a_negative_count() -> None:
 def test_fail_on_late_exits_1_past_n_on_a_jittery_link(key_file: Path) -> None:
     # 1 ms of margin against ±10 ms of jitter (hapnet impair): many frames are late, for sure.
     relay, to_port = free_port(), free_port()
-    impair = subprocess.Popen(
-        [EXE, "impair", "--listen", f"127.0.0.1:{relay}", "--forward", f"127.0.0.1:{to_port}",
-         "--delay-ms", "12", "--jitter-ms", "10", "--seconds", "6"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    impair = start(
+        "impair", "--listen", f"127.0.0.1:{relay}", "--forward", f"127.0.0.1:{to_port}",
+        "--delay-ms", "12", "--jitter-ms", "10",
     )  # fmt: skip
-    common = ["--key-file", str(key_file), "--margin-ms", "1", "--json"]
-    to = subprocess.Popen(
-        [EXE, "teleoperator", "--listen", f"127.0.0.1:{to_port}", "--seconds", "4", *common],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    op = subprocess.run(
-        [EXE, "operator", "--peer", f"127.0.0.1:{relay}", "--seconds", "3", "--fail-on-late",
-         "5", *common],
-        capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
-    to.communicate(timeout=60)
-    impair.terminate()
-    impair.wait(timeout=10)
+    try:
+        wait_for_line(impair, "impair relaying")
+        common = ["--key-file", str(key_file), "--margin-ms", "1", "--json"]
+        op, _ = run_pair(
+            ["--listen", f"127.0.0.1:{to_port}", *common],
+            ["--peer", f"127.0.0.1:{relay}", "--seconds", "3", "--fail-on-late", "5", *common],
+        )
+    finally:
+        stop(impair)
     late = load_result(op.stdout)["reflection"]["late"]
     assert late > 5, "the link made late frames"
     assert op.returncode == 1

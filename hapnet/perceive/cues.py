@@ -66,17 +66,25 @@ def _biquad(kind: str, cutoff_hz: float, ts_s: float) -> tuple[float, float, flo
 
 
 def _filter(x: FloatArray, coefficients: tuple[float, float, float, float, float]) -> FloatArray:
-    """Direct form I along axis 0, started at rest on the first sample."""
+    """Direct form I along axis 0, started at rest on the first sample.
+
+    Each channel runs in Python floats: the same operations in the same order as a numpy row
+    per sample (IEEE doubles both, so the same result to the bit), without numpy's cost per call
+    on a row of a few elements (it was a fifth of ``hapnet perceive``'s time)."""
     b0, b1, b2, a1, a2 = coefficients
-    y = np.empty_like(x)
-    x1 = x2 = x[0]
     gain = (b0 + b1 + b2) / (1.0 + a1 + a2)  # DC gain: 1 for low-pass, 0 for high-pass
-    y1 = y2 = x[0] * gain
-    for i in range(x.shape[0]):
-        yi = b0 * x[i] + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2
-        x2, x1, y2, y1 = x1, x[i], y1, yi
-        y[i] = yi
-    return y
+    columns = np.asarray(x, dtype=np.float64).reshape(x.shape[0], -1).T.tolist()
+    out = []
+    for column in columns:
+        x1 = x2 = column[0]
+        y1 = y2 = column[0] * gain
+        ys = []
+        for xi in column:
+            yi = b0 * xi + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2
+            x2, x1, y2, y1 = x1, xi, y1, yi
+            ys.append(yi)
+        out.append(ys)
+    return np.array(out, dtype=np.float64).T.reshape(x.shape)
 
 
 def _zero_phase(

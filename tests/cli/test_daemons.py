@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-import shutil
 import signal
-import socket
 import subprocess
 from pathlib import Path
 
@@ -16,23 +14,15 @@ from hapnet.cli.main import main
 from hapnet.config import load_config
 from hapnet.errors import ConfigError, HapnetError
 from hapnet.keys import load_key_file
-from tests.procs import listening
+from tests.procs import EXE, free_port, listening, run_pair
 from tests.results import load_result
 
-EXE = shutil.which("hapnet") or "hapnet"
 
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def check_side(summary: dict, seconds: float, k: int, peer: dict | None = None) -> None:  # type: ignore[type-arg]
-    ticks = round(seconds * 1000)
+def check_side(summary: dict, k: int, peer: dict | None = None) -> None:  # type: ignore[type-arg]
+    """One side's summary of a healthy run of ``summary["ticks"]`` ticks."""
+    ticks = summary["ticks"]
     tx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
     rx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
-    assert summary["ticks"] == ticks
     session = summary["session"]
     assert session["sessions"] == 1 and session["state"] == "established"
     expected = (ticks - session["first_session_tick"]) // k
@@ -53,35 +43,32 @@ def check_side(summary: dict, seconds: float, k: int, peer: dict | None = None) 
         assert summary["rtt_ms"][key] is not None
 
 
-def run_two_daemons(key_file: Path, env: str, *args: str) -> tuple[dict, dict]:  # type: ignore[type-arg]
-    """An operator and a teleoperator (against ``env``) as two processes on loopback, each
-    given ``args``; both exit summaries, once both exited with status 0."""
+def run_two_daemons(key_file: Path, env: str, seconds: float, *args: str) -> tuple[dict, dict]:  # type: ignore[type-arg]
+    """An operator that runs ``seconds`` and a teleoperator (against ``env``) as two processes
+    on loopback, each given ``args``: the teleoperator up first and stopped after the operator
+    (:func:`tests.procs.run_pair`); both exit summaries, once both exited with status 0."""
     a, b = free_port(), free_port()
     common = ["--key-file", str(key_file), "--json", *args]
-    to = subprocess.Popen(
-        [EXE, "teleoperator", "--listen", f"127.0.0.1:{a}", "--peer", f"127.0.0.1:{b}",
-         "--env", env, *common],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    op, to = run_pair(
+        ["--listen", f"127.0.0.1:{a}", "--peer", f"127.0.0.1:{b}", "--env", env, *common],
+        ["--listen", f"127.0.0.1:{b}", "--peer", f"127.0.0.1:{a}", "--seconds", str(seconds),
+         *common],
     )  # fmt: skip
-    op = subprocess.Popen(
-        [EXE, "operator", "--listen", f"127.0.0.1:{b}", "--peer", f"127.0.0.1:{a}", *common],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    out_op, err_op = op.communicate(timeout=60)
-    out_to, err_to = to.communicate(timeout=60)
-    assert op.returncode == 0, err_op
-    assert to.returncode == 0, err_to
-    return load_result(out_op), load_result(out_to)
+    assert op.returncode == 0, op.stderr
+    assert to.returncode == 0, to.stderr
+    return load_result(op.stdout), load_result(to.stdout)
 
 
 @pytest.mark.parametrize(("codec", "k"), [("raw", 1), ("eds", 10)])
 def test_operator_and_teleoperator_as_separate_processes(
     key_file: Path, codec: str, k: int
 ) -> None:
-    args = ("--seconds", "3", "--codec", codec, "--k", str(k))
-    op_summary, to_summary = run_two_daemons(key_file, "rigid", *args)
-    check_side(op_summary, 3.0, k, peer=to_summary)
-    check_side(to_summary, 3.0, k, peer=op_summary)
+    op_summary, to_summary = run_two_daemons(
+        key_file, "rigid", 3.0, "--codec", codec, "--k", str(k)
+    )
+    assert op_summary["ticks"] == 3000 and to_summary["ticks"] > 0
+    check_side(op_summary, k, peer=to_summary)
+    check_side(to_summary, k, peer=op_summary)
 
 
 def start_operator(key_file: Path, *args: str) -> subprocess.Popen[str]:
@@ -113,8 +100,9 @@ def test_loopback_json_has_both_sides() -> None:
     result = CliRunner().invoke(main, ["loopback", "--seconds", "2", "--json"])
     assert result.exit_code == 0, result.output
     both = load_result(result.stdout)
-    check_side(both["operator"], 2.0, 10)
-    check_side(both["teleoperator"], 2.0, 10)
+    for side in ("operator", "teleoperator"):
+        assert both[side]["ticks"] == 2000
+        check_side(both[side], 10)
 
 
 def test_loopback_table() -> None:

@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from hapnet.cli.main import main
 
 from hapnet.core.offline import run_codec
-from tests.cli.test_daemons import EXE
+from tests.procs import EXE
 from tests.results import load_result
 
 

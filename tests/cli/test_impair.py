@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from tests.cli.test_daemons import EXE
+from tests.procs import EXE
 from tests.results import load_result
 
 

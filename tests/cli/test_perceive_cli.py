@@ -11,11 +11,24 @@ from hapnet.cli.main import main
 from tests.results import load_result
 
 SMALL = ["--participants", "2", "--trials", "4"]
+FEW_LEVELS = [*SMALL, "--levels", "1,4,10"]
+"""For tests of the output's form, not of its numbers: three CR levels instead of seven (the
+default grid is checked in ``test_mm_runs_on_its_own_levels_and_records_the_match``)."""
 
 
 def test_one_condition_as_json(tmp_path: Path) -> None:
     plot = tmp_path / "perceive.png"
-    args = ["perceive", "--codec", "eds", "--env", "medium", *SMALL, "--json", "--plot", str(plot)]
+    args = [
+        "perceive",
+        "--codec",
+        "eds",
+        "--env",
+        "medium",
+        *FEW_LEVELS,
+        "--json",
+        "--plot",
+        str(plot),
+    ]
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
     out = load_result(result.stdout)
@@ -25,8 +38,8 @@ def test_one_condition_as_json(tmp_path: Path) -> None:
     assert condition["paper_sigma_dt"] == 6.9
     assert condition["passive"] is True and condition["stable"] is True
     assert len(condition["participants"]) == 2
-    assert all(len(p["correct"]) == 7 and p["trials"] == 4 for p in condition["participants"])
-    assert out["config"]["levels_cr"] == [1, 2, 4, 7, 10, 15, 20]
+    assert all(len(p["correct"]) == 3 and p["trials"] == 4 for p in condition["participants"])
+    assert out["config"]["levels_cr"] == [1, 4, 10]
     assert out["observer"]["noise_scale"] == 1.0, "the literature's observer by default"
     assert out["config"]["wave_filter_hz"] == 100.0 and out["config"]["phases"] == 4
     assert [c["cue"] for c in condition["by_cue"]] == ["compliance", "hysteresis", "vibration"]
@@ -34,7 +47,7 @@ def test_one_condition_as_json(tmp_path: Path) -> None:
 
 
 def test_codec_alone_runs_the_three_environments_as_text() -> None:
-    result = CliRunner().invoke(main, ["perceive", "--codec", "ids", *SMALL])
+    result = CliRunner().invoke(main, ["perceive", "--codec", "ids", *FEW_LEVELS])
     assert result.exit_code == 0, result.output
     lines = result.output.splitlines()
     rows = [line for line in lines if line.startswith("ids ")]
@@ -73,7 +86,7 @@ def test_missing_psignifit_is_named_before_any_stimulus(monkeypatch: pytest.Monk
 
 
 def test_the_paper_is_not_checked_at_another_delay() -> None:
-    args = ["perceive", "--codec", "eds", "--env", "medium", "--delay-ms", "20", *SMALL]
+    args = ["perceive", "--codec", "eds", "--env", "medium", "--delay-ms", "20", *FEW_LEVELS]
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
     assert "delay 20 ms" in result.output and "not checked at this delay" in result.output

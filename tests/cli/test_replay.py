@@ -21,7 +21,8 @@ from mcap.reader import make_reader
 from hapnet.core.energy import accumulate_energy
 from hapnet.record.reader import read_log
 from hapnet.record.recode import encoder_input
-from tests.cli.test_daemons import EXE, start_operator
+from tests.cli.test_daemons import start_operator
+from tests.procs import EXE
 from tests.results import load_result
 
 JS = Path(__file__).parent.parent / "record" / "js"

@@ -13,9 +13,8 @@ from typing import Any
 import pytest
 
 from tests.cli.natrelay import TO_OP, TO_TO, NatRelay
-from tests.cli.test_daemons import free_port
 from tests.cli.test_sessions_udp import daemon, finish, rx, tx
-from tests.procs import listening
+from tests.procs import free_port, listening
 
 SETTLE = 200
 """DATA datagrams each way before anything changes (2 s at k = 10): playout has started."""

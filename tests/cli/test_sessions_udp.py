@@ -23,8 +23,7 @@ from hapnet.cli.main import main
 
 from hapnet.record.reader import read_log
 from hapnet.wire import MessageType
-from tests.cli.test_daemons import EXE, free_port
-from tests.procs import listening
+from tests.procs import EXE, free_port, listening
 from tests.results import load_result
 
 Addr = tuple[str, int]

@@ -48,19 +48,19 @@ def test_each_listed_short_help_is_the_commands_own() -> None:
 def test_the_help_listing_is_clicks_own() -> None:
     """The listing from stored short help reads exactly as click's listing of the commands."""
     lazy = cli_main.main
-    eager = click.Group(name="hapnet", context_settings=lazy.context_settings, help=lazy.help)
-    eager.params = lazy.params
-    context = click.Context(lazy)
+    context = click.Context(lazy, info_name="hapnet")
+    eager = click.Group(name="hapnet")
     for name in lazy.list_commands(context):
         command = lazy.get_command(context, name)
         assert command is not None
         eager.add_command(command)
-    with click.Context(lazy, info_name="hapnet") as ctx:
-        lazy_text = lazy.get_help(ctx)
-    with click.Context(eager, info_name="hapnet") as ctx:
-        eager_text = eager.get_help(ctx)
-    assert lazy_text == eager_text
-    assert "operator" in lazy_text and "replay" in lazy_text
+    texts = []
+    for group in (lazy, eager):
+        formatter = context.make_formatter()
+        group.format_commands(context, formatter)
+        texts.append(formatter.getvalue())
+    assert texts[0] == texts[1]
+    assert "operator" in texts[0] and "replay" in texts[0]
 
 
 def test_an_unknown_command_is_named() -> None:

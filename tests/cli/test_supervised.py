@@ -14,9 +14,8 @@ from textwrap import dedent
 
 import pytest
 
-from tests.cli.test_daemons import EXE, free_port
 from tests.cli.test_sessions_udp import daemon, finish
-from tests.procs import listening
+from tests.procs import EXE, free_port, listening
 from tests.results import load_result
 
 

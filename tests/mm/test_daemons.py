@@ -11,7 +11,8 @@ import pytest
 from mcap.reader import make_reader
 
 from hapnet.wire import mm_budget
-from tests.cli.test_daemons import EXE, run_two_daemons
+from tests.cli.test_daemons import run_two_daemons
+from tests.procs import EXE
 
 pytestmark = pytest.mark.slow
 
@@ -25,8 +26,7 @@ def _rx(summary: dict) -> dict:  # type: ignore[type-arg]
 
 
 def test_two_daemons_link_by_model_within_the_byte_budget(key_file: Path) -> None:
-    args = ("--seconds", "3", "--codec", "mm", "--k", "18")
-    op_summary, to_summary = run_two_daemons(key_file, "medium", *args)
+    op_summary, to_summary = run_two_daemons(key_file, "medium", 3.0, "--codec", "mm", "--k", "18")
     sides = {"operator": op_summary, "teleoperator": to_summary}
     widths = {"operator": 2, "teleoperator": 3}
     for role, summary in sides.items():
@@ -34,7 +34,8 @@ def test_two_daemons_link_by_model_within_the_byte_budget(key_file: Path) -> Non
         assert _rx(summary)["rejected"] == 0 and _rx(summary)["received"] > 0
         budget = mm_budget(widths[role], 1, 18)
         allowed_bits = 8 * sum(budget.rate_bytes(n) for n in range(summary["ticks"]))
-        assert _tx(summary)["bitrate_bps"] * 3.0 <= allowed_bits * 1.0001
+        seconds = summary["ticks"] / 1000  # the teleoperator runs on after the operator
+        assert _tx(summary)["bitrate_bps"] * seconds <= allowed_bits * 1.0001
     # The command path sends as often as its budget allows from the session's start (a
     # skipped tick is encoded too): one 117-121 B datagram per 113/18 B of raw's budget.
     session_ticks = op_summary["ticks"] - op_summary["session"]["first_session_tick"]

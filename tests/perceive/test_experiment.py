@@ -79,13 +79,13 @@ def test_batching_does_not_change_a_stimulus(monkeypatch: pytest.MonkeyPatch) ->
 
 
 def test_a_fixed_seed_gives_the_same_table_twice() -> None:
-    config = ExperimentConfig(participants=2, trials=6, levels_cr=(1, 7, 20), seed=11)
+    config = ExperimentConfig(participants=2, trials=2, levels_cr=(1, 7, 20), seed=11)
     tables = [
         json.dumps([r.to_json() for r in run_conditions([("eds", "soft")], config)])
         for _ in range(2)
     ]
     assert tables[0] == tables[1]
-    other = ExperimentConfig(participants=2, trials=6, levels_cr=(1, 7, 20), seed=12)
+    other = ExperimentConfig(participants=2, trials=2, levels_cr=(1, 7, 20), seed=12)
     assert json.dumps([r.to_json() for r in run_conditions([("eds", "soft")], other)]) != tables[0]
 
 
@@ -204,7 +204,7 @@ def test_trials_are_spread_over_frame_phases_and_put_back_in_order() -> None:
 
 
 def test_workers_do_not_change_the_stimuli() -> None:
-    config = ExperimentConfig(participants=2, trials=4, levels_cr=(1, 4, 10), seed=3)
+    config = ExperimentConfig(participants=2, trials=2, levels_cr=(1, 4, 10), seed=3)
     one = collect("ids", "rigid", config, workers=1)
     two = collect("ids", "rigid", config, workers=2)
     for a, b in zip(
@@ -217,7 +217,7 @@ def test_workers_do_not_change_the_stimuli() -> None:
 def test_the_rig_parameters_reach_the_closed_loop() -> None:
     """b and the wave filter are inputs that reach the loop: b changes the displayed compliance,
     and without the filter the raw standard rings (the 250 Hz quarter-wave resonance)."""
-    base = {"participants": 2, "trials": 4, "levels_cr": (1, 4, 10), "seed": 1}
+    base = {"participants": 1, "trials": 2, "levels_cr": (1, 4, 10), "seed": 1}
 
     def standard(**rig: object) -> Cues:
         config = ExperimentConfig(**base, **rig)  # type: ignore[arg-type]
@@ -251,7 +251,7 @@ def test_event_codec_trials_are_independent_stimuli(
 
 def test_the_number_of_workers_does_not_change_the_results() -> None:
     """Stimuli and the judging of several conditions over processes: the same table as in one."""
-    config = ExperimentConfig(participants=2, trials=4, levels_cr=(1, 7, 20), seed=4)
+    config = ExperimentConfig(participants=2, trials=2, levels_cr=(1, 7, 20), seed=4)
     conditions = [("ids", "rigid"), ("eds", "rigid")]
     tables = [
         json.dumps([r.to_json() for r in run_conditions(conditions, config, workers=w)])

@@ -35,8 +35,11 @@ def assert_passive_every_tick(result: SimRun) -> None:
 
 @pytest.mark.parametrize("delay_ms", [0.0, 10.0, 50.0])
 @pytest.mark.parametrize("env", ["free", "rigid", "medium", "soft"])
-def test_raw_is_stable_and_passive_for_30_s(env: str, delay_ms: float) -> None:
-    result = run("raw", 1, env, seconds=30.0, delay_ms=delay_ms)
+def test_raw_is_stable_and_passive_over_many_strokes(env: str, delay_ms: float) -> None:
+    # 10 s is 4-6 probe strokes (0.4-0.6 Hz), each a contact and a release; the longest delay,
+    # where a slow growth would show first, runs 30 s (12-18 strokes).
+    seconds = 30.0 if delay_ms == 50.0 else 10.0
+    result = run("raw", 1, env, seconds=seconds, delay_ms=delay_ms)
     assert result.stable
     t = result.traces
     # Bounded well inside the rig: positions within 60 mm, forces within 60 N.
