@@ -8,7 +8,10 @@ teleoperator as two processes) and each condition (idle; beside two CPU-bound pr
 of loopback's sockets), it runs the daemons and prints, per side: late frames, tick lateness
 p50/p99/max, overruns (wake-ups more than a period late) and the ticks they skipped, datagrams
 the kernel dropped on a full socket buffer, the CPU time per daemon process, and for processes
-how long the teleoperator took to exit after SIGTERM (it runs until signalled). Then the
+how long the teleoperator took to exit after SIGTERM (it runs until signalled), and beside each
+run's lateness a bare C SCHED_FIFO loop's in the same seconds (``bench/cref.py``; built with
+``cc``) with the ratio of the two, since this VM's wake-up noise moves every absolute figure,
+and the load average as the row was printed. Then the
 per-tick cost by stage on two pure endpoints on a virtual clock (thread CPU time): the endpoint's
 receive, its tick without the device, and the device (plant) step. Everything it starts it
 stops; traffic stays on 127.0.0.1.
@@ -33,6 +36,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # bench/ as a package
+
+from bench.cref import Reference, build, ratio
 from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.keys import LOOPBACK_KEY, generate_key_file
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
@@ -167,20 +173,27 @@ def run_processes(args: argparse.Namespace, condition: str, key: Path) -> list[R
 
 HEADER = (
     "| setup | condition | side | late | lost | kernel drops | received | tick lateness µs "
-    "p50 / p99 / max | overruns (skipped) | CPU | rejected | SIGTERM → exit |"
+    "p50 / p99 / max | C loop µs p50 / p99 / max | ratio p50 / p99 | overruns (skipped) | "
+    "process CPU | rejected | SIGTERM → exit | load |"
 )
 
 
-def print_row(setup: str, condition: str, row: Row) -> None:
+def print_row(setup: str, condition: str, row: Row, c: dict[str, Any] | None) -> None:
+    """One side's row, its lateness beside the C loop's of the same seconds (``c``)."""
     role, s, cpu, stopped_s = row
     rx = next(p for p in (s["command"], s["reflection"]) if p["direction"] == "rx")
     lat, over = s["tick_lateness_us"], s["overruns"]
     stop = "-" if stopped_s is None else f"{stopped_s * 1e3:.0f} ms"
+    ref = "-" if c is None else f"{c['p50_us']:.0f} / {c['p99_us']:.0f} / {c['max_us']:.0f}"
+    ratios = (
+        "-" if c is None
+        else f"{ratio(lat['p50'], c['p50_us'])} / {ratio(lat['p99'], c['p99_us'])}"
+    )  # fmt: skip
     print(f"| {setup} | {condition} | {role} | {rx['late']} | {rx['lost']} | "
           f"{s['socket']['kernel_drops']} | {rx['received']} | "
-          f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | "
+          f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {ref} | {ratios} | "
           f"{over['count']} ({over['skipped_ticks']}) | {100 * cpu / s['seconds']:.0f} % | "
-          f"{rx['rejected']} | {stop} |")  # fmt: skip
+          f"{rx['rejected']} | {stop} | {os.getloadavg()[0]:.2f} |")  # fmt: skip
 
 
 class TimedDevice:
@@ -258,19 +271,23 @@ def main() -> None:
           f"{args.codec} k={args.k}, {args.seconds:g} s per run, --realtime {args.realtime} "
           f"--spin-us {args.spin_us}, load before: {os.getloadavg()[0]:.2f}")  # fmt: skip
     print(HEADER)
-    print("|---|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|")
+    print("|---|---|---|---:|---:|---:|---:|---|---|---|---:|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as tmp:
         key = Path(tmp) / "bench.key"
         generate_key_file(key)
+        binary = build(Path(tmp))
         for setup in args.setups.split(","):
             for condition in args.conditions.split(","):
                 with hogs(2 if condition == "hogs" else 0):
+                    # The C loop in the same seconds (and the same spin), beside the daemons.
+                    reference = Reference(binary, args.seconds + 1.0, args.spin_us)
                     if setup == "loopback":
                         rows = run_loopback(args, condition)
                     else:
                         rows = run_processes(args, condition, key)
+                    c = reference.result()
                 for row in rows:
-                    print_row(setup, condition, row)
+                    print_row(setup, condition, row, c)
                 sys.stdout.flush()
                 if rows:
                     realtime = rows[0][1].get("realtime", {})

@@ -36,7 +36,6 @@ from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
 
 from hapnet.core.codecs import FrameMode, codec_by_wire_id, get_codec
 from hapnet.core.codecs.base import Frame
-from hapnet.core.energy import FloatArray
 from hapnet.core.mm.budget import Budget
 from hapnet.errors import WireError
 from hapnet.wire.noise import AEAD_TAG_BYTES, DH_BYTES, nonce
@@ -83,6 +82,7 @@ class LinkFlags(IntFlag):
 
 
 _FLAG_BITS = int(LinkFlags.DEAF | LinkFlags.SAFE | LinkFlags.CLOSING)
+_MAX_MODE = int(max(FrameMode))
 
 
 class MessageType(IntEnum):
@@ -401,7 +401,12 @@ def open_data(data: bytes, header: Header, cipher: ChaCha20Poly1305) -> Datagram
 
 
 def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
-    """Strictly decode a frame body; raises only WireError."""
+    """Strictly decode a frame body; raises only WireError.
+
+    The checks run on Python values (struct, ``math.isfinite``, ``min``/``max``): numpy comes in
+    only to hold the accepted frame, one array per field. ``tests/wire/test_decode.py`` holds it
+    equal, datagram or error message, to the first numpy-per-check version on valid, mutated and
+    mistyped bodies."""
     fields = _unpack(plaintext, _BODY_FIELDS)
     first_sample = _int(fields[0], "first_sample", 0, _U63)
     codec_id = _int(fields[1], "codec", 0, 255)
@@ -412,18 +417,14 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     dof = _int(fields[3], "dof", 1, MAX_DOF)
     if first_sample % spec.frame_k(k):
         raise WireError(f"first_sample {first_sample} not aligned to k = {k}")
-    values = _floats(
-        fields[4], "values", _widths(spec.frame_widths or (spec.values_per_frame,), dof)
-    )
-    width = values.shape[0] // dof
-    energy = _floats(fields[5], "energy_in_j", dof)
-    if np.any(energy < 0):
+    values = _floats(fields[4], "values", spec.frame_widths or (spec.values_per_frame,), dof)
+    energy = _floats(fields[5], "energy_in_j", (1,), dof)
+    if min(energy) < 0:
         raise WireError("energy_in_j: negative")
-    modes_raw = fields[6]
-    if type(modes_raw) is not bytes or len(modes_raw) != dof:
+    modes = fields[6]
+    if type(modes) is not bytes or len(modes) != dof:
         raise WireError(f"modes: expected {dof} bytes")
-    modes = np.frombuffer(modes_raw, dtype=np.uint8).copy()
-    if np.any(modes > max(FrameMode)):
+    if max(modes) > _MAX_MODE:
         raise WireError("modes: unknown mode")
     send_ns = _int(fields[7], "send_ns", 0, _U63)
     echo_ns = _int(fields[8], "echo_ns", 0, _U63)
@@ -432,7 +433,12 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     if flags & ~_FLAG_BITS:
         raise WireError(f"flags {flags:#04x}: unknown bits")
     ack_seq = _int(fields[11], "ack_seq", 0, _U63)
-    frame = Frame(first_sample, values.reshape(width, dof), energy, modes)
+    frame = Frame(
+        first_sample,
+        np.array(values, dtype=np.float64).reshape(len(values) // dof, dof),
+        np.array(energy, dtype=np.float64),
+        np.frombuffer(modes, dtype=np.uint8).copy(),
+    )
     return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns, flags, ack_seq)
 
 
@@ -468,19 +474,15 @@ def _float(value: object, name: str) -> float:
     return value
 
 
-def _widths(widths: tuple[int, ...], dof: int) -> tuple[int, ...]:
-    return tuple(w * dof for w in widths)
-
-
-def _floats(value: object, name: str, count: int | tuple[int, ...]) -> FloatArray:
-    counts = (count,) if isinstance(count, int) else count
-    if type(value) is not bytes or len(value) not in {8 * c for c in counts}:
-        expected = " or ".join(str(8 * c) for c in counts)
+def _floats(value: object, name: str, widths: tuple[int, ...], dof: int) -> tuple[float, ...]:
+    """``widths`` samples of ``dof`` float64 each (little-endian), every one finite."""
+    if type(value) is not bytes or len(value) not in {8 * w * dof for w in widths}:
+        expected = " or ".join(str(8 * w * dof) for w in widths)
         raise WireError(f"{name}: expected {expected} bytes of float64")
-    array = np.frombuffer(value, dtype="<f8").astype(np.float64)
-    if not np.all(np.isfinite(array)):
+    floats: tuple[float, ...] = struct.unpack(f"<{len(value) // 8}d", value)
+    if not all(map(math.isfinite, floats)):
         raise WireError(f"{name}: non-finite value")
-    return array
+    return floats
 
 
 def mm_budget(width: int, dof: int, k: int) -> Budget:

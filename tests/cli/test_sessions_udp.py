@@ -148,6 +148,7 @@ def test_host_name_peers_work_and_nothing_escapes_a_send(key_file: Path) -> None
     to = daemon(
         "teleoperator", key_file, "--listen", f"localhost:{a}", "--peer", f"localhost:{b}"
     )  # fmt: skip  (stopped once the operator's run is over)
+    listening(to)
     op = daemon("operator", key_file, "--listen", f"localhost:{b}", "--peer", f"localhost:{a}",
                 "--seconds", "2")  # fmt: skip
     op_summary, err = finish(op)
