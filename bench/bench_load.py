@@ -220,7 +220,8 @@ class TimedDevice:
 
 
 def stage_costs(codec: str, k: int, dof: int, ticks: int) -> dict[str, float]:
-    """µs per tick per side, thread CPU time, on two pure endpoints (2 ms link, no loss)."""
+    """µs of thread CPU time per datagram received and per side-tick, on two pure endpoints
+    (2 ms link, no loss), the tick hot (back to back, no sleep between)."""
     env = environment("medium")
     rng = random.Random(0)
     op_addr, to_addr = ("127.0.0.1", 1), ("127.0.0.1", 2)
@@ -233,7 +234,7 @@ def stage_costs(codec: str, k: int, dof: int, ticks: int) -> dict[str, float]:
     hsi = TimedDevice(HsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, dof, 0)))
     robot = TimedDevice(Teleoperator(40.0, 1e-3, env, (dof,)))
     in_flight: list[tuple[int, bytes, Endpoint, tuple[str, int]]] = []
-    receive_ns = tick_ns = 0
+    receive_ns = tick_ns = datagrams = 0
     for n in range(ticks):
         now = n * MS
         due = [f for f in in_flight if f[0] <= now]
@@ -242,6 +243,7 @@ def stage_costs(codec: str, k: int, dof: int, ticks: int) -> dict[str, float]:
             start = time.thread_time_ns()
             target.receive_datagram(data, now, source)
             receive_ns += time.thread_time_ns() - start
+            datagrams += 1
         for ep, device, peer, source in ((op, hsi, to, op_addr), (to, robot, op, to_addr)):
             start = time.thread_time_ns()
             ep.tick(now, device)
@@ -250,9 +252,10 @@ def stage_costs(codec: str, k: int, dof: int, ticks: int) -> dict[str, float]:
     sides = 2 * ticks
     device_ns = hsi.ns + robot.ns
     return {
-        "receive": receive_ns / sides / 1e3,
-        "endpoint tick (without device)": (tick_ns - device_ns) / sides / 1e3,
-        "device step (plant)": device_ns / sides / 1e3,
+        "receive per datagram": receive_ns / max(datagrams, 1) / 1e3,
+        "receive per side-tick": receive_ns / sides / 1e3,
+        "endpoint per side-tick (without device)": (tick_ns - device_ns) / sides / 1e3,
+        "device step (plant) per side-tick": device_ns / sides / 1e3,
     }
 
 
@@ -294,8 +297,8 @@ def main() -> None:
                     print(f"<!-- {setup} {condition}: realtime {realtime} -->")
     if args.skip_stages:
         return
-    print("\n# per-tick cost by stage, µs per side (thread CPU time, pure endpoints, the lowest of")
-    print("# 3 runs of 3 s: this VM's steal time only ever adds)")
+    print("\n# cost by stage, µs of thread CPU time (pure endpoints, hot, the lowest of 3 runs of")
+    print(f"# 3 s: this VM's steal time only ever adds); load {os.getloadavg()[0]:.2f}")
     for codec, k in ((args.codec, args.k), ("ids", args.k), ("raw", 1)):
         for dof in (1, 6):
             runs = [stage_costs(codec, k, dof, 3_000) for _ in range(3)]

@@ -261,10 +261,10 @@ def _service(
     return Service(endpoint, _device(config), listen, ticks, dead_link_ns=dead_ns, say_link=True)
 
 
-def _start_ticks(config: DaemonConfig) -> TickLoop:
+def _start_ticks(config: DaemonConfig, phase_ns: int = 0) -> TickLoop:
     """The tick thread, started and made real-time (before any log opens: the log's config says
     what it got). ``--realtime on`` refused exits here with status 1 and the reason."""
-    ticks = TickLoop(config.realtime_request(), config.spin_us)
+    ticks = TickLoop(config.realtime_request(), config.spin_us, phase_ns)
     try:
         state = ticks.start()
     except RealtimeRefusedError as exc:
@@ -529,7 +529,7 @@ def loopback(
     if log_dir is not None:
         logs = list(unique_paths([log_dir / f"{c.role}.mcap" for c in configs]))
     services: list[Service] = []
-    ticks: TickLoop | None = None
+    ticks: list[TickLoop] = []
     try:
         for config in configs:
             listen = parse_address("listen", config.listen)
@@ -544,20 +544,23 @@ def loopback(
             to.endpoint.set_peer(op.open())
         except OSError as exc:
             raise click.ClickException(f"cannot bind: {describe_os_error(exc)}") from exc
-        ticks = _start_ticks(configs[0])
-        for service, config, log in zip(services, configs, logs, strict=True):
+        # One tick thread per side, as on two hosts: the teleoperator's ticks no longer wait
+        # for the operator's. Half a period apart, so the two do not wake into one GIL at once.
+        for config in configs:
+            period_ns = round(1e9 / config.fs_hz)
+            ticks.append(_start_ticks(config, phase_ns=len(ticks) * period_ns // 2))
+        for service, config, log, ticker in zip(services, configs, logs, ticks, strict=True):
             if log is not None or config.foxglove is not None:
-                _open_log(service, config, log, ticks.state)
+                _open_log(service, config, log, ticker.state)
 
         async def main() -> tuple[LoopbackSummary, int]:
-            assert ticks is not None
             errors = await serve(services, ticks)
             return LoopbackSummary(op.summary(), to.summary()), errors
 
         summaries, errors = run(main)
     finally:
-        if ticks is not None:
-            ticks.close()
+        for ticker in ticks:
+            ticker.close()
         for service in services:
             service.close()
     both = {"operator": summaries.operator, "teleoperator": summaries.teleoperator}

@@ -72,12 +72,18 @@ def _print_internal_error(counts: list[int], exc: BaseException) -> None:
           file=sys.stderr)  # fmt: skip
 
 
-async def serve(services: list[Service], ticks: TickLoop) -> int:
-    """Tick every service on ``ticks`` (started: real time applied) until each reaches its tick
-    limit, one fails, or SIGINT/SIGTERM arrives; the tick thread has ended when this returns.
+async def serve(services: list[Service], ticks: TickLoop | list[TickLoop]) -> int:
+    """Tick every service on its tick thread (started: real time applied) until each reaches
+    its tick limit, one fails, or SIGINT/SIGTERM arrives; every tick thread has ended when this
+    returns. ``ticks``: one thread for all the services, or one per service (``loopback``'s two
+    sides, each on a thread of its own as on two hosts).
 
     Returns how many internal errors were caught (0 in a healthy run).
     """
+    loops = ticks if isinstance(ticks, list) else [ticks]
+    groups = [[s] for s in services] if isinstance(ticks, list) else [services]
+    if len(loops) != len(groups):
+        raise ValueError("one tick thread per service, or one for all")
     loop = asyncio.get_running_loop()
     warm_up()
     errors = [0]
@@ -89,29 +95,37 @@ async def serve(services: list[Service], ticks: TickLoop) -> int:
     if _stop_before_serve.is_set():  # signalled between hold_stop_signals() and here
         stop.set()
     finished = asyncio.Event()
+    done_loops = [0]
 
-    def on_finished() -> None:  # on the tick thread: one hop to the loop, once per run
+    def one_finished() -> None:  # on the event loop: every thread done, or a service failed
+        done_loops[0] += 1
+        if done_loops[0] == len(loops) or any(s.failure for s in services):
+            finished.set()
+
+    def on_finished() -> None:  # on a tick thread: one hop to the loop, once per thread
         with contextlib.suppress(RuntimeError):  # the loop has closed
-            loop.call_soon_threadsafe(finished.set)
+            loop.call_soon_threadsafe(one_finished)
 
-    undo = run_prepared(ticks, services, on_finished)
+    undo = run_prepared(list(zip(loops, groups, strict=True)), on_finished)
     waiters = {asyncio.create_task(finished.wait()), asyncio.create_task(stop.wait())}
     try:
         await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
     finally:
         for waiter in waiters:
             waiter.cancel()
-        ticks.stop()
+        for ticker in loops:
+            ticker.stop()
         undo()
-        if ticks.error is not None:
-            _print_internal_error(errors, ticks.error)
-        state = ticks.state.as_dict() if ticks.state is not None else {}
-        gc_pause = ticks.gc_pause.percentiles(1e3)
-        for service in services:
-            service.done = True
-            service.realtime = state
-            service.gc_pause_us = gc_pause
-            service.close()
+        for ticker, group in zip(loops, groups, strict=True):
+            if ticker.error is not None:
+                _print_internal_error(errors, ticker.error)
+            state = ticker.state.as_dict() if ticker.state is not None else {}
+            gc_pause = ticker.gc_pause.percentiles(1e3)
+            for service in group:
+                service.done = True
+                service.realtime = state
+                service.gc_pause_us = gc_pause
+                service.close()
         for sig in _STOP_SIGNALS:
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 loop.remove_signal_handler(sig)

@@ -112,12 +112,19 @@ class _ReceiveBudget:
 
 
 class TickLoop:
-    """One real-time thread ticking every service of a process (loopback's two share it)."""
+    """One real-time thread ticking its services at their deadlines (a daemon's one; each of
+    loopback's two sides has its own)."""
 
-    def __init__(self, request: realtime.RealtimeRequest, spin_us: int = 0) -> None:
+    def __init__(
+        self, request: realtime.RealtimeRequest, spin_us: int = 0, phase_ns: int = 0
+    ) -> None:
         self.request = request
         self.spin_ns = spin_us * 1000
         """The last part of each wait spent spinning on the clock instead of sleeping."""
+        self.phase_ns = phase_ns
+        """Where in the period this thread's deadlines fall, from its start: ``loopback`` puts
+        its two sides' threads half a period apart, so they do not wake into one GIL at once
+        (two hosts' clocks have some phase; none is the same instant)."""
         self.state: realtime.RealtimeState | None = None
         self.gc_pause = LogHistogram()
         """Duration of each collection run off the tick path."""
@@ -192,7 +199,7 @@ class TickLoop:
         if len(periods) != 1:
             raise ValueError("one tick thread ticks services of one rate only")
         period = periods.pop()
-        t0 = time.monotonic_ns() + START_LEAD_NS
+        t0 = time.monotonic_ns() + START_LEAD_NS + self.phase_ns
         pacer = Pacer(t0, period)
         for service in services:
             service.endpoint.start_clock(t0)
@@ -255,24 +262,27 @@ class TickLoop:
 
 
 def run_prepared(
-    loop: TickLoop, services: Sequence[Service], on_finished: Callable[[], None]
+    runs: Sequence[tuple[TickLoop, Sequence[Service]]], on_finished: Callable[[], None]
 ) -> Callable[[], None]:
-    """Freeze the collector's long-lived objects, turn it off, lower the switch interval and
-    start ticking; returns the function that undoes all of it (call after :meth:`stop`)."""
+    """Freeze the collector's long-lived objects, turn it off, lower the switch interval (all of
+    it process-wide, once) and start each loop ticking its services; returns the function that
+    undoes all of it (call after every loop's :meth:`~TickLoop.stop`)."""
     gc.collect()
     gc.freeze()
     was_enabled = gc.isenabled()
     gc.disable()
     interval = sys.getswitchinterval()
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    loop.run(services, on_finished)
+    for loop, services in runs:
+        loop.run(services, on_finished)
 
     def undo() -> None:
         sys.setswitchinterval(interval)
         gc.unfreeze()
         if was_enabled:
             gc.enable()
-        if loop.state is not None:
-            realtime.release(loop.state)
+        for loop, _ in runs:
+            if loop.state is not None:
+                realtime.release(loop.state)
 
     return undo

@@ -200,7 +200,7 @@ def test_a_stall_is_skipped_not_queued_and_the_tick_count_holds() -> None:
         return original(now_ns, dev)  # type: ignore[arg-type]
 
     pair.op.tick = stalling_tick  # type: ignore[method-assign, assignment]
-    undo = run_prepared(loop, [service], done.set)
+    undo = run_prepared([(loop, [service])], done.set)
     try:
         assert done.wait(10)
     finally:
