@@ -11,11 +11,14 @@ and SIGTERM waited behind it. Here the thread that wakes at the deadline is the 
    arrives (its receive time is its own, and a handshake is answered at once), up to a receive
    budget of *rejected* datagrams per tick (``RECEIVE_BUDGET``, ``RECEIVE_BUDGET_FRACTION`` of
    the period). A flood beyond the budget waits in the socket buffer, never in the tick: the
-   tick runs on time, and the peer's datagrams are never deferred by it. The
+   tick runs on time. The peer's datagrams share that socket's queue, so they wait behind the
+   flood and are dropped with it when it fills (measured: 17-46 % of command frames lost at
+   70-90k/s of garbage); a socket of the peer's own is the fix, not built yet. The
    last ``spin_us`` before the deadline may be spent spinning on the clock (``--spin-us``):
    this VM wakes a sleeping thread 50-80 µs late at p50 and 250-400 µs at p99 even in C under
    SCHED_FIFO (docs/timing.md); a spin of 200 µs brought C's p99 to 63 µs.
-2. At the deadline it asks the :class:`~hapnet.core.pacing.Pacer` what is due: normally one
+2. At the deadline it reads the clock (nothing is read from a socket between the wake and the
+   tick) and asks the :class:`~hapnet.core.pacing.Pacer` what is due: normally one
    tick; after a stall, up to two caught up, or all but the newest skipped (``TickOverrun``).
 3. Each due tick runs the endpoint, sends and hands the log batch on (the sink never blocks).
 4. After the tick, with time to spare, a young-generation garbage collection (the collector is

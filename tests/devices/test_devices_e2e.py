@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from textwrap import dedent
 
@@ -174,23 +175,38 @@ def test_a_bad_device_flag_is_a_usage_error_naming_it(devices: Path) -> None:
 class FakeServo(threading.Thread):
     """What a device SDK does: calls back at 1 kHz on its own thread, to absolute deadlines."""
 
-    def __init__(self, callback: object, seconds: float) -> None:
+    def __init__(
+        self, callback: object, seconds: float, until: Callable[[], bool] = lambda: True
+    ) -> None:
+        """At least ``seconds`` of callbacks, then on until ``until()`` holds (at most 60 s:
+        a busy machine may take seconds to set the session up)."""
         super().__init__(daemon=True)
-        self.callback, self.ticks = callback, round(seconds * 1000)
+        self.callback, self.ticks, self.until = callback, round(seconds * 1000), until
 
     def run(self) -> None:
         start = time.monotonic_ns()
-        for n in range(self.ticks):
+        n = 0
+        while n < 60_000 and (n < self.ticks or not self.until()):
             delay = (start + n * 1_000_000 - time.monotonic_ns()) / 1e9
             if delay > 0:
                 time.sleep(delay)
             self.callback()  # type: ignore[operator]
+            n += 1
 
 
 def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path) -> None:
     import testdevices  # type: ignore[import-not-found]
 
-    operator = Link("operator", testdevices.hand(1, 1e-3), LOOPBACK_KEY, log=devices / "op.mcap")
+    hand = testdevices.hand(1, 1e-3)
+    displayed_n = [0.0]
+    actuate = hand.actuate
+
+    def noting_actuate(force_n: np.ndarray) -> None:
+        displayed_n[0] = max(displayed_n[0], float(np.max(force_n)))
+        actuate(force_n)
+
+    hand.actuate = noting_actuate
+    operator = Link("operator", hand, LOOPBACK_KEY, log=devices / "op.mcap")
     teleoperator = Link("teleoperator", testdevices.robot(1, 1e-3), LOOPBACK_KEY)
     with operator, teleoperator:
         assert operator.service is not None and teleoperator.service is not None
@@ -201,7 +217,9 @@ def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path) -> None:
             operator.step(now)
             teleoperator.step(now)
 
-        thread = FakeServo(servo, 2.0)
+        # 2 s is one press to 40 mm into the 10 mm spring; a slow start may miss it, so the
+        # servo goes on (the hand presses every 2 s) until a press has been felt.
+        thread = FakeServo(servo, 2.0, until=lambda: displayed_n[0] > 1.0)
         thread.start()
         thread.join(timeout=60)
     assert operator.summary is not None and teleoperator.summary is not None
