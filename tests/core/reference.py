@@ -30,8 +30,10 @@ def eds_reference(x: list[float], k: int, ts: float) -> tuple[list[float], list[
     modes: list[str] = []
     t = Fraction(ts)
     e_out = Fraction(0)
+    e_in = Fraction(0)
     for j in range(1, len(x) // k + 1):
-        e_in = t * sum((Fraction(v) ** 2 for v in x[: j * k]), Fraction(0))
+        # Exact rationals: adding this horizon's k inputs equals summing all j·k afresh.
+        e_in += t * sum((Fraction(v) ** 2 for v in x[(j - 1) * k : j * k]), Fraction(0))
         c = x[j * k - 1]
         available = e_in - e_out
         if k * t * Fraction(c) ** 2 <= available:
