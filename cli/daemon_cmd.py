@@ -156,8 +156,17 @@ def _common(command: F) -> F:
             default=None,
             metavar="HOST:PORT",
             help="Serve the log's channels live over Foxglove's WebSocket protocol (open "
-            "ws://HOST:PORT in Foxglove; docs/foxglove.md); loopback serves the teleoperator on "
-            "PORT+1. Needs pip install 'hapnet[live]'.",
+            "ws://HOST:PORT in Foxglove; docs/foxglove.md); a loopback address unless "
+            "--foxglove-public. loopback serves the teleoperator on PORT+1. Needs pip install "
+            "'hapnet[live]'.",
+        ),
+        click.option(
+            "--foxglove-public",
+            "foxglove_public",
+            is_flag=True,
+            default=None,
+            help="Let --foxglove bind an address other hosts reach. The live view has no "
+            "authentication: anyone who connects sees the hand's position and force.",
         ),
         click.option(
             "--exit-on-dead-link",

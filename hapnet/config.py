@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import ipaddress
 import os
 import tomllib
 from dataclasses import dataclass
@@ -38,6 +39,16 @@ def parse_address(field: str, text: str) -> tuple[str, int]:
     if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
         raise ConfigError(field, text, "HOST:PORT with a port from 0 to 65535")
     return host, int(port)
+
+
+def is_loopback_host(host: str) -> bool:
+    """``localhost`` or a loopback address (127.0.0.0/8, ::1); a name is not resolved here."""
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,7 +100,10 @@ class DaemonConfig:
     """Cut-off of the passive low-pass on the received wave (0: none; docs/findings.md)."""
     foxglove: str | None = None
     """``HOST:PORT``: serve the log's channels live over Foxglove's WebSocket protocol
-    (``hapnet[live]``); None: no live view."""
+    (``hapnet[live]``); None: no live view. A loopback address unless ``foxglove_public``."""
+    foxglove_public: bool = False
+    """Let ``foxglove`` bind an address other hosts reach (``--foxglove-public``): the live view
+    has no authentication, and anyone who connects sees the hand's position and force."""
     max_velocity_m_per_s: float = 2.0
     """A measured device's velocity limit: teleoperator commands are clipped to it, a faster
     measured hand faults."""
@@ -125,7 +139,16 @@ class DaemonConfig:
                 "than 95 % of a second is throttled by the kernel for the rest of it)",
             )
         if self.foxglove is not None:
-            parse_address("foxglove", self.foxglove)
+            host, _ = parse_address("foxglove", self.foxglove)
+            if not (self.foxglove_public or is_loopback_host(host)):
+                raise ConfigError(
+                    "foxglove",
+                    self.foxglove,
+                    "a loopback address (127.0.0.1:PORT, [::1]:PORT, localhost:PORT); to serve "
+                    "other hosts add --foxglove-public (foxglove_public = true): the live view "
+                    "has no authentication, and anyone who connects sees the hand's position "
+                    "and force",
+                )
         if not self.device.strip():
             raise ConfigError("device", self.device, "sim, sim-measured, a name or MODULE:FACTORY")
         self.port_limits()
@@ -175,10 +198,20 @@ _TYPES: dict[str, tuple[type, ...]] = {
         if f.type in ("float", "float | None")
         else (int,)
         if f.type in ("int", "int | None")
+        else (bool,)
+        if f.type == "bool"
         else (str,)
     )
     for f in dataclasses.fields(DaemonConfig)
 }
+_KINDS = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
+
+def _of_type(value: object, types: tuple[type, ...]) -> bool:
+    """TOML's ``true`` is no number, and a number is no ``true``."""
+    if types == (bool,):
+        return type(value) is bool
+    return type(value) is not bool and isinstance(value, types)
 
 
 RENAMED = {"delay_ms": "margin_ms"}
@@ -219,8 +252,8 @@ def load_config(path: str | Path | None, role: str, overrides: dict[str, Any]) -
             if name not in _TYPES or name == "role":
                 known = ", ".join(n for n in _TYPES if n != "role")
                 raise ConfigError(name, value, known, "is not a known key")
-            if type(value) is bool or not isinstance(value, _TYPES[name]):
-                kind = {int: "an integer", float: "a number", str: "a string"}[_TYPES[name][-1]]
+            if not _of_type(value, _TYPES[name]):
+                kind = _KINDS[_TYPES[name][-1]]
                 raise ConfigError(name, value, kind, f"is not {kind}")
             values[name] = value
     values.update({k: v for k, v in overrides.items() if v is not None})
