@@ -400,8 +400,10 @@ def _exit_verdict(
             click.echo(f"{role}: {service.failure}", err=True)
             failed = True
         elif service.endpoint.refusal:
-            click.echo(f"{role}: refused a handshake: {service.endpoint.refusal}", err=True)
-            failed = True
+            fails = service.endpoint.refusal_fails_run
+            after = "" if fails else " (a matching peer was served after it)"
+            click.echo(f"{role}: refused a handshake: {service.endpoint.refusal}{after}", err=True)
+            failed = failed or fails
         if statuses.get("bad_version"):
             click.echo(
                 f"{role}: {statuses['bad_version']} datagram(s) of another wire version refused "

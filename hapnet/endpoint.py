@@ -324,6 +324,12 @@ class Endpoint:
         return self.session.refusal
 
     @property
+    def refusal_fails_run(self) -> bool:
+        """A refusal with no session after it: a misconfigured peer this side never got past.
+        One followed by a session (a corrected operator) is reported but fails nothing."""
+        return self.refusal is not None and not self.session.served_since_refusal
+
+    @property
     def failure(self) -> str | None:
         """Why this side cannot go on, if it cannot: the operator whose handshake was refused.
 

@@ -86,6 +86,13 @@ PENDING_SESSIONS = 8
 SEEN_HELLOS = 4096
 """Responder: ephemeral keys of answered HELLOs remembered, so no HELLO is answered twice."""
 RETIRED_SESSIONS = 64
+HELLO_WINDOW_NS = 120 * 1_000_000_000
+"""Responder: a HELLO stamped more than 2 minutes before this host's wall clock is stale, even in
+a process just started (which has answered no HELLO to compare with). A captured HELLO then
+costs a responder nothing after 2 minutes, and an old run's mismatched HELLO can never fail a new
+run. The price: the hosts' wall clocks must agree within 2 minutes (NTP keeps them within
+milliseconds; Kerberos asks 5 minutes of its hosts). An operator whose clock runs behind by more
+is refused as ``stale_hello`` with the skew named; one whose clock runs ahead is not refused."""
 HELLO_BURST = 10
 HELLO_RATE_PER_S = 20.0
 """Token bucket for answering HELLOs that are not newer than the newest answered: a flood of
@@ -228,6 +235,9 @@ class Session:
     until the first DATA of ``current`` arrives."""
     refusal: str | None = None
     """Why the last handshake was refused (a mismatch named field by field), if one was."""
+    served_since_refusal: bool = False
+    """A session began after that refusal (a corrected operator came): the refusal is reported,
+    but no longer fails the run."""
     news: deque[News] = field(default_factory=deque)
     outbox: list[tuple[bytes, Address]] = field(default_factory=list)
     hellos_sent: int = 0
@@ -432,6 +442,14 @@ class Session:
             return Received(
                 ReceiveStatus.WRONG_ROLE, None, f"a HELLO from a peer that is a {hello.role}"
             )
+        behind_ns = now_ns + self.wall_offset_ns - hello.timestamp_ns
+        if behind_ns > HELLO_WINDOW_NS:
+            return Received(
+                ReceiveStatus.STALE_HELLO,
+                None,
+                f"stamped {behind_ns / 1e9:.0f} s before this host's clock (more than "
+                f"{HELLO_WINDOW_NS // 1_000_000_000} s: captured, or the hosts' clocks differ)",
+            )
         fresh = hello.timestamp_ns > self._newest_hello_ts
         if not fresh and self.alive(now_ns):
             return Received(
@@ -452,6 +470,7 @@ class Session:
         if differs is not None:
             if fresh:  # an old run's mismatched HELLO is answered, but never fails this run
                 self.refusal = differs
+                self.served_since_refusal = False
                 self.news.append(Refused(differs))
             return Received(ReceiveStatus.MISMATCH, None, differs)
         keyed = self._keyed(keys, addr, now_ns)
@@ -491,6 +510,7 @@ class Session:
         differs = mismatch(self.params, reply.params)
         if differs is not None:
             self.refusal = differs
+            self.served_since_refusal = False
             self._move("mismatch")
             self.news.append(Refused(differs))
             return Received(ReceiveStatus.MISMATCH, None, differs)
@@ -540,6 +560,7 @@ class Session:
             else:
                 self._retire(old)
         self.current = keyed
+        self.served_since_refusal = self.refusal is not None
         replaced = None if old is None else old.session_id
         self.news.append(Established(keyed.session_id, keyed.peer, replaced))
 

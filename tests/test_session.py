@@ -17,6 +17,7 @@ from hapnet.core.codecs.base import Frame
 from hapnet.session import (
     HELLO_BURST,
     HELLO_RETRY_NS,
+    HELLO_WINDOW_NS,
     MS,
     TRANSITIONS,
     Established,
@@ -285,6 +286,39 @@ def test_old_hellos_cost_no_more_than_the_response_budget_when_the_link_is_dead(
     assert to.session_id == op.session_id, "answering a hello never changes the session"
 
 
+def _responder_at_wall(seed: int) -> Session:
+    """A teleoperator whose wall clock reads WALL_NS at the monotonic clock's zero."""
+    return Session("teleoperator", PARAMS, PSK, entropy(seed), wall_offset_ns=WALL_NS)
+
+
+@pytest.mark.parametrize("params", [PARAMS, LinkParams(3, 2, 20, 1, 40.0, 1000.0)])
+def test_a_hello_stamped_past_the_window_is_stale_even_in_a_fresh_process(
+    params: LinkParams,
+) -> None:
+    to = _responder_at_wall(5)  # just started: it has answered no HELLO to compare with
+    now = 10 * MS
+    captured = operator(6, params=params, wall=WALL_NS - HELLO_WINDOW_NS - 10**9)
+    captured.poll(0)
+    received = to.receive(captured.outbox.pop()[0], EVIL, now)
+    assert received.status == "stale_hello"
+    assert "121 s before this host's clock" in received.detail
+    # No answer (no DH), no pending session, and an old run's mismatch fails nothing.
+    assert not to.outbox and not to._pending and to.refusal is None
+    assert not any(isinstance(n, Refused) for n in to.news)
+
+
+def test_a_hello_inside_the_window_is_answered_and_a_current_mismatch_refused() -> None:
+    to = _responder_at_wall(7)
+    behind = operator(8, wall=WALL_NS - HELLO_WINDOW_NS + 10**9)  # a clock 119 s behind
+    behind.poll(0)
+    assert to.receive(behind.outbox.pop()[0], OP, MS).status == "handshake"
+    other = _responder_at_wall(9)
+    mismatched = operator(10, params=LinkParams(3, 2, 20, 1, 40.0, 1000.0), wall=WALL_NS)
+    mismatched.poll(0)
+    assert other.receive(mismatched.outbox.pop()[0], OP, MS).status == "mismatch"
+    assert other.refusal is not None and "k = 20" in other.refusal
+
+
 def test_a_fresh_hello_is_never_rate_limited() -> None:
     _, to = connect()
     for seed in range(HELLO_BURST + 1):
@@ -544,3 +578,20 @@ def test_late_answers_to_retried_hellos_are_superseded_not_rejected() -> None:
         answers.append(to.outbox.pop()[0])
     statuses = [op.receive(a, TO, 3 * HELLO_RETRY_NS).status for a in answers]
     assert statuses == ["handshake", "superseded", "superseded"]
+
+
+def test_a_refusal_followed_by_a_served_peer_no_longer_fails_the_run() -> None:
+    to = _responder_at_wall(11)
+    wrong = operator(12, params=LinkParams(3, 2, 20, 1, 40.0, 1000.0), wall=WALL_NS)
+    wrong.poll(0)
+    exchange(wrong, to, 0)
+    assert to.refusal is not None and not to.served_since_refusal
+    right = operator(13, wall=WALL_NS + MS)
+    right.poll(MS)
+    exchange(right, to, MS)
+    assert to.receive(send(right, 2 * MS), OP, 2 * MS).status == "ok"  # the session begins
+    assert to.served_since_refusal and to.refusal is not None  # still reported
+    again = operator(14, params=LinkParams(3, 2, 20, 1, 40.0, 1000.0), wall=WALL_NS + 3 * MS)
+    again.poll(3 * MS)
+    exchange(again, to, 3 * MS)  # a newer refusal counts again
+    assert not to.served_since_refusal

@@ -367,6 +367,22 @@ def test_a_mismatch_is_refused_by_name_on_both_sides(
     assert op_summary["session"]["sessions"] == to_summary["session"]["sessions"] == 0
 
 
+def test_a_mismatch_fails_no_run_once_a_matching_operator_is_served(key_file: Path) -> None:
+    port = free_port()
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
+    listening(to)
+    wrong = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--k", "20")
+    finish(wrong, rc=1)
+    right = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--seconds", "1")
+    right_summary, _ = finish(right)
+    to.send_signal(signal.SIGTERM)
+    to_summary, to_err = finish(to)  # exit 0: it served the corrected operator
+    assert "refused a handshake: peer has k = 20" in to_err
+    assert "(a matching peer was served after it)" in to_err
+    assert to_summary["session"]["refused"].startswith("peer has k = 20")
+    assert to_summary["session"]["sessions"] == right_summary["session"]["sessions"] == 1
+
+
 def _until(proc: subprocess.Popen[str], marker: str) -> None:
     """Read the daemon's stderr until a line with ``marker`` (a state it reports)."""
     assert proc.stderr is not None
