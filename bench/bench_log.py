@@ -25,9 +25,10 @@ from typing import Any
 from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.keys import LOOPBACK_KEY
 from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
+from hapnet.record.framing import pack_frame, unpack_frames
 from hapnet.record.records import Record
 from hapnet.record.topics import Recorder
-from hapnet.record.writer import LogWriter, pack_frame, unpack_frames
+from hapnet.record.writer import LogWriter
 
 MS = 1_000_000
 

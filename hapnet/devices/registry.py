@@ -13,10 +13,20 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from importlib.metadata import entry_points
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hapnet.errors import ConfigError
+
+if TYPE_CHECKING:
+    from importlib.metadata import EntryPoints
+
+
+def entry_points(group: str) -> EntryPoints:
+    """The installed entry points of ``group``; importlib.metadata (and the email package it
+    brings) is imported only when a device is looked up by name, not at every daemon's start."""
+    from importlib.metadata import entry_points as installed
+
+    return installed(group=group)
 
 GROUP = "hapnet.devices"
 BUILTIN = ("sim", "sim-measured")

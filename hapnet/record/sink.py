@@ -25,8 +25,8 @@ import sys
 from collections import deque
 from pathlib import Path
 
+from hapnet.record.framing import pack_frame
 from hapnet.record.records import Record
-from hapnet.record.writer import pack_frame
 from hapnet.summary import LogSummary
 
 _PIPE_BYTES = 1 << 20

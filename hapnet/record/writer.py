@@ -25,14 +25,13 @@ import json
 import os
 import select
 import signal
-import struct
 import sys
 import time
 from typing import IO, Any
 
-import msgpack
 from mcap.writer import CompressionType, Writer
 
+from hapnet.record.framing import unpack_frames
 from hapnet.record.records import Record
 from hapnet.record.schema import (
     EVENTS_LOG_TOPIC,
@@ -49,26 +48,6 @@ FLUSH_INTERVAL_S = 1.0
 """A chunk is closed and flushed at least this often: what a SIGKILL of both processes can lose."""
 CHUNK_SIZE = 4 << 20
 """A chunk also closes at this many uncompressed bytes (about 4 s of a 1-DoF raw log)."""
-_LENGTH = struct.Struct("<I")
-
-
-def pack_frame(records: list[Record]) -> bytes:
-    """One input frame."""
-    body: bytes = msgpack.packb(records, use_bin_type=True)
-    return _LENGTH.pack(len(body)) + body
-
-
-def unpack_frames(buffer: bytearray) -> list[list[Record]]:
-    """Take every complete frame off the front of ``buffer``."""
-    frames: list[list[Record]] = []
-    while len(buffer) >= _LENGTH.size:
-        (length,) = _LENGTH.unpack_from(buffer)
-        end = _LENGTH.size + length
-        if len(buffer) < end:
-            break
-        frames.append(msgpack.unpackb(bytes(buffer[_LENGTH.size : end]), raw=False))
-        del buffer[:end]
-    return frames
 
 
 def _schemas(config: Record) -> dict[str, dict[str, Any]]:

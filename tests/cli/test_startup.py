@@ -71,3 +71,17 @@ def test_an_unknown_command_is_named() -> None:
         timeout=120,
     )
     assert done.returncode == 2 and "No such command 'operater'" in done.stderr
+
+
+def test_a_daemon_loads_neither_the_mcap_library_nor_package_metadata() -> None:
+    """The writer process writes MCAP, not the daemon; entry points are read only when a device
+    is looked up by name (each cost tens of ms of every daemon's start)."""
+    probe = (
+        "import sys; import hapnet.cli.daemon_cmd; "
+        "print(sorted(m for m in ('mcap', 'email', 'importlib.metadata') if m in sys.modules))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"

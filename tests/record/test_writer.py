@@ -14,11 +14,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
+from hapnet.record.framing import pack_frame, unpack_frames
 from hapnet.record.reader import LogError, read_log
 from hapnet.record.records import Record
 from hapnet.record.recover import RecoverError, recover
 from hapnet.record.sink import McapSink, unique_paths
-from hapnet.record.writer import LogWriter, pack_frame, unpack_frames
+from hapnet.record.writer import LogWriter
 
 CONFIG: Record = (
     "/hapnet/config",
