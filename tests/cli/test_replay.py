@@ -11,6 +11,7 @@ import signal
 import subprocess
 import time
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +23,7 @@ from hapnet.core.energy import accumulate_energy
 from hapnet.record.reader import read_log
 from hapnet.record.recode import encoder_input
 from tests.cli.test_daemons import start_operator
-from tests.procs import EXE
+from tests.procs import EXE, wait_for_line
 from tests.results import load_result
 
 JS = Path(__file__).parent.parent / "record" / "js"
@@ -328,3 +329,41 @@ def test_end_to_end_margin_needs_no_clock_sync(
         assert after[name].final_margin_j == before[name].final_margin_j
         assert after[name].passive is True
         assert min(before[name].min_margin_j) >= 0
+
+
+@pytest.fixture
+def tiny_disk(tmp_path: Path) -> Iterator[Path]:
+    """A 256 KiB tmpfs (root: this suite's machine), unmounted afterwards."""
+    mount = tmp_path / "tiny"
+    mount.mkdir()
+    made = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)], capture_output=True
+    )
+    if made.returncode != 0:  # CI runs as root and must run it (HAPNET_CI: fail, not skip)
+        reason = f"cannot mount a tmpfs here: {made.stderr.decode().strip()}"
+        if os.environ.get("HAPNET_CI"):
+            pytest.fail(reason)
+        pytest.skip(reason)
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_a_full_disk_stops_the_log_not_the_link(tiny_disk: Path, key_file: Path) -> None:
+    # Raw at 1 kHz fills 256 KiB in a few seconds: the writer hits ENOSPC, says why and exits;
+    # the daemon says so once, counts it, and runs to its end without its log.
+    log = tiny_disk / "op.mcap"
+    proc = start_operator(key_file, "--log", str(log), "--codec", "raw", "--seconds", "60")
+    said = wait_for_line(proc, "the log stopped")
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    err = said + err
+    assert "Traceback" not in err
+    assert (
+        err.count("the log stopped: No space left on device; the link goes on without its log") == 1
+    )
+    summary = load_result(out)
+    assert summary["log"]["failure"] == "the log stopped: No space left on device"
+    assert summary["events"]["LogFailed"] == 1
+    assert summary["ticks"] > 0
