@@ -369,7 +369,9 @@ def _daemon(
         if resolver is not None:
             resolver.stop()
         if ticks is not None:
-            ticks.close()
+            ticks.close()  # the tick thread has ended: nothing pings any more
+            if ticks.notifier is not None:
+                ticks.notifier.close()
         service.close()  # after an error at start (after a run it was closed already)
     click.echo(json.dumps(to_json(summary)) if as_json else format_summaries({role: summary}))
     _exit_verdict({role: (service, summary)}, errors, fail_on_late, config.seconds is not None)
