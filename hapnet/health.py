@@ -61,6 +61,9 @@ class Health:
     device_faults: int = 0
     clipped_ticks: int = 0
     ticks: int = 0
+    stale_hellos: int = 0
+    """HELLOs refused as ``stale_hello``: replays, or an operator whose clock runs behind."""
+    sessions: int = 0
 
     @property
     def loop_behind(self) -> bool:
@@ -157,6 +160,13 @@ class Health:
                 f"{role}: the link carried data one way only for {self.one_way_s:.2f} s; the "
                 "device was held in its safe state meanwhile"
             )
+        if self.stale_hellos and not self.sessions:
+            lines.append(
+                f"{role}: {self.stale_hellos} HELLO(s) refused as stale and no session began: "
+                "replayed HELLOs, or an operator whose clock runs more than 2 minutes behind this "
+                "host's (the log's DatagramRejected events give the skew; keep the clocks in step "
+                "with NTP)"
+            )
         trips = self.watchdog_trips - self.expected_trips
         if trips > 0:
             lines.append(
@@ -201,4 +211,6 @@ def health(summary: Mapping[str, Any]) -> Health:
         device_faults=sum(int(v) for v in (device.get("faults") or {}).values()),
         clipped_ticks=int(device.get("clipped_ticks", 0)),
         ticks=int(summary.get("ticks", 0)),
+        stale_hellos=int((rx.get("statuses") or {}).get("stale_hello", 0)),
+        sessions=int((summary.get("session") or {}).get("sessions", 0)),
     )

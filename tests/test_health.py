@@ -79,6 +79,18 @@ def test_device_clips_and_faults_get_a_line() -> None:
     assert "(57%)" in lines[0] and "66 time(s)" in lines[1]
 
 
+def test_stale_hellos_with_no_session_name_the_clocks() -> None:
+    refused = summary(0, 0, 400.0)
+    refused["command"] = {"direction": "rx", "late": 0, "statuses": {"stale_hello": 12}}
+    refused["reflection"] = {"direction": "tx"}
+    refused["session"] = {"sessions": 0}
+    (line,) = health(refused).headlines("teleoperator")
+    assert line.startswith("teleoperator: 12 HELLO(s) refused as stale and no session began")
+    assert "more than 2 minutes behind this host's" in line
+    refused["session"] = {"sessions": 1}  # a session began: the stale ones were replays
+    assert health(refused).headlines("teleoperator") == []
+
+
 def test_overruns_and_refused_real_time_each_get_a_line() -> None:
     s = summary(0, 0, 400.0)
     s["overruns"] = {"count": 3, "caught_up_ticks": 1, "skipped_ticks": 40}

@@ -28,6 +28,7 @@ def entry_points(group: str) -> EntryPoints:
 
     return installed(group=group)
 
+
 GROUP = "hapnet.devices"
 BUILTIN = ("sim", "sim-measured")
 
