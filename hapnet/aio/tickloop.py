@@ -239,16 +239,26 @@ class TickLoop:
         Nothing is read between the wake and the tick: a datagram that arrives after the wait
         timed out (or during the spin) is handled at the start of the next wait, right after the
         tick, so the tick reads its clock at once (an empty drain of every socket cost 22-28 µs
-        at p50 here, all of it on the critical path)."""
+        at p50 here, all of it on the critical path). A loop already behind its deadline, with no
+        wait to make, looks at its sockets once without waiting."""
         wake_ns = deadline_ns - self.spin_ns
+        waited = False
         while not self._stop.is_set():
             remaining = wake_ns - time.monotonic_ns()
             if remaining <= 0:
                 break
+            waited = True
             if not budget.open_sockets or budget.spent():
                 time.sleep(remaining / 1e9)  # the rest waits in the socket buffer
                 break
             ready, _, _ = select.select(budget.open_sockets, [], [], remaining / 1e9)
+            if ready:
+                budget.drain(ready)
+        if not waited and budget.open_sockets:
+            # Behind already (no deadline ahead to wait for): look once without waiting, or a
+            # loop that stays behind would never read its socket. Late anyway, so off the
+            # critical path of an on-time tick.
+            ready, _, _ = select.select(budget.open_sockets, [], [], 0)
             if ready:
                 budget.drain(ready)
         while time.monotonic_ns() < deadline_ns:  # the spin: no wake-up latency

@@ -243,3 +243,34 @@ def test_a_skip_never_runs_past_the_tick_limit() -> None:
         assert summary["events"]["TickOverrun"] == 1  # reported though no tick followed
     finally:
         service.close()
+
+
+def test_a_loop_always_behind_its_deadlines_still_reads_its_socket() -> None:
+    """Every tick takes longer than the period, so no deadline is ever ahead and the loop never
+    waits: what arrives must still be read between ticks (CI beside the whole suite saw a
+    loopback whose link never carried data both ways when it was not)."""
+    pair = make_pair("eds", 10)
+    service = Service(pair.op, pair.hsi, ("127.0.0.1", 0), ticks_limit=60)
+    service.open()
+    done = threading.Event()
+    loop = TickLoop(realtime.RealtimeRequest("off"))
+    loop.start()
+    original = pair.op.tick
+
+    def slow_tick(now_ns: int, dev: object) -> object:
+        time.sleep(0.0015)  # 1.5 periods
+        return original(now_ns, dev)  # type: ignore[arg-type]
+
+    pair.op.tick = slow_tick  # type: ignore[method-assign, assignment]
+    undo = run_prepared([(loop, [service])], done.set)
+    try:
+        while pair.op.ticks < 5:  # it runs, behind: now send it something
+            time.sleep(0.001)
+        _flood(service.listen[1], 20)
+        assert done.wait(10)
+    finally:
+        loop.stop()
+        undo()
+        service.close()
+    statuses = service.endpoint.statuses
+    assert statuses["malformed"] + statuses["bad_version"] == 20
