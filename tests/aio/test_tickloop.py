@@ -7,6 +7,7 @@ import os
 import socket
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import pytest
@@ -185,28 +186,41 @@ def test_pinning_to_a_cpu_outside_the_allowed_set_is_refused() -> None:
     assert state.cpu is None and any("--cpu 4096" in r for r in state.refused)
 
 
-def test_a_stall_is_skipped_not_queued_and_the_tick_count_holds() -> None:
+def _run_with_tick(
+    ticks: int, wrap: Callable[[int], None], meanwhile: Callable[[Service], None] = lambda s: None
+) -> Service:
+    """An operator service ticked ``ticks`` times by a real tick thread, each tick after
+    ``wrap(tick)`` (a stall, a slow tick); ``meanwhile`` runs on this thread during the run."""
     pair = make_pair("eds", 10)
-    service = Service(pair.op, pair.hsi, ("127.0.0.1", 0), ticks_limit=400)
+    service = Service(pair.op, pair.hsi, ("127.0.0.1", 0), ticks_limit=ticks)
     service.open()
     done = threading.Event()
     loop = TickLoop(realtime.RealtimeRequest("off"))
     loop.start()
     original = pair.op.tick
 
-    def stalling_tick(now_ns: int, dev: object) -> object:
-        if pair.op.ticks == 100:
-            time.sleep(0.05)  # 50 ms inside tick 100: at least 48 deadlines pass
+    def wrapped_tick(now_ns: int, dev: object) -> object:
+        wrap(pair.op.ticks)
         return original(now_ns, dev)  # type: ignore[arg-type]
 
-    pair.op.tick = stalling_tick  # type: ignore[method-assign, assignment]
+    pair.op.tick = wrapped_tick  # type: ignore[method-assign, assignment]
     undo = run_prepared([(loop, [service])], done.set)
     try:
+        meanwhile(service)
         assert done.wait(10)
     finally:
         loop.stop()
         undo()
         service.close()
+    return service
+
+
+def test_a_stall_is_skipped_not_queued_and_the_tick_count_holds() -> None:
+    def stall(tick: int) -> None:
+        if tick == 100:
+            time.sleep(0.05)  # 50 ms inside tick 100: at least 48 deadlines pass
+
+    service = _run_with_tick(400, stall)
     summary: dict[str, Any] = to_json(service.summary())
     overruns = summary["overruns"]
     assert summary["ticks"] == 400  # the timeline: skipped ticks count
@@ -249,28 +263,15 @@ def test_a_loop_always_behind_its_deadlines_still_reads_its_socket() -> None:
     """Every tick takes longer than the period, so no deadline is ever ahead and the loop never
     waits: what arrives must still be read between ticks (CI beside the whole suite saw a
     loopback whose link never carried data both ways when it was not)."""
-    pair = make_pair("eds", 10)
-    service = Service(pair.op, pair.hsi, ("127.0.0.1", 0), ticks_limit=60)
-    service.open()
-    done = threading.Event()
-    loop = TickLoop(realtime.RealtimeRequest("off"))
-    loop.start()
-    original = pair.op.tick
 
-    def slow_tick(now_ns: int, dev: object) -> object:
+    def slow(tick: int) -> None:
         time.sleep(0.0015)  # 1.5 periods
-        return original(now_ns, dev)  # type: ignore[arg-type]
 
-    pair.op.tick = slow_tick  # type: ignore[method-assign, assignment]
-    undo = run_prepared([(loop, [service])], done.set)
-    try:
-        while pair.op.ticks < 5:  # it runs, behind: now send it something
+    def flood_once_behind(service: Service) -> None:
+        while service.endpoint.ticks < 5:  # it runs, behind: now send it something
             time.sleep(0.001)
         _flood(service.listen[1], 20)
-        assert done.wait(10)
-    finally:
-        loop.stop()
-        undo()
-        service.close()
+
+    service = _run_with_tick(60, slow, flood_once_behind)
     statuses = service.endpoint.statuses
     assert statuses["malformed"] + statuses["bad_version"] == 20

@@ -23,7 +23,7 @@ from hapnet.cli.main import main
 
 from hapnet.record.reader import read_log
 from hapnet.wire import MessageType
-from tests.procs import EXE, free_port, listening
+from tests.procs import EXE, free_port, listening, wait_for_line
 from tests.results import load_result
 
 Addr = tuple[str, int]
@@ -383,27 +383,17 @@ def test_a_mismatch_fails_no_run_once_a_matching_operator_is_served(key_file: Pa
     assert to_summary["session"]["sessions"] == right_summary["session"]["sessions"] == 1
 
 
-def _until(proc: subprocess.Popen[str], marker: str) -> None:
-    """Read the daemon's stderr until a line with ``marker`` (a state it reports)."""
-    assert proc.stderr is not None
-    seen = ""
-    while marker not in seen:
-        line = proc.stderr.readline()
-        assert line, f"exited before '{marker}': {seen}"
-        seen += line
-
-
 def test_a_restarted_teleoperator_is_back_within_a_second(key_file: Path) -> None:
     # Each step waits for the state it needs (a link line), not for a window a slow start eats.
     port = free_port()
     op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}")
     first = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
-    _until(op, "link both_ways")
+    wait_for_line(op, "link both_ways")
     first.send_signal(signal.SIGTERM)
     finish(first)
-    _until(op, "link down")  # the goodbye
+    wait_for_line(op, "link down")  # the goodbye
     second = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
-    _until(op, "link both_ways")
+    wait_for_line(op, "link both_ways")
     op.send_signal(signal.SIGTERM)
     op_summary, _ = finish(op)
     second.send_signal(signal.SIGTERM)

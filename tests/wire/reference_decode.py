@@ -4,14 +4,15 @@ datagram, or the same :class:`~hapnet.errors.WireError` message."""
 
 from __future__ import annotations
 
-import msgpack
 import numpy as np
 
 from hapnet.core.codecs import FrameMode, codec_by_wire_id
 from hapnet.core.codecs.base import Frame
 from hapnet.core.energy import FloatArray
 from hapnet.errors import WireError
-from hapnet.wire.packet import _FLAG_BITS, MAX_DATAGRAM_BYTES, MAX_DOF, Datagram
+
+# The msgpack read and the integer checks are unchanged: only the float and mode checks went lean.
+from hapnet.wire.packet import _FLAG_BITS, MAX_DOF, Datagram, _int, _unpack
 
 _U63 = (1 << 63) - 1
 _BODY_FIELDS = 12
@@ -51,32 +52,6 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     ack_seq = _int(fields[11], "ack_seq", 0, _U63)
     frame = Frame(first_sample, values.reshape(width, dof), energy, modes)
     return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns, flags, ack_seq)
-
-
-def _unpack(data: bytes, count: int) -> list[object]:
-    try:
-        fields = msgpack.unpackb(
-            data,
-            raw=False,
-            use_list=True,
-            strict_map_key=True,
-            max_bin_len=MAX_DATAGRAM_BYTES,
-            max_array_len=count,
-            max_map_len=0,
-            max_str_len=0,
-            max_ext_len=0,
-        )
-    except Exception as exc:  # msgpack raises many types; all mean "malformed"
-        raise WireError(f"not msgpack: {type(exc).__name__}") from None
-    if type(fields) is not list or len(fields) != count:
-        raise WireError(f"expected an array of {count} fields")
-    return fields
-
-
-def _int(value: object, name: str, low: int, high: int) -> int:
-    if type(value) is not int or not low <= value <= high:
-        raise WireError(f"{name} = {value!r}: expected an integer in [{low}, {high}]")
-    return value
 
 
 def _widths(widths: tuple[int, ...], dof: int) -> tuple[int, ...]:
