@@ -17,7 +17,7 @@ import click
 from hapnet.aio.notify import Notifier
 from hapnet.aio.realtime import DEFAULT_PRIORITY, MODES, RealtimeRefusedError, RealtimeState
 from hapnet.aio.resolver import PeerResolver, literal_address
-from hapnet.aio.run import hold_stop_signals, run, serve
+from hapnet.aio.run import hold_stop_signals, release_stop_signals, run, serve
 from hapnet.aio.service import (
     CLOCK_OFFSET_NS,
     ResolveError,
@@ -334,20 +334,22 @@ def _daemon(
         service = _service(config, key, addresses)
     except HapnetError as exc:  # a device that does not load or open
         raise command_error(exc, overrides, config_file) from exc
-    hold_stop_signals()  # from here a SIGTERM stops the run cleanly, whenever it comes
     try:
         bound = service.open()
     except OSError as exc:
         detail = describe_os_error(exc)
         raise click.ClickException(f"cannot bind {config.listen}: {detail}") from exc
+    # From here a SIGTERM stops the run cleanly, whenever it comes (the try below puts the
+    # handlers back): before the socket was bound there was nothing to stop cleanly.
+    hold_stop_signals()
     ticks: TickLoop | None = None
     resolver = None
-    if peer_name is not None:
-        resolver = PeerResolver(
-            service.endpoint, "--peer", peer_name.host, peer_name.port, peer_name.family
-        )
-        resolver.resolve_once()  # at once, here: a name that resolves is there for tick 0
     try:
+        if peer_name is not None:
+            resolver = PeerResolver(
+                service.endpoint, "--peer", peer_name.host, peer_name.port, peer_name.family
+            )
+            resolver.resolve_once()  # at once, here: a name that resolves is there for tick 0
         ticks = _start_ticks(config)
         if log is not None or config.foxglove is not None:
             _open_log(service, config, log, ticks.state)
@@ -366,6 +368,7 @@ def _daemon(
         summary, errors = run(main)
         notifier.send("STOPPING=1")
     finally:
+        release_stop_signals()
         if resolver is not None:
             resolver.stop()
         if ticks is not None:
@@ -572,6 +575,7 @@ def loopback(
 
         summaries, errors = run(main)
     finally:
+        release_stop_signals()
         for ticker in ticks:
             ticker.close()
         for service in services:

@@ -31,6 +31,8 @@ def run(main: Callable[[], Awaitable[T]]) -> T:
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _stop_before_serve = threading.Event()
+_held: dict[int, Any] = {}
+"""The handlers :func:`hold_stop_signals` replaced, for :func:`release_stop_signals`."""
 
 
 def hold_stop_signals() -> None:
@@ -44,8 +46,18 @@ def hold_stop_signals() -> None:
     def note(signum: int, frame: object) -> None:
         _stop_before_serve.set()
 
+    _stop_before_serve.clear()
     for sig in _STOP_SIGNALS:
+        _held.setdefault(sig, signal.getsignal(sig))
         signal.signal(sig, note)
+
+
+def release_stop_signals() -> None:
+    """Put back the handlers :func:`hold_stop_signals` replaced (a command run inside another
+    program, a test's, leaves its handlers as it found them, also after an error at start)."""
+    while _held:
+        sig, handler = _held.popitem()
+        signal.signal(sig, handler)
 
 
 _INTERNAL_ERRORS_SHOWN = 3

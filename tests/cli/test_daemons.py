@@ -206,3 +206,16 @@ def test_a_bad_value_names_the_flag_typed_or_the_config_file(tmp_path: Path) -> 
     result = runner.invoke(main, ["teleoperator", "--config", str(config), "--key-file", "k"])
     assert f"{config}: rt_priority = 120 is out of range; allowed: 1 to 99" in result.output
     assert "Traceback" not in result.output
+
+
+def test_a_command_run_in_process_leaves_the_signal_handlers_as_it_found_them(
+    key_file: Path,
+) -> None:
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    assert CliRunner().invoke(main, ["loopback", "--seconds", "0.2"]).exit_code == 0
+    # An error after the socket is bound (a log that cannot be created) puts them back too.
+    log = "/proc/hapnet-no-such-dir/op.mcap"
+    args = ["teleoperator", "--key-file", str(key_file), "--log", log, "--seconds", "1"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 1 and "cannot open the log" in result.output
+    assert {sig: signal.getsignal(sig) for sig in before} == before
