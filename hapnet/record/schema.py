@@ -177,6 +177,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "tick": _INT,
             "kind": _doc(_STR, "the event class, e.g. FrameLate, ClockSlipped"),
             "reason": _STR,
+            "ticks_run": _doc(
+                _INT, "ticks the run had counted when this was logged, skipped ones included"
+            ),
         },
     ),
     "/hapnet/log": _object(

@@ -165,7 +165,12 @@ class Recorder:
 
     def event(self, event: events.Event, now_ns: int) -> Record:
         """The ``/hapnet/events`` record of one event."""
-        message = {"tick": event.tick, "kind": type(event).__name__, "reason": describe(event)}
+        message = {
+            "tick": event.tick,
+            "kind": type(event).__name__,
+            "reason": describe(event),
+            "ticks_run": self.endpoint.ticks,
+        }
         return ("/hapnet/events", now_ns + self.clock_offset_ns, message)
 
     def sent(self, sent: Sequence[tuple[Datagram, bytes]], now_ns: int) -> list[Record]:

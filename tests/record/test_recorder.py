@@ -189,3 +189,27 @@ def test_the_encoder_input_has_a_zero_wave_at_each_skipped_tick() -> None:
     x = encoder_input(log)
     expected = [[1, -1], [2, -2], [0, 0], [0, 0], [0, 0], [3, -3], [-1, 1]]
     np.testing.assert_array_equal(x, np.array(expected, dtype=float))
+
+
+def test_ticks_skipped_at_the_very_end_still_count_in_the_report() -> None:
+    """A skip is the last thing a run did: no energy record follows it, but its event says how
+    many ticks the run had counted, so the report's count is the live one."""
+    from hapnet.record.reader import LogData, _dispatch
+    from hapnet.record.report import side_report
+    from tests.record.logged import _drain
+
+    pair = make_pair("eds", 10)
+    op, _ = run_logged(pair, 200)
+    op.endpoint.overrun(5 * MS, 0, 3)
+    op.endpoint.skip(3, 200 * MS)
+    _drain(op, 200 * MS)
+    assert op.endpoint.ticks == 203
+    log = LogData("end.mcap", 0)
+    for topic, time_ns, message in op.records:
+        if topic in SCHEMAS:
+            jsonschema.validate(message, SCHEMAS[topic])
+        _dispatch(log, topic, time_ns, message)
+    c = pair.op.config
+    log.config.update(fs_hz=c.fs_hz, dof=c.dof, codec=c.codec, k=c.k)
+    assert int(log.energy.array("tick")[-1]) + 1 == 200
+    assert side_report(log).ticks == 203
