@@ -289,9 +289,12 @@ def test_an_earlier_runs_datagrams_from_a_foreign_port_change_nothing(
     assert sent["data"] > 50
     assert statuses["unknown_session"] == sent["data"]
     # The old HELLO is answered at most once (before the real session is alive: the answer is
-    # useless to the attacker); every later copy is refused as replayed or stale.
+    # useless to the attacker); every later copy is refused as replayed or stale. The real
+    # operator's HELLOs are answered too: one, or more if a busy machine made it retry (CI saw
+    # 3 answers in all), each at most once.
     refused = statuses.get("stale_hello", 0) + statuses.get("replayed", 0)
-    assert refused >= sent["data"] - 1 and statuses["handshake"] <= 2
+    assert refused >= sent["data"] - 1
+    assert statuses["handshake"] <= op["session"]["hellos_sent"] + 1
     assert "PeerRestarted" not in to["events"]
 
 
