@@ -90,9 +90,10 @@ HELLO_WINDOW_NS = 120 * 1_000_000_000
 """Responder: a HELLO stamped more than 2 minutes before this host's wall clock is stale, even in
 a process just started (which has answered no HELLO to compare with). A captured HELLO then
 costs a responder nothing after 2 minutes, and a mismatched one older than that can never fail a
-run (a younger one fails it only if no session follows: ``served_since_refusal``). The price: the hosts' wall clocks must agree within 2 minutes (NTP keeps them within
-milliseconds; Kerberos asks 5 minutes of its hosts). An operator whose clock runs behind by more
-is refused as ``stale_hello`` with the skew named; one whose clock runs ahead is not refused."""
+run (a younger one fails it only if no session follows: ``served_since_refusal``). The price:
+the hosts' wall clocks must agree within 2 minutes (NTP keeps them within milliseconds; Kerberos
+asks 5 minutes of its hosts). An operator whose clock runs behind by more is refused as
+``stale_hello`` with the skew named; one whose clock runs ahead is not refused."""
 HELLO_BURST = 10
 HELLO_RATE_PER_S = 20.0
 """Token bucket for answering HELLOs that are not newer than the newest answered: a flood of
