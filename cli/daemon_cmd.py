@@ -362,7 +362,7 @@ def _daemon(
 
         async def main() -> tuple[DaemonSummary, int]:
             assert ticks is not None
-            errors = await serve([service], ticks)
+            errors = await serve([(ticks, [service])])
             return service.summary(), errors
 
         summary, errors = run(main)
@@ -560,8 +560,8 @@ def loopback(
             to.endpoint.set_peer(op.open())
         except OSError as exc:
             raise click.ClickException(f"cannot bind: {describe_os_error(exc)}") from exc
-        # One tick thread per side, as on two hosts: the teleoperator's ticks no longer wait
-        # for the operator's. Half a period apart, so the two do not wake into one GIL at once.
+        # One tick thread per side, as on two hosts: neither side's tick waits for the other's.
+        # Half a period apart, so the two do not wake into one GIL at once.
         for config in configs:
             period_ns = round(1e9 / config.fs_hz)
             ticks.append(_start_ticks(config, phase_ns=len(ticks) * period_ns // 2))
@@ -570,7 +570,7 @@ def loopback(
                 _open_log(service, config, log, ticker.state)
 
         async def main() -> tuple[LoopbackSummary, int]:
-            errors = await serve(services, ticks)
+            errors = await serve([(t, [s]) for t, s in zip(ticks, services, strict=True)])
             return LoopbackSummary(op.summary(), to.summary()), errors
 
         summaries, errors = run(main)

@@ -58,6 +58,7 @@ def release_stop_signals() -> None:
     while _held:
         sig, handler = _held.popitem()
         signal.signal(sig, handler)
+    _stop_before_serve.clear()  # a signal held for one run never stops the next
 
 
 _INTERNAL_ERRORS_SHOWN = 3
@@ -84,18 +85,14 @@ def _print_internal_error(counts: list[int], exc: BaseException) -> None:
           file=sys.stderr)  # fmt: skip
 
 
-async def serve(services: list[Service], ticks: TickLoop | list[TickLoop]) -> int:
-    """Tick every service on its tick thread (started: real time applied) until each reaches
-    its tick limit, one fails, or SIGINT/SIGTERM arrives; every tick thread has ended when this
-    returns. ``ticks``: one thread for all the services, or one per service (``loopback``'s two
-    sides, each on a thread of its own as on two hosts).
+async def serve(runs: list[tuple[TickLoop, list[Service]]]) -> int:
+    """Tick each group of services on its tick thread (started: real time applied) until each
+    service reaches its tick limit, one fails, or SIGINT/SIGTERM arrives; every tick thread has
+    ended when this returns. A daemon has one thread; ``loopback`` one per side, as two hosts.
 
     Returns how many internal errors were caught (0 in a healthy run).
     """
-    loops = ticks if isinstance(ticks, list) else [ticks]
-    groups = [[s] for s in services] if isinstance(ticks, list) else [services]
-    if len(loops) != len(groups):
-        raise ValueError("one tick thread per service, or one for all")
+    services = [service for _, group in runs for service in group]
     loop = asyncio.get_running_loop()
     warm_up()
     errors = [0]
@@ -111,24 +108,24 @@ async def serve(services: list[Service], ticks: TickLoop | list[TickLoop]) -> in
 
     def one_finished() -> None:  # on the event loop: every thread done, or a service failed
         done_loops[0] += 1
-        if done_loops[0] == len(loops) or any(s.failure for s in services):
+        if done_loops[0] == len(runs) or any(s.failure for s in services):
             finished.set()
 
     def on_finished() -> None:  # on a tick thread: one hop to the loop, once per thread
         with contextlib.suppress(RuntimeError):  # the loop has closed
             loop.call_soon_threadsafe(one_finished)
 
-    undo = run_prepared(list(zip(loops, groups, strict=True)), on_finished)
+    undo = run_prepared(runs, on_finished)
     waiters = {asyncio.create_task(finished.wait()), asyncio.create_task(stop.wait())}
     try:
         await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
     finally:
         for waiter in waiters:
             waiter.cancel()
-        for ticker in loops:
+        for ticker, _ in runs:
             ticker.stop()
         undo()
-        for ticker, group in zip(loops, groups, strict=True):
+        for ticker, group in runs:
             if ticker.error is not None:
                 _print_internal_error(errors, ticker.error)
             state = ticker.state.as_dict() if ticker.state is not None else {}

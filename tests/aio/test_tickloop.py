@@ -3,6 +3,7 @@ the real-time request granted or refused clearly, and a stall handled by the ove
 
 from __future__ import annotations
 
+import asyncio
 import os
 import socket
 import threading
@@ -275,3 +276,51 @@ def test_a_loop_always_behind_its_deadlines_still_reads_its_socket() -> None:
     service = _run_with_tick(60, slow, flood_once_behind)
     statuses = service.endpoint.statuses
     assert statuses["malformed"] + statuses["bad_version"] == 20
+
+
+def test_serve_ticks_each_group_on_a_thread_of_its_own() -> None:
+    """``loopback``'s shape: two services, one tick thread each, both run to their limit."""
+    from hapnet.aio.run import run, serve
+
+    services = [_service(ticks=50), _service(ticks=50)]
+    threads: list[set[int]] = [set(), set()]
+    for service, seen in zip(services, threads, strict=True):
+        original = service.tick
+
+        def tick(deadline_ns: int, original: Any = original, seen: set[int] = seen) -> Any:
+            seen.add(threading.get_ident())
+            return original(deadline_ns)
+
+        service.tick = tick  # type: ignore[method-assign]
+    loops = [TickLoop(realtime.RealtimeRequest("off")) for _ in services]
+    for loop in loops:
+        loop.start()
+
+    async def main() -> int:
+        return await serve([(loop, [s]) for loop, s in zip(loops, services, strict=True)])
+
+    assert run(main) == 0
+    assert [s.endpoint.ticks for s in services] == [50, 50]
+    assert all(len(seen) == 1 for seen in threads) and threads[0] != threads[1]
+
+
+def test_a_stop_signal_before_serve_stops_the_run_at_once_and_handlers_come_back() -> None:
+    import signal
+
+    from hapnet.aio.run import hold_stop_signals, release_stop_signals, run, serve
+
+    before = signal.getsignal(signal.SIGTERM)
+    service = _service()  # no tick limit: only the signal ends it
+    loop = TickLoop(realtime.RealtimeRequest("off"))
+    loop.start()
+    hold_stop_signals()
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)  # held: this process goes on
+
+        async def main() -> int:
+            return await asyncio.wait_for(serve([(loop, [service])]), timeout=30)
+
+        assert run(main) == 0
+    finally:
+        release_stop_signals()
+    assert service.done and signal.getsignal(signal.SIGTERM) == before

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -219,3 +220,20 @@ def test_a_command_run_in_process_leaves_the_signal_handlers_as_it_found_them(
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 1 and "cannot open the log" in result.output
     assert {sig: signal.getsignal(sig) for sig in before} == before
+
+
+def test_loopback_runs_one_tick_thread_per_side(monkeypatch: pytest.MonkeyPatch) -> None:
+    from hapnet.cli import daemon_cmd
+
+    seen: list[list[tuple[object, list[object]]]] = []
+    serve = daemon_cmd.serve
+
+    async def recording(runs: list[Any]) -> int:
+        seen.append(runs)
+        errors: int = await serve(runs)
+        return errors
+
+    monkeypatch.setattr(daemon_cmd, "serve", recording)
+    assert CliRunner().invoke(main, ["loopback", "--seconds", "0.2"]).exit_code == 0
+    ((first, second),) = seen
+    assert first[0] is not second[0] and len(first[1]) == len(second[1]) == 1
