@@ -87,6 +87,14 @@ class LogData:
         """``operator`` or ``teleoperator`` (from ``/hapnet/config``)."""
         return str(self.config.get("role", "?"))
 
+    def ticks_run(self, *ticked: Columns) -> int:
+        """The run's tick count: one past the last tick any of ``ticked`` logged, or the events'
+        ``ticks_run`` where larger. Ticks the overload policy skipped log no per-tick message but
+        count, as they do live; a skip at the very end shows only in the events (logs before
+        that field: the per-tick messages alone)."""
+        last = [int(c.array("tick", np.int64)[-1]) + 1 for c in ticked if len(c)]
+        return max([0, *last, *(int(e.get("ticks_run", 0)) for e in self.events)])
+
 
 class _Counting:
     """A read-only stream wrapper that reports progress in bytes."""

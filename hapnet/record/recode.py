@@ -183,12 +183,13 @@ def encoder_input(log: LogData) -> FloatArray:
     """The wave this side's encoder took at every tick, indexed by tick.
 
     A tick the overload policy skipped (:mod:`hapnet.core.pacing`) has no ``/hapnet/signals``
-    message; the endpoint encoded a zero wave for it (``Endpoint.skip``), and so does this."""
+    message; the endpoint encoded a zero wave for it (``Endpoint.skip``), and so does this, up
+    to the run's last tick (skips at the very end included)."""
     values = log.signals.array("wave_out")
     if values.ndim != 2 or values.shape[0] == 0:
         raise ConfigError("recode", log.path, "a log with /hapnet/signals messages")
     ticks = log.signals.array("tick").astype(np.int64)
-    x = np.zeros((int(ticks[-1]) + 1, values.shape[1]))
+    x = np.zeros((log.ticks_run(log.signals), values.shape[1]))
     x[ticks] = values
     return x
 

@@ -162,10 +162,7 @@ def side_report(log: LogData) -> SideReport:
     """One side's report (``hapnet replay LOG``)."""
     config = log.config
     ts_s = 1.0 / float(config["fs_hz"])
-    # Ticks the overload policy skipped have no message but count, as they do live; a skip at
-    # the very end shows only in the events' count of the ticks run (logs before it: 0).
-    ticks = int(log.energy.array("tick", np.int64)[-1]) + 1 if len(log.energy) else 0
-    ticks = max([ticks, *(int(e.get("ticks_run", 0)) for e in log.events)])
+    ticks = log.ticks_run(log.energy) if len(log.energy) else 0
     seconds = ticks * ts_s
     start_ns = int(log.energy.time_ns[0]) if ticks else 0
     k = int(config["k"])

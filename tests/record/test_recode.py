@@ -75,3 +75,16 @@ def test_the_log_is_reproduced_frame_by_frame_across_sessions_and_stalls() -> No
     altered = _log_of(x, [0, 100], lambda s, f: True)
     altered.tx.values["values"][3] = [v + 1e-12 for v in altered.tx.values["values"][3]]
     assert recode(altered, "ids", 5).reproduces_log.identical == 39
+
+
+def test_ticks_skipped_at_the_very_end_are_encoded_as_the_endpoint_did() -> None:
+    """The overload policy skipped the run's last ticks: no ``/hapnet/signals`` for them, only
+    the events' ``ticks_run``; the endpoint encoded a zero wave for each, and so does recode
+    (CI once saw 598 recoded frames against the 599 of 2,995 ticks)."""
+    x = np.random.default_rng(2).normal(size=(200, 1))
+    log = _log_of(x[:197], [0], lambda s, f: True)
+    assert recode(log, "ids", 5).samples == 197
+    log.events.append({"kind": "Goodbye", "tick": 196, "time_ns": 199_000_000, "ticks_run": 200})
+    result = recode(log, "ids", 5)
+    assert result.samples == 200 and result.recoded.frames == 40
+    assert result.reproduces_log.unsent == 1  # the frame the last skipped ticks completed
