@@ -169,6 +169,14 @@ def _common(command: F) -> F:
             "authentication: anyone who connects sees the hand's position and force.",
         ),
         click.option(
+            "--accept-resent",
+            "accept_resent",
+            is_flag=True,
+            default=None,
+            help="Let 'hapnet replay --send' open a session with this daemon. It replaces the "
+            "live session, and the device plays the logged motion; refused by name otherwise.",
+        ),
+        click.option(
             "--exit-on-dead-link",
             "exit_on_dead_link_s",
             type=float,

@@ -167,7 +167,9 @@ def _plot(logs: list[LogData], path: Path) -> None:
     metavar="HOST:PORT",
     help="Send the (first) log's frames again to a running peer at HOST:PORT, with their original "
     "timing, in a new session: an operator's log starts the handshake; a teleoperator's log waits "
-    "on --listen for a HELLO from HOST:PORT (the operator). Needs --key-file.",
+    "on --listen for a HELLO from HOST:PORT (the operator). Needs --key-file, and a peer "
+    "started with --accept-resent (the new session replaces its live one). Exit 1 unless "
+    "the peer acknowledged every frame.",
 )
 @click.option("--key-file", default=None, help="--send: the link's pre-shared key (mode 600).")
 @click.option(
@@ -240,7 +242,8 @@ def _send(
         raise click.ClickException(f"--send: {exc}") from exc
     click.echo(
         f"session {result['session_id']:#010x} after {result['handshake_ms']:.1f} ms; "
-        f"sent {result['sent']} frames; lateness µs p50 {result['lateness_us_p50']:.0f}, "
+        f"sent {result['sent']} frames, all acknowledged; lateness µs p50 "
+        f"{result['lateness_us_p50']:.0f}, "
         f"max {result['lateness_us_max']:.0f}; send errors {result['send_errors']}",
         err=True,
     )

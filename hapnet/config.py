@@ -107,6 +107,9 @@ class DaemonConfig:
     max_velocity_m_per_s: float = 2.0
     """A measured device's velocity limit: teleoperator commands are clipped to it, a faster
     measured hand faults."""
+    accept_resent: bool = False
+    """Let ``hapnet replay --send`` open a session (``--accept-resent``): it replaces the live one,
+    and the device plays the logged motion. Refused by name otherwise."""
     exit_on_dead_link_s: float | None = None
     """Exit 1 once the link has been down or one-way this long (``--exit-on-dead-link``), so a
     supervisor (``Restart=on-failure``) restarts the daemon; None: never."""
@@ -189,6 +192,7 @@ class DaemonConfig:
             margin_ms=self.margin_ms,
             watchdog_ms=self.watchdog_ms,
             wave_filter_hz=self.wave_filter_hz,
+            accept_resent=self.accept_resent,
         )
 
 

@@ -162,6 +162,8 @@ class EndpointConfig:
     """Cut-off of the passive low-pass on the received wave (:class:`WaveFilter`); 0: none."""
     replay_window: int = 1024
     policy: HoldPolicy = HoldPolicy.HOLD
+    accept_resent: bool = False
+    """Take a session from ``hapnet replay --send`` (``--accept-resent``); refused otherwise."""
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
@@ -227,6 +229,7 @@ class Endpoint:
             wall_offset_ns=wall_offset_ns,
             silence_ns=round(config.watchdog_ms * 1e6),
             replay_window=config.replay_window,
+            accept_resent=config.accept_resent,
         )
         channels = (config.dof,)
         self.ts_s = 1.0 / config.fs_hz

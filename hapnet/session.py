@@ -69,7 +69,7 @@ from hapnet.wire import (
     seal,
 )
 from hapnet.wire.noise import DH_BYTES, Initiator, Responder, SessionKeys
-from hapnet.wire.packet import handshake_message, mac1_key, noise_part
+from hapnet.wire.packet import RESENT, handshake_message, mac1_key, noise_part
 
 Address = tuple[str, int]
 Entropy = Callable[[int], bytes]
@@ -81,8 +81,21 @@ PENDING_HELLOS = 8
 (2 s) still completes."""
 SENT_HELLO_IDS = 64
 """Initiator: ids of the HELLOs it sent that it still recognises (late answers: superseded)."""
-PENDING_SESSIONS = 8
-"""Responder: answered but unconfirmed sessions kept (the oldest is dropped)."""
+PENDING_SOURCES = 64
+"""Responder: source addresses with answered but unconfirmed sessions kept: no source can evict
+another source's pending sessions while they are young (``PENDING_LIFETIME_NS``); a HELLO from
+a new source when every slot is young is refused before any Noise work."""
+PENDING_PER_SOURCE = 8
+"""Of one source, the pending sessions of its newest 8 answered HELLOs (its own older ones make
+room): the initiator adopts the first answer to arrive of its last 8 HELLOs (``PENDING_HELLOS``),
+so on a path slower than its retries that answer is not the newest, and its session must still
+be pending here."""
+PENDING_PER_HOST = 8
+"""Of those, one host's (all its ports): a flood from many ports of one host takes 8 slots, and
+the other hosts keep the rest (a further port of that host is refused before Noise work)."""
+PENDING_LIFETIME_NS = 2_000_000_000
+"""A pending session this old may make room for another source's: the initiator accepts answers
+to its last 8 HELLOs (``PENDING_HELLOS`` × ``HELLO_RETRY_NS`` = 2 s), so an older one is dead."""
 SEEN_HELLOS = 4096
 """Responder: ephemeral keys of answered HELLOs remembered, so no HELLO is answered twice."""
 RETIRED_SESSIONS = 64
@@ -94,10 +107,27 @@ run (a younger one fails it only if no session follows: ``served_since_refusal``
 the hosts' wall clocks must agree within 2 minutes (NTP keeps them within milliseconds; Kerberos
 asks 5 minutes of its hosts). An operator whose clock runs behind by more is refused as
 ``stale_hello`` with the skew named; one whose clock runs ahead is not refused."""
-HELLO_BURST = 10
-HELLO_RATE_PER_S = 20.0
-"""Token bucket for answering HELLOs that are not newer than the newest answered: a flood of
-replayed HELLOs costs one AEAD check each, and at most 20 responses a second."""
+HELLO_CURRENT_NS = 5 * 1_000_000_000
+"""Responder: a mismatched HELLO stamped at most 5 s behind this host's clock is *current*: it
+refuses (fails the run unless a session follows). An older one is current only if its source
+repeats it as a live operator does, timestamps rising with the responder's clock
+(``RETRY_MATCH_NS``); a replay of captured ones, however many, is not."""
+RETRY_MATCH_NS = 100 * MS
+"""How closely two mismatched HELLOs' timestamp step must match their arrival step to be one
+live operator's retries (it retries every 250 ms; a replay arrives far faster than it was
+stamped)."""
+SOURCE_HELLO_BURST = 8
+SOURCE_HELLO_RATE_PER_S = 8.0
+"""Per source address, a token bucket for HELLOs that get Noise work (a read, and maybe a DH and
+a RESPONSE): a live operator sends 4 a second, each possibly twice (to the configured and the
+last authentic address; the copy is ``replayed`` before any bucket). A source beyond it is
+``rate_limited`` after one keyed hash, and no other source pays for it."""
+SOURCES_TRACKED = 4096
+"""Source buckets kept (the least recently used is forgotten: it starts again full)."""
+HANDSHAKES_PER_TICK = 2
+"""In all, HELLOs given Noise work per tick (``1 / fs_hz`` of ``now_ns``): a flood spread over
+many source addresses still costs at most two reads and DHs a tick (~0.2 ms on this VM's
+slowest path); the rest are ``rate_limited`` after one keyed hash."""
 
 
 class State(StrEnum):
@@ -229,6 +259,12 @@ class Session:
     silence_ns: int = 250 * MS
     """Initiator: HELLOs again after this long without an authenticated datagram."""
     replay_window: int = 1024
+    resent: bool = False
+    """This side re-sends a log (``hapnet replay --send``): its handshakes say so, and a daemon
+    refuses it unless ``accept_resent``."""
+    accept_resent: bool = False
+    """Accept a peer that re-sends a log (``--accept-resent``). Off by default: a re-sent session
+    would replace the live one, and the robot would play the logged motion."""
     state: State = State.IDLE
     current: Keyed | None = None
     previous: Keyed | None = None
@@ -251,11 +287,21 @@ class Session:
     _hellos: dict[int, Initiator] = field(default_factory=dict)
     _next_hello_ns: int | None = None
     _pending: dict[int, Keyed] = field(default_factory=dict)
+    """Responder: pending sessions by the direction id their confirming DATA carries, oldest
+    first (per source: ``_pending_of``)."""
+    _pending_of: dict[Address | None, deque[int]] = field(default_factory=dict)
+    """Responder: each source's pending sessions, oldest first."""
+    _pending_meta: dict[int, tuple[Address | None, int]] = field(default_factory=dict)
+    """Responder: each pending session's source and when it was answered."""
     _seen: deque[bytes] = field(default_factory=deque)
     _seen_set: set[bytes] = field(default_factory=set)
     _newest_hello_ts: int = -1
-    _tokens: float = HELLO_BURST
-    _tokens_at_ns: int | None = None
+    _buckets: dict[Address | None, tuple[float, int]] = field(default_factory=dict)
+    """Responder: each source's HELLO tokens and when they were counted (least recent first)."""
+    _work_tick: int = -1
+    _work_left: int = HANDSHAKES_PER_TICK
+    _mismatch_from: dict[Address | None, tuple[int, int]] = field(default_factory=dict)
+    """Responder: each source's last mismatched HELLO (its timestamp, its arrival)."""
     _retired: deque[int] = field(default_factory=deque)
     _sent_ids: deque[int] = field(default_factory=deque)
     """Initiator: the last 64 hello ids sent; an answer to one no longer pending is superseded."""
@@ -308,7 +354,7 @@ class Session:
 
     def _send_hello(self, now_ns: int) -> None:
         hello_id = int.from_bytes(self.entropy(4), "big")
-        payload = HandshakePayload(self.role_name, self.params, now_ns + self.wall_offset_ns)
+        payload = HandshakePayload(self._said_role, self.params, now_ns + self.wall_offset_ns)
         initiator, message = Initiator.write_first(
             self.psk, PROLOGUE, self.entropy(32), payload.pack()
         )
@@ -371,7 +417,7 @@ class Session:
         keyed.replay.accept(header.seq)
         keyed.last_rx_ns = now_ns
         if confirming:
-            del self._pending[header.index]
+            self._drop_pending(header.index)
             keyed.peer = addr
             self._adopt(keyed)
             self._move("confirm")
@@ -434,15 +480,17 @@ class Session:
             return Received(
                 ReceiveStatus.UNEXPECTED_HANDSHAKE, None, f"HELLO from {host}, not a --peer host"
             )
+        limited = self._admit_hello(addr, now_ns)  # before any Noise work
+        if limited:
+            return Received(ReceiveStatus.RATE_LIMITED, None, limited)
         responder, raw = Responder.read_first(self.psk, PROLOGUE, message)
         hello = HandshakePayload.unpack(raw)
         # Authentic from here on: remember it, so every copy is refused above, cheaply (the real
-        # initiator never sends one ephemeral twice).
+        # initiator never sends one ephemeral twice), and no HELLO ever costs a DH twice.
         self._remember(ephemeral)
-        if hello.role != "operator":
-            return Received(
-                ReceiveStatus.WRONG_ROLE, None, f"a HELLO from a peer that is a {hello.role}"
-            )
+        refused = self._refuses_role(hello.role, "operator")
+        if refused:
+            return Received(ReceiveStatus.WRONG_ROLE, None, f"a HELLO from {refused}")
         behind_ns = now_ns + self.wall_offset_ns - hello.timestamp_ns
         if behind_ns > HELLO_WINDOW_NS:
             return Received(
@@ -456,10 +504,8 @@ class Session:
             return Received(
                 ReceiveStatus.STALE_HELLO, None, "not newer than the newest HELLO answered"
             )
-        if not fresh and not self._take_token(now_ns):
-            return Received(ReceiveStatus.RATE_LIMITED, None, "HELLO response budget exhausted")
         self._newest_hello_ts = max(self._newest_hello_ts, hello.timestamp_ns)
-        reply = HandshakePayload(self.role_name, self.params, now_ns + self.wall_offset_ns)
+        reply = HandshakePayload(self._said_role, self.params, now_ns + self.wall_offset_ns)
         message2, keys = responder.write_second(self.entropy(32), reply.pack())
         if addr is not None:
             response = handshake_message(
@@ -469,18 +515,91 @@ class Session:
         self.hellos_answered += 1
         differs = mismatch(self.params, hello.params)
         if differs is not None:
-            if fresh:  # an old run's mismatched HELLO is answered, but never fails this run
+            if self._current_mismatch(addr, hello.timestamp_ns, behind_ns, now_ns):
                 self.refusal = differs
                 self.served_since_refusal = False
                 self.news.append(Refused(differs))
             return Received(ReceiveStatus.MISMATCH, None, differs)
         keyed = self._keyed(keys, addr, now_ns)
-        self._pending[keyed.receive_id] = keyed
-        while len(self._pending) > PENDING_SESSIONS:
-            del self._pending[next(iter(self._pending))]
+        self._add_pending(keyed, addr, now_ns)
         return Received(
             ReceiveStatus.HANDSHAKE, None, f"answered; pending session {keyed.session_id:#010x}"
         )
+
+    def _admit_hello(self, addr: Address | None, now_ns: int) -> str:
+        """Whether a new authentic-looking HELLO from ``addr`` may have Noise work now: ``""``
+        if so (a token of its source and of this tick are spent), else why not. The cheapest
+        refusals first (a counter, then one dict entry), so a flood beyond the budgets costs no
+        more than that."""
+        tick = now_ns * int(self.params.fs_hz) // 1_000_000_000
+        if tick != self._work_tick:
+            self._work_tick, self._work_left = tick, HANDSHAKES_PER_TICK
+        if self._work_left <= 0:
+            return f"this tick's {HANDSHAKES_PER_TICK} handshakes are spent"
+        tokens, at_ns = self._buckets.pop(addr, (float(SOURCE_HELLO_BURST), now_ns))
+        refill = (now_ns - at_ns) / 1e9 * SOURCE_HELLO_RATE_PER_S
+        tokens = min(float(SOURCE_HELLO_BURST), tokens + refill)
+        self._buckets[addr] = (tokens, now_ns)  # the most recently used last
+        while len(self._buckets) > SOURCES_TRACKED:
+            del self._buckets[next(iter(self._buckets))]
+        if tokens < 1:
+            return f"this source's {SOURCE_HELLO_RATE_PER_S:g} HELLOs a second are spent"
+        if addr not in self._pending_of:
+            young = self._young_pending(now_ns)
+            if len(young) >= PENDING_SOURCES:
+                return f"{PENDING_SOURCES} sources' pending sessions are all young"
+            host = None if addr is None else addr[0]
+            if sum(1 for a in young if (None if a is None else a[0]) == host) >= PENDING_PER_HOST:
+                return f"this host's {PENDING_PER_HOST} ports' pending sessions are all young"
+        self._buckets[addr] = (tokens - 1, now_ns)
+        self._work_left -= 1
+        return ""
+
+    def _young_pending(self, now_ns: int) -> set[Address | None]:
+        """The sources with a young pending session (past its lifetime, one makes room)."""
+        return {a for a, at in self._pending_meta.values() if now_ns - at <= PENDING_LIFETIME_NS}
+
+    def _add_pending(self, keyed: Keyed, addr: Address | None, now_ns: int) -> None:
+        """``keyed`` is one of ``addr``'s pending sessions, its oldest making room past
+        ``PENDING_PER_SOURCE``; other sources' make room only once past
+        ``PENDING_LIFETIME_NS`` (:meth:`_admit_hello` refused this HELLO otherwise)."""
+        own = self._pending_of.get(addr)
+        while own and len(own) >= PENDING_PER_SOURCE:
+            self._drop_pending(own[0])
+        for receive_id, (_, at) in list(self._pending_meta.items()):
+            if now_ns - at > PENDING_LIFETIME_NS:  # dead: the initiator gave up on it
+                self._drop_pending(receive_id)
+        self._pending[keyed.receive_id] = keyed
+        self._pending_of.setdefault(addr, deque()).append(keyed.receive_id)
+        self._pending_meta[keyed.receive_id] = (addr, now_ns)
+
+    def _drop_pending(self, receive_id: int | None) -> Keyed | None:
+        """Forget one pending session (confirmed, replaced or expired); returns it."""
+        keyed = None if receive_id is None else self._pending.pop(receive_id, None)
+        if keyed is None:
+            return None
+        source, _ = self._pending_meta.pop(keyed.receive_id)
+        own = self._pending_of[source]
+        own.remove(keyed.receive_id)
+        if not own:
+            del self._pending_of[source]
+        return keyed
+
+    def _current_mismatch(
+        self, addr: Address | None, timestamp_ns: int, behind_ns: int, now_ns: int
+    ) -> bool:
+        """Whether a mismatched HELLO is a live operator's (it refuses) and not a capture's:
+        stamped near this host's clock, or following its source's previous one as a live
+        operator's retry would (the timestamp step matching the arrival step)."""
+        last = self._mismatch_from.pop(addr, None)
+        self._mismatch_from[addr] = (timestamp_ns, now_ns)
+        while len(self._mismatch_from) > SOURCES_TRACKED:
+            del self._mismatch_from[next(iter(self._mismatch_from))]
+        if behind_ns <= HELLO_CURRENT_NS:  # ahead counts too, as the window lets it in
+            return True
+        if last is None or timestamp_ns <= last[0]:
+            return False
+        return abs((timestamp_ns - last[0]) - (now_ns - last[1])) <= RETRY_MATCH_NS
 
     def _response(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
         if self.role is Role.RESPONDER or self.state is State.REFUSED:
@@ -499,10 +618,9 @@ class Session:
             )
         raw, keys = initiator.read_second(noise_part(data, self._mac1_key))
         reply = HandshakePayload.unpack(raw)
-        if reply.role != "teleoperator":
-            return Received(
-                ReceiveStatus.WRONG_ROLE, None, f"a RESPONSE from a peer that is an {reply.role}"
-            )
+        refused = self._refuses_role(reply.role, "teleoperator")
+        if refused:
+            return Received(ReceiveStatus.WRONG_ROLE, None, f"a RESPONSE from {refused}")
         self._hellos.clear()  # any other answer to these is superseded (_sent_ids)
         if self.state is State.ESTABLISHED and self.alive(now_ns):
             # The session came back while we asked for a new one (a stall, not a restart):
@@ -521,6 +639,23 @@ class Session:
         self._move("response")
         self._next_hello_ns = None
         return Received(ReceiveStatus.HANDSHAKE, None, "session established")
+
+    @property
+    def _said_role(self) -> str:
+        """The role this side's handshakes carry (a re-sent log says so)."""
+        return self.role_name + (RESENT if self.resent else "")
+
+    def _refuses_role(self, role: str, expected: str) -> str:
+        """Why a handshake of a peer saying ``role`` is refused (``""``: it is not): another
+        role, or a re-sent log this side does not accept."""
+        if role == expected:
+            return ""
+        if role == expected + RESENT:
+            if self.accept_resent:
+                return ""
+            return f"an {role}: hapnet replay --send; a daemon takes one only with --accept-resent"
+        article = "an" if role.startswith("o") else "a"
+        return f"a peer that is {article} {role or 'unknown role'}"
 
     # --- sessions ---------------------------------------------------------------------------
 
@@ -570,16 +705,6 @@ class Session:
         self._seen_set.add(ephemeral)
         while len(self._seen) > SEEN_HELLOS:
             self._seen_set.discard(self._seen.popleft())
-
-    def _take_token(self, now_ns: int) -> bool:
-        if self._tokens_at_ns is not None:
-            refill = (now_ns - self._tokens_at_ns) / 1e9 * HELLO_RATE_PER_S
-            self._tokens = min(float(HELLO_BURST), self._tokens + refill)
-        self._tokens_at_ns = now_ns
-        if self._tokens < 1:
-            return False
-        self._tokens -= 1
-        return True
 
     # --- send -------------------------------------------------------------------------------
 

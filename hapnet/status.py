@@ -33,7 +33,8 @@ class ReceiveStatus(StrEnum):
     STALE_HELLO = "stale_hello"
     """A HELLO not newer than the newest answered, while the session is alive."""
     RATE_LIMITED = "rate_limited"
-    """A HELLO the response budget could not answer."""
+    """A HELLO refused before any Noise work: its source's bucket, the tick's handshake budget or
+    the pending table had no room (PROTOCOL.md §Responding to HELLOs)."""
     UNEXPECTED_HANDSHAKE = "unexpected_handshake"
     """A message type this role never receives, or an unknown hello id."""
     SUPERSEDED = "superseded"
@@ -72,6 +73,11 @@ _ACCEPTED = frozenset(
         ReceiveStatus.SUPERSEDED,
     }
 )
+PEER_DATA_STATUSES = frozenset(
+    {ReceiveStatus.OK, ReceiveStatus.LATE, ReceiveStatus.DUPLICATE, ReceiveStatus.TOO_EARLY}
+)
+"""The peer's authentic DATA: bounded by the protocol (one per ``k`` ticks), so never counted
+against a receive budget. Everything else is, handshakes answered included (each may cost a DH)."""
 RECEIVE_STATUSES: tuple[ReceiveStatus, ...] = tuple(ReceiveStatus)
 ACCEPTED_STATUSES: tuple[ReceiveStatus, ...] = tuple(s for s in ReceiveStatus if s.accepted)
 _S = ReceiveStatus

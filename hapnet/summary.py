@@ -124,6 +124,9 @@ class SocketSummary:
     rcvbuf_bytes: int
     kernel_drops: Annotated[int, "datagrams the kernel dropped for a full buffer (SO_RXQ_OVFL)"]
     deferred_ticks: Annotated[int, "ticks whose receive budget was spent on rejected datagrams"]
+    peer_sockets: Annotated[
+        int, "session sockets opened, connect()ed to the peer (its datagrams apart from a flood's)"
+    ] = 0
 
 
 @dataclass(frozen=True, slots=True)

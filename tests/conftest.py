@@ -6,7 +6,10 @@ Hypothesis runs derandomized by default so that CI is reproducible; set
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -41,6 +44,32 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         parts = Path(str(item.path)).relative_to(root).parts
         if parts and parts[0] in SLOW_DIRECTORIES:
             item.add_marker(pytest.mark.slow)
+
+
+def _children() -> set[int]:
+    """This process's live child processes (Linux's /proc; elsewhere: none known)."""
+    found: set[int] = set()
+    with contextlib.suppress(OSError):
+        for task in os.listdir(f"/proc/{os.getpid()}/task"):
+            with (
+                contextlib.suppress(OSError),
+                open(f"/proc/{os.getpid()}/task/{task}/children") as f,
+            ):
+                found.update(int(pid) for pid in f.read().split())
+    return found
+
+
+@pytest.fixture(autouse=True)
+def _no_process_outlives_its_test() -> Iterator[None]:
+    """A test that fails between starting a daemon and stopping it must not leave the daemon
+    running (one without ``--seconds`` ran on, and the rest of the suite ran beside it): every
+    child process a test started and left is killed and reaped at its teardown."""
+    before = _children()
+    yield
+    for pid in _children() - before:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
 
 
 @pytest.fixture

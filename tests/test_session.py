@@ -15,10 +15,16 @@ from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, ru
 
 from hapnet.core.codecs.base import Frame
 from hapnet.session import (
-    HELLO_BURST,
+    HANDSHAKES_PER_TICK,
     HELLO_RETRY_NS,
     HELLO_WINDOW_NS,
     MS,
+    PENDING_LIFETIME_NS,
+    PENDING_PER_HOST,
+    PENDING_PER_SOURCE,
+    PENDING_SOURCES,
+    SOURCE_HELLO_BURST,
+    SOURCE_HELLO_RATE_PER_S,
     TRANSITIONS,
     Established,
     Receiving,
@@ -55,7 +61,7 @@ def operator(seed: int, params: LinkParams = PARAMS, wall: int = WALL_NS) -> Ses
 
 
 def teleoperator(seed: int, peer: tuple[str, int] | None = None) -> Session:
-    return Session("teleoperator", PARAMS, PSK, entropy(seed), peer=peer)
+    return Session("teleoperator", PARAMS, PSK, entropy(seed), peer=peer, wall_offset_ns=WALL_NS)
 
 
 def exchange(a: Session, b: Session, now: int) -> None:
@@ -273,17 +279,108 @@ def test_a_replayed_hello_is_refused_while_the_session_lives() -> None:
     assert not to.outbox and to.session_id == op.session_id
 
 
-def test_old_hellos_cost_no_more_than_the_response_budget_when_the_link_is_dead() -> None:
+def old_hello(seed: int) -> bytes:
+    """An authentic HELLO of an earlier run (1 s older than the run under test)."""
+    old = operator(seed, wall=WALL_NS - 10**9)
+    old.poll(0)
+    return old.outbox.pop()[0]
+
+
+def test_old_hellos_cost_their_source_no_more_than_its_bucket_when_the_link_is_dead() -> None:
     op, to = connect()
     dead = 10_000 * MS  # far past the silence limit: old hellos are answered, up to a budget
     statuses: list[str] = []
-    for seed in range(HELLO_BURST + 5):
-        old = operator(200 + seed, wall=WALL_NS - 10**9)
-        old.poll(0)
-        statuses.append(to.receive(old.outbox.pop()[0], EVIL, dead).status)
-    assert statuses.count("handshake") == HELLO_BURST
+    for seed in range(SOURCE_HELLO_BURST + 5):  # one a tick: the tick's budget is no limit
+        statuses.append(to.receive(old_hello(200 + seed), EVIL, dead + seed * MS).status)
+    assert statuses.count("handshake") == SOURCE_HELLO_BURST
     assert statuses.count("rate_limited") == 5
     assert to.session_id == op.session_id, "answering a hello never changes the session"
+    # The bucket refills at its rate: one more a 1 / rate later.
+    later = dead + 100 * MS + round(1e9 / SOURCE_HELLO_RATE_PER_S)
+    assert to.receive(old_hello(299), EVIL, later).status == "handshake"
+
+
+def test_a_tick_gives_at_most_its_handshake_budget_whatever_the_sources() -> None:
+    to = teleoperator(3)
+    now = 50 * MS
+    sources = [(f"10.9.0.{i}", 9) for i in range(HANDSHAKES_PER_TICK + 3)]
+    statuses = [
+        str(to.receive(old_hello(500 + i), src, now).status) for i, src in enumerate(sources)
+    ]
+    assert statuses.count("handshake") == HANDSHAKES_PER_TICK
+    assert statuses.count("rate_limited") == 3
+    assert len(to.outbox) == HANDSHAKES_PER_TICK  # no answer, and no DH, for the rest
+    # A rate-limited HELLO had no Noise work, so it is not "seen": the next tick answers it.
+    assert to.receive(old_hello(500 + HANDSHAKES_PER_TICK), sources[-3], now + MS).status == (
+        "handshake"
+    )
+
+
+def test_a_flood_from_one_source_never_costs_the_real_operator_its_answer() -> None:
+    to = teleoperator(4)
+    now = 50 * MS
+    for seed in range(200):  # a replaying flooder: many distinct authentic HELLOs, 2 a tick
+        for half in (0, 1):
+            to.receive(old_hello(1000 + 2 * seed + half), EVIL, now + seed * MS)
+    assert len(to._pending) == PENDING_PER_SOURCE, "a source's own newest, no more"
+    op = operator(5, wall=WALL_NS + 1000 * MS)
+    op.poll(250 * MS)
+    exchange(op, to, 250 * MS)
+    assert op.established
+    assert to.receive(send(op, 251 * MS), OP, 251 * MS).status == "ok"
+    assert to.established and to.session_id == op.session_id
+
+
+def test_answers_to_a_slow_paths_retries_still_confirm() -> None:
+    """The round trip is longer than the retry: the initiator adopts the first answer of its
+    last HELLOs, which the responder answered before the newer ones (all from one source)."""
+    op, to = operator(21), teleoperator(22)
+    hellos = []
+    for n in range(PENDING_PER_SOURCE):
+        op.poll(n * HELLO_RETRY_NS)
+        hellos.append(op.outbox.pop()[0])
+    answers = []
+    for n, hello in enumerate(hellos):
+        assert to.receive(hello, OP, 2_000 * MS + n * MS).status == "handshake"
+        answers.append(to.outbox.pop()[0])
+    assert op.receive(answers[0], TO, 2_100 * MS).status == "handshake"  # the oldest answer
+    assert to.receive(send(op, 2_101 * MS), OP, 2_101 * MS).status == "ok"
+    assert to.established and to.session_id == op.session_id
+
+
+def test_one_host_holds_at_most_its_share_of_the_pending_table() -> None:
+    to = teleoperator(8)
+    statuses = [
+        str(
+            to.receive(
+                old_hello(3000 + port), ("10.6.6.6", 40_000 + port), 10 * MS + port * MS
+            ).status
+        )
+        for port in range(PENDING_PER_HOST + 2)
+    ]
+    assert statuses.count("handshake") == PENDING_PER_HOST
+    refused = to.receive(old_hello(3100), ("10.6.6.6", 41_000), 30 * MS)
+    assert refused.status == "rate_limited" and "this host's" in refused.detail
+    # Another host is answered, and a port already pending may renew its own session.
+    assert to.receive(old_hello(3101), OP, 31 * MS).status == "handshake"
+    assert to.receive(old_hello(3102), ("10.6.6.6", 40_000), 32 * MS).status == "handshake"
+
+
+def test_young_pending_sessions_are_never_evicted_by_other_sources() -> None:
+    to = teleoperator(6)
+    now = 10 * MS
+    for i in range(PENDING_SOURCES):
+        assert to.receive(old_hello(2000 + i), (f"10.8.{i}.1", 8), now + i * MS).status == (
+            "handshake"
+        )
+    young = dict(to._pending)
+    refused = to.receive(old_hello(2999), ("10.7.7.7", 7), now + PENDING_SOURCES * MS)
+    assert refused.status == "rate_limited" and "young" in refused.detail
+    assert to._pending == young and not to.outbox[PENDING_SOURCES:]
+    # Once the oldest is past its lifetime, it makes room (the initiator gave up on it).
+    aged = now + PENDING_LIFETIME_NS + MS
+    assert to.receive(old_hello(2998), ("10.7.7.7", 7), aged).status == "handshake"
+    assert len(to._pending) == PENDING_SOURCES and next(iter(young)) not in to._pending
 
 
 def _responder_at_wall(seed: int) -> Session:
@@ -319,15 +416,13 @@ def test_a_hello_inside_the_window_is_answered_and_a_current_mismatch_refused() 
     assert other.refusal is not None and "k = 20" in other.refusal
 
 
-def test_a_fresh_hello_is_never_rate_limited() -> None:
+def test_a_fresh_hello_from_its_own_source_is_never_rate_limited() -> None:
     _, to = connect()
-    for seed in range(HELLO_BURST + 1):
-        old = operator(300 + seed, wall=WALL_NS - 10**9)
-        old.poll(0)
-        to.receive(old.outbox.pop()[0], EVIL, 10_000 * MS)
+    for seed in range(SOURCE_HELLO_BURST + 1):
+        to.receive(old_hello(300 + seed), EVIL, 10_000 * MS + seed * MS)
     restarted = operator(400, wall=WALL_NS + 10_000 * MS)  # newer than anything answered
     restarted.poll(10_000 * MS)
-    assert to.receive(restarted.outbox.pop()[0], OP, 10_000 * MS).status == "handshake"
+    assert to.receive(restarted.outbox.pop()[0], OP, 10_020 * MS).status == "handshake"
 
 
 def test_the_responder_switches_only_when_the_new_initiator_sends_data() -> None:
@@ -573,8 +668,8 @@ def test_late_answers_to_retried_hellos_are_superseded_not_rejected() -> None:
         op.poll(n * HELLO_RETRY_NS)
         hellos.append(op.outbox.pop()[0])
     answers = []
-    for hello in hellos:
-        to.receive(hello, OP, 3 * HELLO_RETRY_NS)
+    for n, hello in enumerate(hellos):  # a slow path: all three arrive late, a tick apart
+        to.receive(hello, OP, 3 * HELLO_RETRY_NS + n * MS)
         answers.append(to.outbox.pop()[0])
     statuses = [op.receive(a, TO, 3 * HELLO_RETRY_NS).status for a in answers]
     assert statuses == ["handshake", "superseded", "superseded"]

@@ -7,6 +7,13 @@ own session layer), then re-seals each logged frame (first sample, values, ``E_i
 exactly as logged) under the new session with its original spacing. An operator's log starts the
 handshake to the target; a teleoperator's log waits on ``listen`` for a HELLO from the target (the
 operator's address, as a teleoperator's ``--peer``).
+
+Its handshakes say they re-send a log (the role ``operator (a re-sent log)``): a daemon refuses
+that by name unless started with ``--accept-resent``, since the new session would replace its live
+one and its device would play the logged motion. The resender fails (:class:`ResendError`, exit 1)
+when no session forms, and when the target stopped acknowledging its frames (every DATA carries
+the newest sequence number its sender received): a session replaced by the real peer's new
+handshake, or frames lost.
 """
 
 from __future__ import annotations
@@ -28,6 +35,9 @@ from hapnet.wire import VERSION, LinkParams
 
 Address = tuple[str, int]
 _POLL_S = 0.01
+ACK_WAIT_S = 0.5
+"""After the last frame, how long the resender waits for the target to acknowledge it (the
+target acknowledges in its own DATA, one per ``k`` ticks)."""
 
 
 class ResendError(HapnetError):
@@ -99,14 +109,22 @@ def resend(
         sock.setblocking(False)
         peer = target  # the initiator's destination; the responder's only accepted source
         wall_offset_ns = time.time_ns() - time.monotonic_ns()
-        session = Session(role, params, key, os.urandom, peer=peer, wall_offset_ns=wall_offset_ns)
+        session = Session(
+            role, params, key, os.urandom, peer=peer, wall_offset_ns=wall_offset_ns, resent=True
+        )
         resender = _Resender(sock, session)
         handshake_ms = resender.establish(handshake_timeout_s)
         lateness_us = resender.send_frames(frames, speed)
-        resender.drain()  # answer anything that arrived meanwhile (a retried HELLO)
+        acked = resender.await_acks(len(lateness_us), ACK_WAIT_S)
+    if acked < len(lateness_us):
+        raise ResendError(
+            f"the target acknowledged {acked} of the {len(lateness_us)} frames sent: its session "
+            "was replaced (the real peer's new handshake) or frames were lost"
+        )
     lateness_us.sort()
     return {
         "sent": len(lateness_us),
+        "acknowledged": acked,
         "session_id": session.session_id or 0,
         "send_errors": resender.send_errors,
         "handshake_ms": handshake_ms,
@@ -122,6 +140,8 @@ class _Resender:
     sock: socket.socket
     session: Session
     send_errors: int = 0
+    acked: int = 0
+    """How many of this session's frames the target said it received (its newest ``ack_seq``)."""
 
     def _sendto(self, data: bytes, addr: Address) -> None:
         try:
@@ -144,7 +164,9 @@ class _Resender:
                 return
             except OSError:  # ICMP port unreachable surfacing on the socket
                 continue
-            self.session.receive(data, (str(addr[0]), int(addr[1])), time.monotonic_ns())
+            got = self.session.receive(data, (str(addr[0]), int(addr[1])), time.monotonic_ns())
+            if got.datagram is not None:
+                self.acked = max(self.acked, got.datagram.ack_seq)
             self.flush()
 
     def establish(self, timeout_s: float) -> float:
@@ -158,12 +180,24 @@ class _Resender:
                 raise ResendError(f"the target refused the handshake: {session.refusal}")
             if now > deadline:
                 what = "answer" if session.role_name == "operator" else "HELLO"
-                raise ResendError(f"no handshake {what} from the target within {timeout_s:g} s")
+                raise ResendError(
+                    f"no handshake {what} from the target within {timeout_s:g} s (a daemon "
+                    "takes a re-sent log only if started with --accept-resent)"
+                )
             session.poll(now)
             self.flush()
             select.select([self.sock], [], [], _POLL_S)
             self.drain()
         return (time.monotonic_ns() - start) / 1e6
+
+    def await_acks(self, sent: int, timeout_s: float) -> int:
+        """Drain until the target has acknowledged ``sent`` frames or ``timeout_s`` passed;
+        returns how many it acknowledged."""
+        deadline = time.monotonic_ns() + round(timeout_s * 1e9)
+        while self.acked < sent and (wait := deadline - time.monotonic_ns()) > 0:
+            select.select([self.sock], [], [], min(wait / 1e9, _POLL_S))
+            self.drain()
+        return self.acked
 
     def send_frames(self, frames: Sequence[LoggedFrame], speed: float) -> list[float]:
         """Seal and send each frame at its logged spacing; returns each send's lateness (µs)."""

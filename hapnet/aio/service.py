@@ -40,7 +40,7 @@ from hapnet.record.records import Record
 from hapnet.record.sink import McapSink
 from hapnet.record.topics import Recorder
 from hapnet.results import Percentiles
-from hapnet.status import ReceiveStatus
+from hapnet.status import PEER_DATA_STATUSES, ReceiveStatus
 from hapnet.summary import DaemonSummary, DeviceSummary, RealtimeSummary, SocketSummary
 
 Address = tuple[str, int]
@@ -117,15 +117,11 @@ HARD_LIMIT = 1024
 """Datagrams handled in one call at most, accepted or not (a bound on any loop over a socket)."""
 
 
-def _open_socket(listen: Address) -> tuple[socket.socket, int]:
-    """A bound, non-blocking UDP socket with a large receive buffer and drop counting."""
-    family = socket.AF_INET6 if ":" in listen[0] else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_DGRAM)
-    try:
-        sock.bind(listen)
-    except OSError:
-        sock.close()
-        raise
+_SO_REUSEPORT = getattr(socket, "SO_REUSEPORT", None)
+
+
+def _tune(sock: socket.socket) -> int:
+    """Non-blocking, a flood-sized receive buffer and drop counting; the buffer granted."""
     sock.setblocking(False)
     try:  # root may exceed net.core.rmem_max; others get what rmem_max allows
         sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, RCVBUF_BYTES)
@@ -133,7 +129,54 @@ def _open_socket(listen: Address) -> tuple[socket.socket, int]:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
     with contextlib.suppress(OSError):  # not Linux: drops are not counted
         sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
-    return sock, sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+
+def _open_socket(listen: Address) -> tuple[socket.socket, int, bool]:
+    """A bound, non-blocking UDP socket with a large receive buffer and drop counting, and
+    whether it shares its port (``SO_REUSEPORT``) so that a session socket may bind it too.
+
+    An address in use must still be an error: a socket with ``SO_REUSEPORT`` shares its port
+    with any other that sets it. So a probe without it binds first (``EADDRINUSE`` for a port
+    anyone holds), and the listening socket takes the probe's address the moment it is closed;
+    any later socket without ``SO_REUSEPORT`` (another daemon's probe) is then refused."""
+    family = socket.AF_INET6 if ":" in listen[0] else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    if _SO_REUSEPORT is None:  # not Linux or BSD: one socket, as before
+        try:
+            sock.bind(listen)
+        except OSError:
+            sock.close()
+            raise
+        return sock, _tune(sock), False
+    probe = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        probe.bind(listen)
+        bound = probe.getsockname()
+        sock.setsockopt(socket.SOL_SOCKET, _SO_REUSEPORT, 1)
+        probe.close()
+        sock.bind(bound)
+    except OSError:
+        probe.close()
+        sock.close()
+        raise
+    return sock, _tune(sock), True
+
+
+def _open_peer_socket(sock: socket.socket, peer: Address) -> socket.socket:
+    """The session's own socket: bound to ``sock``'s address and ``connect()``ed to ``peer``, so
+    the kernel delivers the peer's datagrams (its 4-tuple) here and everyone else's to ``sock``."""
+    peer_sock = socket.socket(sock.family, socket.SOCK_DGRAM)
+    try:
+        assert _SO_REUSEPORT is not None
+        peer_sock.setsockopt(socket.SOL_SOCKET, _SO_REUSEPORT, 1)
+        peer_sock.bind(sock.getsockname())
+        peer_sock.connect(peer)
+        _tune(peer_sock)
+    except OSError:
+        peer_sock.close()
+        raise
+    return peer_sock
 
 
 @dataclass(repr=False)  # never print a repr: the endpoint's state is no message for a user
@@ -146,6 +189,14 @@ class Service:
     ticks_limit: int | None = None
     """Stop after this many ticks (None: until stopped)."""
     sock: socket.socket | None = None
+    """The listening socket: handshakes, and anything not from the session's peer."""
+    peer_sock: socket.socket | None = None
+    """The session's socket (:func:`_open_peer_socket`), following the session's peer: a flood
+    from other sources queues on ``sock``, never in front of the peer's datagrams. None before a
+    session, or where the port cannot be shared."""
+    peer_sockets_opened: int = 0
+    sockets_epoch: int = 0
+    """Bumped whenever :meth:`sockets` changes (the tick thread then re-reads it)."""
     event_counts: Counter[str] = field(default_factory=Counter)
     lateness: LogHistogram = field(default_factory=LogHistogram)
     """Tick lateness of the whole run, in constant memory (quantiles within 2.3 %)."""
@@ -176,25 +227,38 @@ class Service:
     _log_failure_said: bool = False
     _closed: bool = False
     _buffer: bytearray = field(default_factory=lambda: bytearray(MAX_DATAGRAM_BYTES))
+    _shares_port: bool = False
+    _peer_sock_for: Address | None = None
+    _drops: dict[socket.socket, int] = field(default_factory=dict)
 
     def open(self) -> Address:
         """Bind the socket; returns the bound address (port 0 picks a free one)."""
-        self.sock, self.rcvbuf_bytes = _open_socket(self.listen)
+        self.sock, self.rcvbuf_bytes, self._shares_port = _open_socket(self.listen)
         host, port = self.sock.getsockname()[:2]
         self.listen = (host, port)
         return self.listen
 
-    def drain(self, budget: int, budget_ns: int) -> tuple[int, int]:
-        """Read and handle what waits on the socket until ``budget`` datagrams have been
-        rejected or their handling took ``budget_ns``; returns ``(rejected, their ns)``.
+    def sockets(self) -> list[socket.socket]:
+        """The sockets to read, the session's first."""
+        return [s for s in (self.peer_sock, self.sock) if s is not None]
 
-        Only rejected datagrams count against the budget: the peer's authentic traffic is
-        bounded by the protocol (one DATA per ``k`` ticks), so it is never deferred behind a
-        flood's budget, and a flood is bounded whatever it sends. ``HARD_LIMIT`` bounds the rest.
-        """
-        sock = self.sock
-        if sock is None:
-            return 0, 0
+    def drain(self, budget: int, budget_ns: int) -> tuple[int, int]:
+        """:meth:`drain_socket` on every socket, the session's first (its datagrams are never
+        behind a flood), within one budget."""
+        counted = counted_ns = 0
+        for sock in self.sockets():
+            n, n_ns = self.drain_socket(sock, budget - counted, budget_ns - counted_ns)
+            counted, counted_ns = counted + n, counted_ns + n_ns
+        return counted, counted_ns
+
+    def drain_socket(self, sock: socket.socket, budget: int, budget_ns: int) -> tuple[int, int]:
+        """Read and handle what waits on ``sock`` until ``budget`` datagrams that are not the
+        peer's DATA have been handled or their handling took ``budget_ns``; returns
+        ``(counted, their ns)``.
+
+        The peer's authentic DATA is not counted: it is bounded by the protocol (one per ``k``
+        ticks). Everything else is, rejections and answered handshakes alike (an answer costs a
+        DH), so a flood is bounded whatever it sends. ``HARD_LIMIT`` bounds the rest."""
         view = memoryview(self._buffer)
         rejected = rejected_ns = 0
         for _ in range(HARD_LIMIT):
@@ -210,13 +274,44 @@ class Service:
                 continue
             for level, kind, value in ancillary:
                 if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
-                    self.kernel_drops = int.from_bytes(value[:4], sys.byteorder)
+                    self._count_drops(sock, int.from_bytes(value[:4], sys.byteorder))
             started = time.monotonic_ns()
             status = self.on_datagram(bytes(view[:size]), (str(addr[0]), int(addr[1])))
-            if not status.accepted:
+            if status not in PEER_DATA_STATUSES:
                 rejected += 1
                 rejected_ns += time.monotonic_ns() - started
+            if sock is not self.sock and sock is not self.peer_sock:
+                break  # the session moved and this socket was closed under the loop
         return rejected, rejected_ns
+
+    def _count_drops(self, sock: socket.socket, total: int) -> None:
+        """A socket's running SO_RXQ_OVFL count: ``kernel_drops`` sums every socket's."""
+        self.kernel_drops += total - self._drops.get(sock, 0)
+        self._drops[sock] = total
+
+    def _follow_peer(self) -> None:
+        """Keep the session's socket connected to the session's peer (a new session, a roam):
+        opened when the peer is first known, moved when it moves. What waits on the old one is
+        handled before it is closed, so a move loses nothing."""
+        current = self.endpoint.session.current
+        peer = None if current is None else current.peer
+        if peer == self._peer_sock_for or not self._shares_port or self.sock is None:
+            return
+        self._peer_sock_for = peer  # tried once per address, whether or not it opens
+        old, self.peer_sock = self.peer_sock, None
+        if peer is not None:
+            try:
+                self.peer_sock = _open_peer_socket(self.sock, peer)
+                self.peer_sockets_opened += 1
+            except OSError as exc:  # the peer's datagrams still arrive, on the listening socket
+                self.endpoint.socket_error(f"peer_socket_{errno_name(exc)}")
+        self.sockets_epoch += 1
+        if old is not None:
+            left = _read_all(old)
+            self._drops.pop(old, None)
+            old.close()
+            for data, addr in left:
+                self.on_datagram(data, addr)
 
     def on_datagram(self, data: bytes, addr: Address) -> ReceiveStatus:
         """A datagram from the socket; returns its receive status."""
@@ -226,6 +321,8 @@ class Service:
             self._pending.append(self.recorder.received(data, receipt, now))
             self._pending.extend(self.recorder.handshakes(now))
         self._send_all()  # a handshake answer goes out at once, not at the next tick
+        if receipt.status is ReceiveStatus.HANDSHAKE or receipt.status is ReceiveStatus.OK:
+            self._follow_peer()  # only these move a session's peer
         self._drain_events(now)
         if self.endpoint.failure is not None:  # the endpoint decides; the shell stops
             self.failure = self.endpoint.failure
@@ -354,6 +451,8 @@ class Service:
                 self._pending.extend(self.recorder.sent(goodbye, now))  # every packet is logged
             self._send_all()
             self.sock.close()
+            if self.peer_sock is not None:
+                self.peer_sock.close()
         close_device = getattr(self.device, "close", None)
         if callable(close_device):
             try:
@@ -374,12 +473,28 @@ class Service:
             self.endpoint.summary(),
             tick_lateness_us=Percentiles.of(self.lateness.percentiles(1e3)),
             events=dict(self.event_counts),
-            socket=SocketSummary(self.rcvbuf_bytes, self.kernel_drops, self.deferred_ticks),
+            socket=SocketSummary(
+                self.rcvbuf_bytes, self.kernel_drops, self.deferred_ticks, self.peer_sockets_opened
+            ),
             realtime=RealtimeSummary(**self.realtime) if self.realtime else None,  # type: ignore[arg-type]
             gc_pause_us=Percentiles.of(gc) if gc else None,
             log=None if self.sink is None else self.sink.summary(),
             device=_device_summary(self.device),
         )
+
+
+def _read_all(sock: socket.socket) -> list[tuple[bytes, Address]]:
+    """Everything that waits on ``sock`` (at most ``HARD_LIMIT`` datagrams)."""
+    out: list[tuple[bytes, Address]] = []
+    for _ in range(HARD_LIMIT):
+        try:
+            data, addr = sock.recvfrom(MAX_DATAGRAM_BYTES)
+        except (BlockingIOError, InterruptedError):
+            break
+        except OSError:
+            continue  # an ICMP error queued on the old path: nothing to hand on
+        out.append((data, (str(addr[0]), int(addr[1]))))
+    return out
 
 
 def _device_summary(device: WavePort) -> DeviceSummary | None:

@@ -8,12 +8,14 @@ behind: the ticker posted 1000 callbacks a second whatever the loop did, a queue
 and SIGTERM waited behind it. Here the thread that wakes at the deadline is the one that ticks:
 
 1. Until the deadline it waits in ``select`` on the sockets, so a datagram is handled when it
-   arrives (its receive time is its own, and a handshake is answered at once), up to a receive
-   budget of *rejected* datagrams per tick (``RECEIVE_BUDGET``, ``RECEIVE_BUDGET_FRACTION`` of
-   the period). A flood beyond the budget waits in the socket buffer, never in the tick: the
-   tick runs on time. The peer's datagrams share that socket's queue, so they wait behind the
-   flood and are dropped with it when it fills (measured: 17-46 % of command frames lost at
-   70-90k/s of garbage); a socket of the peer's own is the fix, not built yet. The
+   arrives (its receive time is its own, and a handshake is answered at once). Once a session
+   has a peer, the peer's datagrams arrive on a socket of their own (``connect()``ed to it,
+   :attr:`Service.peer_sock`), read first at every wake and never closed by a flood's budget;
+   everything else (handshakes, floods) arrives on the listening socket and is handled up to a
+   receive budget per tick (``RECEIVE_BUDGET`` datagrams, ``RECEIVE_BUDGET_FRACTION`` of the
+   period; only the peer's DATA is not counted). A flood beyond it waits in the listening
+   socket's buffer or is dropped there by the kernel, never in the tick nor in front of the
+   peer's DATA (a flood that spoofs the peer's own address still shares its socket). The
    last ``spin_us`` before the deadline may be spent spinning on the clock (``--spin-us``):
    this VM wakes a sleeping thread 50-80 µs late at p50 and 250-400 µs at p99 even in C under
    SCHED_FIFO (docs/timing.md); a spin of 200 µs brought C's p99 to 63 µs.
@@ -69,49 +71,84 @@ START_LEAD_NS = 2_000_000
 
 
 class _ReceiveBudget:
-    """What one tick may still spend on rejected datagrams: a count per socket and time in all
-    (the peer's authentic traffic is never counted: :meth:`Service.drain`)."""
+    """What one tick may still spend on datagrams other than the peer's DATA: a count per socket,
+    and time in all for the listening sockets (:meth:`Service.drain_socket`).
 
-    __slots__ = ("budget_ns", "by_socket", "counts", "open_sockets", "spent_ns")
+    The sockets are every service's, the session sockets first (:meth:`Service.sockets`): a
+    session socket holds only what arrives from its peer's address, so it has a count of its own
+    but no share of the time budget, and a flood on the listening socket never closes it."""
 
-    def __init__(self, by_socket: dict[socket.socket, Service], budget_ns: int) -> None:
-        self.by_socket = by_socket
+    __slots__ = (
+        "budget_ns", "counts", "epoch", "open_sockets", "owner", "peer", "services", "spent_ns",
+    )  # fmt: skip
+
+    def __init__(self, services: Sequence[Service], budget_ns: int) -> None:
+        self.services = services
         self.budget_ns = budget_ns
-        self.counts = dict.fromkeys(by_socket, 0)
-        """Datagrams rejected this tick, per socket."""
-        self.open_sockets = list(by_socket)
+        self.epoch = -1
+        self.owner: dict[socket.socket, Service] = {}
+        self.peer: set[socket.socket] = set()
+        self.counts: dict[socket.socket, int] = {}
+        """Datagrams counted this tick, per socket."""
+        self.open_sockets: list[socket.socket] = []
         self.spent_ns = 0
-        """Time spent this tick on rejected datagrams."""
+        """Time spent this tick on the listening sockets' datagrams."""
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Re-read the services' sockets if any changed (a session socket opened or moved)."""
+        epoch = sum(s.sockets_epoch for s in self.services)
+        if epoch == self.epoch:
+            return
+        self.epoch = epoch
+        self.owner = {sock: s for s in self.services for sock in s.sockets()}
+        self.peer = {s.peer_sock for s in self.services if s.peer_sock is not None}
+        ordered = [sock for sock in self.owner if sock in self.peer]
+        ordered += [sock for sock in self.owner if sock not in self.peer]
+        self.counts = {sock: self.counts.get(sock, 0) for sock in ordered}
+        self.open_sockets = [sock for sock in ordered if self._open(sock)]
+
+    def _open(self, sock: socket.socket) -> bool:
+        if self.counts[sock] >= RECEIVE_BUDGET:
+            return False
+        return sock in self.peer or not self.spent()
 
     def reset(self) -> None:
         """A fresh budget for the next tick (one object for the run: nothing allocated a tick)."""
         for sock in self.counts:
             self.counts[sock] = 0
-        self.open_sockets[:] = self.by_socket
+        self.open_sockets[:] = self.counts
         self.spent_ns = 0
 
     def spent(self) -> bool:
-        """The time budget is used up."""
+        """The listening sockets' time budget is used up."""
         return self.spent_ns >= self.budget_ns
 
     def drain(self, ready: list[socket.socket]) -> None:
-        """Handle what waits on the ``ready`` sockets, within the budget."""
-        for sock in list(ready):
-            if self.spent():
-                return
-            rejected, rejected_ns = self.by_socket[sock].drain(
-                RECEIVE_BUDGET - self.counts[sock], self.budget_ns - self.spent_ns
+        """Handle what waits on the ``ready`` sockets (in ``open_sockets`` order: sessions
+        first), within the budget."""
+        for sock in ready:
+            owner = self.owner.get(sock)
+            if owner is None or not self._open(sock):
+                continue
+            peer = sock in self.peer
+            left_ns = (1 << 62) if peer else self.budget_ns - self.spent_ns
+            counted, counted_ns = owner.drain_socket(
+                sock, RECEIVE_BUDGET - self.counts[sock], left_ns
             )
-            self.counts[sock] += rejected
-            self.spent_ns += rejected_ns
-            if self.counts[sock] >= RECEIVE_BUDGET:
-                self.open_sockets.remove(sock)
+            self.counts[sock] += counted
+            if not peer:
+                self.spent_ns += counted_ns
+            if self.epoch != sum(s.sockets_epoch for s in self.services):
+                break  # a session socket opened or moved: re-read before any more
+        self.refresh()
+        self.open_sockets[:] = [sock for sock in self.counts if self._open(sock)]
 
     def account(self) -> None:
         """Count a deferral on every socket whose budget ran out this tick."""
         for sock, count in self.counts.items():
-            if count >= RECEIVE_BUDGET or self.spent():
-                self.by_socket[sock].deferred_ticks += 1
+            if count >= RECEIVE_BUDGET or (sock not in self.peer and self.spent()):
+                self.owner[sock].deferred_ticks += 1
 
 
 class TickLoop:
@@ -206,8 +243,7 @@ class TickLoop:
         pacer = Pacer(t0, period)
         for service in services:
             service.endpoint.start_clock(t0)
-        by_socket = {s.sock: s for s in services if s.sock is not None}
-        budget = _ReceiveBudget(by_socket, round(period * RECEIVE_BUDGET_FRACTION))
+        budget = _ReceiveBudget(services, round(period * RECEIVE_BUDGET_FRACTION))
         finished = False
         while not self._stop.is_set():
             deadline = pacer.next_deadline_ns
@@ -224,6 +260,7 @@ class TickLoop:
                 ):
                     service.tick(pacer.deadline_ns(tick))
             budget.account()  # after the tick: bookkeeping is off the critical path
+            budget.refresh()  # a tick may have opened a session socket
             budget.reset()
             if not finished and (all(s.done for s in services) or any(s.failure for s in services)):
                 finished = True
@@ -248,8 +285,8 @@ class TickLoop:
             if remaining <= 0:
                 break
             waited = True
-            if not budget.open_sockets or budget.spent():
-                time.sleep(remaining / 1e9)  # the rest waits in the socket buffer
+            if not budget.open_sockets:
+                time.sleep(remaining / 1e9)  # the rest waits in the socket buffers
                 break
             ready, _, _ = select.select(budget.open_sockets, [], [], remaining / 1e9)
             if ready:

@@ -130,7 +130,15 @@ def mismatch(ours: LinkParams, theirs: LinkParams) -> str | None:
     return "; ".join(f"peer has {theirs.describe(n)}; this side {ours.describe(n)}" for n in fields)
 
 
-ROLE_IDS = {"operator": 1, "teleoperator": 2}
+RESENT = " (a re-sent log)"
+"""Appended to the role of a side that re-sends a log (``hapnet replay --send``): a daemon
+refuses such a peer by name unless it was started with ``--accept-resent`` (PROTOCOL.md)."""
+ROLE_IDS = {
+    "operator": 1,
+    "teleoperator": 2,
+    "operator" + RESENT: 3,
+    "teleoperator" + RESENT: 4,
+}
 _ROLE_NAMES = {v: k for k, v in ROLE_IDS.items()}
 
 
@@ -164,7 +172,7 @@ class HandshakePayload:
     @classmethod
     def unpack(cls, data: bytes) -> HandshakePayload:
         fields = _unpack(data, 8)
-        role = _ROLE_NAMES.get(_int(fields[0], "role", 1, 2), "")
+        role = _ROLE_NAMES.get(_int(fields[0], "role", 1, 4), "")
         version = _int(fields[1], "version", 0, 255)
         codec = _int(fields[2], "codec", 0, 255)
         k = _int(fields[3], "k", 1, 1_000_000)

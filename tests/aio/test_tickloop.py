@@ -97,7 +97,7 @@ def test_the_receive_budget_stops_at_its_count_per_socket() -> None:
         _flood(a.listen[1], RECEIVE_BUDGET + 10)
         _flood(b.listen[1], 5)
         assert a.sock is not None and b.sock is not None
-        budget = _ReceiveBudget({a.sock: a, b.sock: b}, budget_ns=10**12)
+        budget = _ReceiveBudget([a, b], budget_ns=10**12)
         budget.drain([a.sock, b.sock])
         assert budget.counts == {a.sock: RECEIVE_BUDGET, b.sock: 5}
         assert budget.open_sockets == [b.sock]  # a is done for this tick
@@ -118,7 +118,7 @@ def test_the_receive_budget_stops_at_its_time(monkeypatch: pytest.MonkeyPatch) -
         assert a.sock is not None
         clock = iter(range(0, 10**9, 400_000))  # every reading 0.4 ms later: 0.8 ms a drain
         monkeypatch.setattr(time, "monotonic_ns", lambda: next(clock))
-        budget = _ReceiveBudget({a.sock: a}, budget_ns=300_000)
+        budget = _ReceiveBudget([a], budget_ns=300_000)
         budget.drain([a.sock])
         assert budget.spent()
         budget.drain([a.sock])  # nothing more this tick
@@ -128,6 +128,116 @@ def test_the_receive_budget_stops_at_its_time(monkeypatch: pytest.MonkeyPatch) -
         assert a.deferred_ticks == 1
     finally:
         a.close()
+
+
+def _udp_pair() -> tuple[Service, Service]:
+    """An operator and a teleoperator service on loopback sockets, a session up between them
+    (driven by hand: ticks and drains, no thread)."""
+    pair = make_pair("eds", 10)
+    op = Service(pair.op, pair.hsi, ("127.0.0.1", 0))
+    to = Service(pair.to, pair.robot, ("127.0.0.1", 0))
+    op.open(), to.open()
+    pair.op.set_peer(to.listen)
+    now = time.monotonic_ns()
+    for service in (op, to):
+        service.endpoint.start_clock(now)
+    for tick in range(40):  # HELLO, RESPONSE, then DATA both ways
+        for service in (op, to):
+            service.tick(now + tick * 1_000_000)
+            _settle()
+            service.drain(RECEIVE_BUDGET, 10**12)
+    assert pair.op.session.established and pair.to.session.established
+    return op, to
+
+
+def _settle() -> None:
+    time.sleep(0.002)  # loopback delivers within microseconds; this only makes it certain
+
+
+def test_the_peers_datagrams_arrive_on_a_socket_of_their_own_apart_from_a_flood() -> None:
+    op, to = _udp_pair()
+    try:
+        assert to.peer_sock is not None and op.peer_sock is not None
+        assert to.peer_sock.getpeername()[:2] == op.listen
+        assert to.peer_sock.getsockname()[:2] == to.listen  # the same port: one address
+        _flood(to.listen[1], 2000)
+        before = to.endpoint.rx.datagrams
+        now = time.monotonic_ns()
+        for n in range(30):
+            op.tick(now + n * 1_000_000)
+        _settle()
+        # The session socket holds the operator's 3 frames and nothing of the flood: read
+        # alone, it stops at its first rejection, and there is none.
+        assert to.drain_socket(to.peer_sock, 1, 10**12) == (0, 0)
+        assert to.endpoint.rx.datagrams - before == 3
+        assert sum(to.endpoint.statuses[s] for s in ("malformed", "bad_version")) == 0
+        assert to.drain(RECEIVE_BUDGET, 10**12)[0] == RECEIVE_BUDGET  # the flood waits apart
+        summary: Any = to_json(to.summary())["socket"]
+        assert summary["peer_sockets"] == 1
+    finally:
+        op.close()
+        to.close()
+
+
+def test_the_tick_threads_budget_serves_the_session_socket_first_and_never_closes_it() -> None:
+    op, to = _udp_pair()
+    try:
+        assert to.peer_sock is not None and to.sock is not None
+        budget = _ReceiveBudget([to], budget_ns=10**12)
+        assert budget.open_sockets == [to.peer_sock, to.sock]
+        _flood(to.listen[1], RECEIVE_BUDGET + 50)
+        _settle()
+        budget.drain([to.sock])
+        assert budget.open_sockets == [to.peer_sock], "the flood spent the listening budget"
+        before = to.endpoint.rx.datagrams
+        now = time.monotonic_ns()
+        for n in range(10):
+            op.tick(now + n * 1_000_000)
+        _settle()
+        budget.drain([to.peer_sock])
+        assert to.endpoint.rx.datagrams - before == 1
+        budget.account()
+        assert to.deferred_ticks == 1
+    finally:
+        op.close()
+        to.close()
+
+
+def test_a_session_socket_follows_its_peer_and_loses_nothing_queued_on_the_old_one() -> None:
+    op, to = _udp_pair()
+    try:
+        assert to.peer_sock is not None
+        old_peer = to.peer_sock.getpeername()[:2]
+        # The operator moves (a NAT rebinding): a new socket, the same session.
+        assert op.sock is not None
+        moved = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        moved.bind(("127.0.0.1", 0))
+        op.sock.close()
+        op.sock = moved
+        op.sock.setblocking(False)
+        now = time.monotonic_ns()
+        for n in range(10):
+            op.tick(now + n * 1_000_000)
+        _settle()
+        before = to.endpoint.rx.datagrams
+        to.drain(RECEIVE_BUDGET, 10**12)  # the listening socket: the newest DATA, a roam
+        assert to.endpoint.rx.datagrams - before == 1
+        assert to.peer_sock is not None and to.peer_sock.getpeername()[:2] == moved.getsockname()
+        assert to.peer_sock.getpeername()[:2] != old_peer and to.peer_sockets_opened == 2
+    finally:
+        op.close()
+        to.close()
+
+
+def test_a_port_in_use_is_still_refused_though_the_port_is_shared() -> None:
+    service = _service()
+    try:
+        twin = Service(service.endpoint, service.device, service.listen)
+        with pytest.raises(OSError) as refused:
+            twin.open()
+        assert refused.value.errno == 98  # EADDRINUSE, as before SO_REUSEPORT
+    finally:
+        service.close()
 
 
 def test_realtime_off_asks_for_nothing() -> None:

@@ -413,7 +413,13 @@ def test_replay_send_runs_a_fresh_handshake_and_old_bytes_are_refused(
     old_data, _ = _old_run(tmp_path)
     port = free_port()
     to = daemon(
-        "teleoperator", loopback_key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "60"
+        "teleoperator",
+        loopback_key_file,
+        "--listen",
+        f"127.0.0.1:{port}",
+        "--seconds",
+        "60",
+        "--accept-resent",
     )  # fmt: skip  (stopped by SIGTERM once the resender is done)
     listening(to)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:  # v1's way: old bytes again
@@ -425,18 +431,16 @@ def test_replay_send_runs_a_fresh_handshake_and_old_bytes_are_refused(
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
-    time.sleep(0.3)  # the last datagrams' way through loopback
-    to.send_signal(signal.SIGTERM)
+    to.send_signal(signal.SIGTERM)  # the resender is done only once every frame was acknowledged
     summary, _ = finish(to)
     # Every logged frame but the old run's goodbye (its last frame once more, marked closing).
     resendable = read_log(tmp_path / "old" / "operator.mcap").tx.values["closing"].count(False)
     assert resendable == len(old_data) - 1
-    assert f"sent {resendable} frames" in done.stderr
+    assert f"sent {resendable} frames, all acknowledged" in done.stderr
     assert rx(summary)["statuses"]["unknown_session"] == 30, "old bytes: refused"
-    # Re-sealed frames: none refused (the 30 are the old bytes); all but, at most, the last few
-    # that were still on their way when SIGTERM came were received.
+    # Re-sealed frames: none refused (the 30 are the old bytes), every one received.
     assert rx(summary)["rejected"] == 30 and summary["session"]["sessions"] == 1
-    assert len(old_data) - 10 <= rx(summary)["received"] <= len(old_data)
+    assert rx(summary)["received"] == resendable
 
 
 def test_replay_send_of_a_teleoperator_log_answers_the_operators_handshake(
@@ -452,16 +456,38 @@ def test_replay_send_of_a_teleoperator_log_answers_the_operators_handshake(
     )  # fmt: skip
     assert resender.stderr is not None and "handshake" in resender.stderr.readline()
     op = daemon("operator", loopback_key_file, "--listen", f"127.0.0.1:{operator_port}",
-                "--peer", f"127.0.0.1:{listen}", "--seconds", "60")  # fmt: skip
+                "--peer", f"127.0.0.1:{listen}", "--seconds", "60", "--accept-resent")  # fmt: skip
     _, err = resender.communicate(timeout=60)
     assert resender.returncode == 0, err
-    time.sleep(0.3)
-    op.send_signal(signal.SIGTERM)
+    op.send_signal(signal.SIGTERM)  # every frame was acknowledged: all arrived
     summary, _ = finish(op)
 
     frames = read_log(log).tx.values["closing"].count(False)  # all but the goodbye
-    assert f"sent {frames} frames" in err
-    assert rx(summary)["rejected"] == 0 and frames - 10 <= rx(summary)["received"] <= frames
+    assert f"sent {frames} frames, all acknowledged" in err
+    assert rx(summary)["rejected"] == 0 and rx(summary)["received"] == frames
+
+
+def test_a_daemon_refuses_a_resent_log_by_name_unless_it_accepts_one(
+    tmp_path: Path, loopback_key_file: Path
+) -> None:
+    _old_run(tmp_path)
+    port = free_port()
+    to = daemon(
+        "teleoperator", loopback_key_file, "--listen", f"127.0.0.1:{port}", "--seconds", "60"
+    )  # fmt: skip
+    listening(to)
+    done = subprocess.run(
+        [EXE, "replay", str(tmp_path / "old" / "operator.mcap"), "--send", f"127.0.0.1:{port}",
+         "--key-file", str(loopback_key_file)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    to.send_signal(signal.SIGTERM)
+    summary, _ = finish(to, rc=1)  # it never had a session: a run that failed
+    assert done.returncode == 1 and "--accept-resent" in done.stderr
+    assert "Traceback" not in done.stderr
+    # Refused before any DH, each retried HELLO by name; no session was ever opened.
+    assert rx(summary)["statuses"]["wrong_role"] >= 1 and summary["session"]["sessions"] == 0
+    assert rx(summary)["statuses"].get("handshake", 0) == 0
 
 
 def test_older_wire_versions_are_refused_with_a_reason(key_file: Path) -> None:
