@@ -6,10 +6,15 @@ datagrams per tick), :meth:`Service.tick` at each deadline and :meth:`Service.sk
 overload policy skips ticks; this module passes ``now`` in, sends what the endpoint returns and
 counts events. Bad datagrams never raise here: the endpoint drops and counts them. A send never
 fails a tick: ``sendto`` errors are counted by errno (``socket_errors``). Where datagrams go is
-the session's decision (the handshake sets the peer); the shell only resolves host names, once,
-at start (:func:`resolve`).
+the session's decision (the handshake sets the peer, the newest authentic DATA moves it); the
+shell resolves host names (:func:`resolve`).
 
-The socket's receive buffer is sized for a flood (``SO_RCVBUF``, 4 MiB, forced where root may),
+Once a session has a peer, a second socket bound to the same address (``SO_REUSEPORT``) and
+``connect()``ed to the peer receives the peer's datagrams (the kernel matches the 4-tuple), so a
+flood from anyone else queues on the listening socket, never in front of them; it follows the
+session's peer (:meth:`Service._follow_peer`).
+
+Each socket's receive buffer is sized for a flood (``SO_RCVBUF``, 4 MiB, forced where root may),
 and the kernel's own drops on it (a full buffer) are read from every datagram's ``SO_RXQ_OVFL``
 count and reported: a datagram lost before hapnet saw it is not lost silently.
 
