@@ -416,6 +416,12 @@ class Endpoint:
         dof = self.config.dof
         return (mm_width(self.rx_path), dof) if self.spec.model_mediated else (dof,)
 
+    def refuse_unread(self, status: ReceiveStatus) -> None:
+        """The shell refused a datagram without reading it (a HELLO over budget,
+        :meth:`Session.hello_over_budget`): counted under ``status`` like any rejection, with no
+        event (a flood's bulk would be a flood of events; the log aggregates it)."""
+        self.statuses[status] += 1
+
     def _reject(self, status: ReceiveStatus, detail: str) -> Receipt:
         self.statuses[status] += 1
         self._events.append(events.DatagramRejected(self.ticks, status, detail))

@@ -526,6 +526,23 @@ class Session:
             ReceiveStatus.HANDSHAKE, None, f"answered; pending session {keyed.session_id:#010x}"
         )
 
+    def hello_over_budget(self, addr: Address | None, now_ns: int) -> bool:
+        """Whether a HELLO from ``addr`` now would be ``rate_limited`` whatever it holds: this
+        tick's handshakes or its source's bucket are spent. Changes nothing, and costs a counter
+        and a dict lookup, so the shell may refuse such a datagram unread (a flood's bulk costs
+        no keyed hash); a forger cannot spend anyone's bucket (only HELLOs whose mac1 checks
+        do, :meth:`_admit_hello`)."""
+        if self.role is not Role.RESPONDER:
+            return False
+        tick = now_ns * int(self.params.fs_hz) // 1_000_000_000
+        if tick == self._work_tick and self._work_left <= 0:
+            return True
+        bucket = self._buckets.get(addr)
+        if bucket is None:
+            return False
+        refill = (now_ns - bucket[1]) / 1e9 * SOURCE_HELLO_RATE_PER_S
+        return bucket[0] + refill < 1
+
     def _admit_hello(self, addr: Address | None, now_ns: int) -> str:
         """Whether a new authentic-looking HELLO from ``addr`` may have Noise work now: ``""``
         if so (a token of its source and of this tick are spent), else why not. The cheapest

@@ -331,6 +331,26 @@ def test_a_flood_from_one_source_never_costs_the_real_operator_its_answer() -> N
     assert to.established and to.session_id == op.session_id
 
 
+def test_over_budget_says_what_the_next_hello_would_get_and_changes_nothing() -> None:
+    to = teleoperator(30)
+    now = 20 * MS
+    assert not to.hello_over_budget(EVIL, now)  # a source never heard from: a full bucket
+    for seed in range(HANDSHAKES_PER_TICK):
+        assert to.receive(old_hello(4000 + seed), ("10.3.3.3", seed), now).status == "handshake"
+    assert to.hello_over_budget(EVIL, now), "this tick's handshakes are spent"
+    assert not to.hello_over_budget(EVIL, now + MS), "the next tick has its own"
+    for seed in range(SOURCE_HELLO_BURST):
+        to.receive(old_hello(4100 + seed), EVIL, now + (1 + seed) * MS)
+    later = now + (1 + SOURCE_HELLO_BURST) * MS
+    before = (dict(to._buckets), to._work_tick, to._work_left)
+    assert to.hello_over_budget(EVIL, later) and not to.hello_over_budget(OP, later)
+    assert (dict(to._buckets), to._work_tick, to._work_left) == before
+    assert to.receive(old_hello(4200), EVIL, later).status == "rate_limited"  # as it said
+    refilled = later + round(1e9 / SOURCE_HELLO_RATE_PER_S)
+    assert not to.hello_over_budget(EVIL, refilled)
+    assert not operator(31).hello_over_budget(EVIL, now), "an initiator answers no HELLO"
+
+
 def test_answers_to_a_slow_paths_retries_still_confirm() -> None:
     """The round trip is longer than the retry: the initiator adopts the first answer of its
     last HELLOs, which the responder answered before the newer ones (all from one source)."""

@@ -47,6 +47,7 @@ from hapnet.record.topics import Recorder
 from hapnet.results import Percentiles
 from hapnet.status import PEER_DATA_STATUSES, ReceiveStatus
 from hapnet.summary import DaemonSummary, DeviceSummary, RealtimeSummary, SocketSummary
+from hapnet.wire import MessageType
 
 Address = tuple[str, int]
 
@@ -118,6 +119,7 @@ _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux; Python does not expo
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 _ANCILLARY_BYTES = socket.CMSG_SPACE(4)
 MAX_DATAGRAM_BYTES = 65_535
+_HELLO = int(MessageType.HELLO)
 HARD_LIMIT = 1024
 """Datagrams handled in one call at most, accepted or not (a bound on any loop over a socket)."""
 
@@ -235,6 +237,9 @@ class Service:
     _shares_port: bool = False
     _peer_sock_for: Address | None = None
     _drops: dict[socket.socket, int] = field(default_factory=dict)
+    _unread: Counter[str] = field(default_factory=Counter)
+    """Datagrams refused unread since the last tick, by status (one log record a tick)."""
+    _unread_bytes: int = 0
 
     def open(self) -> Address:
         """Bind the socket; returns the bound address (port 0 picks a free one)."""
@@ -265,6 +270,8 @@ class Service:
         ticks). Everything else is, rejections and answered handshakes alike (an answer costs a
         DH), so a flood is bounded whatever it sends. ``HARD_LIMIT`` bounds the rest."""
         view = memoryview(self._buffer)
+        session = self.endpoint.session
+        listening = sock is self.sock
         rejected = rejected_ns = 0
         for _ in range(HARD_LIMIT):
             if rejected >= budget or rejected_ns >= budget_ns:
@@ -281,13 +288,30 @@ class Service:
                 if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
                     self._count_drops(sock, int.from_bytes(value[:4], sys.byteorder))
             started = time.monotonic_ns()
-            status = self.on_datagram(bytes(view[:size]), (str(addr[0]), int(addr[1])))
+            source = (str(addr[0]), int(addr[1]))
+            if (
+                listening
+                and size > 1
+                and view[1] == _HELLO
+                and session.hello_over_budget(source, started)
+            ):
+                self._refuse_unread(size)  # a flood's bulk: not even a keyed hash
+                rejected += 1
+                rejected_ns += time.monotonic_ns() - started
+                continue
+            status = self.on_datagram(bytes(view[:size]), source)
             if status not in PEER_DATA_STATUSES:
                 rejected += 1
                 rejected_ns += time.monotonic_ns() - started
             if sock is not self.sock and sock is not self.peer_sock:
                 break  # the session moved and this socket was closed under the loop
         return rejected, rejected_ns
+
+    def _refuse_unread(self, size: int) -> None:
+        self.endpoint.refuse_unread(ReceiveStatus.RATE_LIMITED)
+        if self.recorder is not None:
+            self._unread[ReceiveStatus.RATE_LIMITED] += 1
+            self._unread_bytes += size
 
     def _count_drops(self, sock: socket.socket, total: int) -> None:
         """A socket's running SO_RXQ_OVFL count: ``kernel_drops`` sums every socket's."""
@@ -379,6 +403,9 @@ class Service:
         if self.recorder is not None and self.sink is not None:
             # Received datagrams and events since the last tick, then this tick: one batch.
             self._pending.extend(self.recorder.handshakes(now))
+            if self._unread:
+                self._pending.append(self.recorder.unread(self._unread, self._unread_bytes, now))
+                self._unread, self._unread_bytes = Counter(), 0
             self._pending.extend(self.recorder.ticked(now, late, self.device, result))
             self.sink.put(self._pending)
             self._pending = []

@@ -78,6 +78,17 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "datagram": _doc(_B64, "the exact datagram, base64"),
         },
     ),
+    "/hapnet/rx_unread": _object(
+        "hapnet.RxUnread",
+        {
+            "statuses": _doc(
+                {"type": "object", "additionalProperties": {"type": "integer"}},
+                "datagrams refused unread since the last tick, by receive status (a HELLO "
+                "flood over its budget: counted, never copied; /hapnet/rx holds every other)",
+            ),
+            "size_bytes": _doc(_INT, "their UDP payload bytes in all"),
+        },
+    ),
     "/hapnet/handshake": _object(
         "hapnet.Handshake",
         {

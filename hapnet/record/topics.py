@@ -9,6 +9,7 @@ spaced and two hosts' logs line up as well as their clocks do):
 ``/hapnet/tx``      every datagram sent: the frame, its cumulative ``E_in`` and its exact bytes.
 ``/hapnet/rx``      every datagram received, accepted or not, with its receive status.
 ``/hapnet/handshake`` every handshake message sent (HELLO, RESPONSE); never any key.
+``/hapnet/rx_unread`` datagrams refused unread (a HELLO flood over budget): counts, per tick.
 ``/hapnet/energy``  every tick: ``E_in`` of the encoder and its mirror of the peer decoder's output;
                     the local decoder's credit and debit (eq. 8-9, 15). ``dec_credit_j −
                     dec_out_j ≥ 0`` at every tick is the ledger's guarantee.
@@ -145,6 +146,12 @@ class Recorder:
             "datagram": _b64(data),
         }
         return ("/hapnet/rx", now_ns + self.clock_offset_ns, message)
+
+    def unread(self, statuses: Mapping[str, int], size_bytes: int, now_ns: int) -> Record:
+        """The ``/hapnet/rx_unread`` record: datagrams the shell refused unread since the last
+        tick (a HELLO flood's bulk), counted by status, not copied."""
+        message = {"statuses": dict(statuses), "size_bytes": size_bytes}
+        return ("/hapnet/rx_unread", now_ns + self.clock_offset_ns, message)
 
     def handshakes(self, now_ns: int) -> list[Record]:
         """The ``/hapnet/handshake`` records of the handshake messages sent since the last call."""

@@ -9,14 +9,16 @@ import socket
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from hapnet.aio import realtime
-from hapnet.aio.service import Service
+from hapnet.aio.service import Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, TickLoop, _ReceiveBudget, run_prepared
 from hapnet.results import to_json
+from hapnet.session import HANDSHAKES_PER_TICK, SOURCE_HELLO_BURST
 from hapnet.sim.faithful import make_pair, run_pair
 
 
@@ -227,6 +229,43 @@ def test_a_session_socket_follows_its_peer_and_loses_nothing_queued_on_the_old_o
     finally:
         op.close()
         to.close()
+
+
+def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactly(
+    tmp_path: Path,
+) -> None:
+    from hapnet.config import DaemonConfig
+    from hapnet.record.reader import read_log
+    from hapnet.record.report import side_report
+    from tests.test_session import old_hello  # authentic HELLOs of this link's key and params
+
+    pair = make_pair("eds", 10)
+    to = Service(pair.to, pair.robot, ("127.0.0.1", 0))
+    log = tmp_path / "to.mcap"
+    attach_log(to, log, DaemonConfig(role="teleoperator", codec="eds", k=10).log_values(log))
+    to.open()
+    try:
+        hellos = [old_hello(7000 + n) for n in range(300)]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flooder:
+            for hello in hellos:
+                flooder.sendto(hello, to.listen)
+        _settle()
+        to.endpoint.start_clock(time.monotonic_ns())
+        while to.drain(RECEIVE_BUDGET, 10**12)[0]:
+            pass
+        to.tick(time.monotonic_ns())  # one tick: the log batch, with the unread count
+        statuses = to.endpoint.statuses
+        assert statuses["handshake"] + statuses["rate_limited"] == len(hellos)
+        # One source: its bucket's burst, and what it refilled while the drains ran (< 1 s).
+        assert HANDSHAKES_PER_TICK <= statuses["handshake"] <= SOURCE_HELLO_BURST + 8
+        # The bulk was refused unread: no event (and no /hapnet/rx record) for each.
+        assert to.event_counts["DatagramRejected"] < statuses["rate_limited"] / 10
+    finally:
+        to.close()
+    replayed = side_report(read_log(log)).command.statuses  # the teleoperator receives command
+    assert replayed["rate_limited"] == statuses["rate_limited"]
+    assert replayed["handshake"] == statuses["handshake"]
+    assert to.summary().command.rejected == statuses["rate_limited"]
 
 
 def test_a_port_in_use_is_still_refused_though_the_port_is_shared() -> None:
