@@ -15,8 +15,9 @@ machine) aimed at the teleoperator's listening port. Three kinds of flood:
   that do not verify, so each costs an AEAD attempt.
 
 For each kind and rate, one run with a session up: ``--seconds`` idle, then ``--seconds`` of
-flood. Printed per run: valid command frames lost (sent by the operator, never received) and
-late at the teleoperator, reflection frames lost and late at the operator, the teleoperator's
+flood. Printed per run: valid command frames lost (sequence numbers of the session that never
+arrived; not the last few still in flight at the stop) and late at the teleoperator,
+reflection frames lost and late at the operator, the teleoperator's
 tick-thread CPU (ms per second of thread time, /proc, idle phase and flood phase apart), its
 tick lateness p99 (whole run: the summary), the kernel's drops on its sockets, and with
 ``--log`` the log writer's dropped records. A run without a flood comes first: its lateness p99
@@ -30,22 +31,20 @@ The load average is printed with every row; this VM's own noise moves every abso
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
-import signal
 import socket
 import struct
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.bench_roam import Watched
 from hapnet.keys import generate_key_file, load_key_file
 from hapnet.session import Session
 from hapnet.wire import VERSION, LinkParams, MessageType
@@ -86,38 +85,18 @@ def captured_hellos(key: bytes, count: int) -> list[bytes]:
     return out
 
 
-class Daemon:
-    """A daemon whose stderr lines are read (and timed) on a thread."""
+class Daemon(Watched):
+    """A daemon (stderr lines read and timed by bench_roam's :class:`Watched`)."""
 
     def __init__(self, role: str, key_file: Path, *args: str) -> None:
-        self.proc = subprocess.Popen(
-            [*EXE, role, "--key-file", str(key_file), "--json", *args],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+        super().__init__(
+            subprocess.Popen(
+                [*EXE, role, "--key-file", str(key_file), "--json", *args],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
         )
-        self.lines: list[tuple[float, str]] = []
-        self._cv = threading.Condition()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stderr is not None
-        for line in self.proc.stderr:
-            with self._cv:
-                self.lines.append((time.monotonic(), line))
-                self._cv.notify_all()
-
-    def wait(self, marker: str, timeout_s: float = 60.0) -> float:
-        deadline = time.monotonic() + timeout_s
-        with self._cv:
-            while True:
-                for at, line in self.lines:
-                    if marker in line:
-                        return at
-                if (left := deadline - time.monotonic()) <= 0:
-                    said = "".join(text for _, text in self.lines)[-1500:]
-                    raise RuntimeError(f"no '{marker}': {said}")
-                self._cv.wait(left)
 
     def tick_cpu_s(self) -> float:
         """CPU seconds of the tick thread (``hapnet-tick``) so far."""
@@ -130,12 +109,6 @@ class Daemon:
             except OSError:
                 continue
         return 0.0
-
-    def stop(self) -> dict[str, Any]:
-        self.proc.send_signal(signal.SIGTERM)
-        out, _ = self.proc.communicate(timeout=60)
-        summary: dict[str, Any] = json.loads(out)
-        return summary
 
 
 def free_port() -> int:
@@ -230,15 +203,15 @@ def run(
     load = loadavg()
     op_summary = op.stop()
     to_summary = to.stop()
-    op_tx, op_rx = paths(op_summary)
-    to_tx, to_rx = paths(to_summary)
+    op_rx = paths(op_summary)[1]
+    to_rx = paths(to_summary)[1]
     return {
         "kind": kind,
         "rate": rate,
         "flood_sent": sent,
-        "cmd_lost": op_tx["sent"] - to_rx["received"],
+        "cmd_lost": to_rx["lost"],  # sequence numbers that never arrived (not the in-flight)
         "cmd_late": to_rx["late"],
-        "refl_lost": to_tx["sent"] - op_rx["received"],
+        "refl_lost": op_rx["lost"],
         "refl_late": op_rx["late"],
         "cpu_idle_ms_per_s": 1e3 * (cpu1 - cpu0) / (t1 - t0),
         "cpu_flood_ms_per_s": 1e3 * (cpu2 - cpu1) / (t2 - t1),

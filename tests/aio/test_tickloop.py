@@ -237,6 +237,7 @@ def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactl
     from hapnet.config import DaemonConfig
     from hapnet.record.reader import read_log
     from hapnet.record.report import side_report
+    from hapnet.summary import RxPath
     from tests.test_session import old_hello  # authentic HELLOs of this link's key and params
 
     pair = make_pair("eds", 10)
@@ -262,10 +263,13 @@ def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactl
         assert to.event_counts["DatagramRejected"] < statuses["rate_limited"] / 10
     finally:
         to.close()
-    replayed = side_report(read_log(log)).command.statuses  # the teleoperator receives command
+    command = side_report(read_log(log)).command  # the teleoperator receives the command path
+    assert isinstance(command, RxPath)
+    replayed = command.statuses
     assert replayed["rate_limited"] == statuses["rate_limited"]
     assert replayed["handshake"] == statuses["handshake"]
-    assert to.summary().command.rejected == statuses["rate_limited"]
+    live: Any = to_json(to.summary())["command"]
+    assert live["rejected"] == statuses["rate_limited"]
 
 
 def test_a_port_in_use_is_still_refused_though_the_port_is_shared() -> None:
