@@ -55,7 +55,8 @@ def control_path(codec: str, k: int, ticks: int) -> tuple[float, float, list[byt
             t0 = time.perf_counter()
             status = op.receive_datagram(data, now, to_addr)
             t1 = time.perf_counter()
-            batch.append(recorder.received(data, status, now))
+            if (record := recorder.received(data, status, now)) is not None:
+                batch.append(record)
             tick_s += t1 - t0
             record_s += time.perf_counter() - t1
         t0 = time.perf_counter()

@@ -237,9 +237,6 @@ class Service:
     _shares_port: bool = False
     _peer_sock_for: Address | None = None
     _drops: dict[socket.socket, int] = field(default_factory=dict)
-    _unread: Counter[str] = field(default_factory=Counter)
-    """Datagrams refused unread since the last tick, by status (one log record a tick)."""
-    _unread_bytes: int = 0
 
     def open(self) -> Address:
         """Bind the socket; returns the bound address (port 0 picks a free one)."""
@@ -310,8 +307,7 @@ class Service:
     def _refuse_unread(self, size: int) -> None:
         self.endpoint.refuse_unread(ReceiveStatus.RATE_LIMITED)
         if self.recorder is not None:
-            self._unread[ReceiveStatus.RATE_LIMITED] += 1
-            self._unread_bytes += size
+            self.recorder.count(ReceiveStatus.RATE_LIMITED, size)
 
     def _count_drops(self, sock: socket.socket, total: int) -> None:
         """A socket's running SO_RXQ_OVFL count: ``kernel_drops`` sums every socket's."""
@@ -347,7 +343,8 @@ class Service:
         now = time.monotonic_ns()
         receipt = self.endpoint.receive_datagram(data, now, addr)
         if self.recorder is not None:
-            self._pending.append(self.recorder.received(data, receipt, now))
+            if (record := self.recorder.received(data, receipt, now)) is not None:
+                self._pending.append(record)
             self._pending.extend(self.recorder.handshakes(now))
         self._send_all()  # a handshake answer goes out at once, not at the next tick
         if receipt.status is ReceiveStatus.HANDSHAKE or receipt.status is ReceiveStatus.OK:
@@ -403,9 +400,8 @@ class Service:
         if self.recorder is not None and self.sink is not None:
             # Received datagrams and events since the last tick, then this tick: one batch.
             self._pending.extend(self.recorder.handshakes(now))
-            if self._unread:
-                self._pending.append(self.recorder.unread(self._unread, self._unread_bytes, now))
-                self._unread, self._unread_bytes = Counter(), 0
+            if (counted := self.recorder.counted(now)) is not None:
+                self._pending.append(counted)
             self._pending.extend(self.recorder.ticked(now, late, self.device, result))
             self.sink.put(self._pending)
             self._pending = []
@@ -450,13 +446,14 @@ class Service:
             self.event_counts["DeviceFaulted"] += 1
             if self.recorder is not None:
                 event = events.DeviceFaulted(self.endpoint.ticks - 1, fault.kind, fault.detail)
-                self._pending.append(self.recorder.event(event, now_ns))
+                if (record := self.recorder.event(event, now_ns)) is not None:
+                    self._pending.append(record)
 
     def _drain_events(self, now_ns: int) -> None:
         while (event := self.endpoint.next_event()) is not None:
             self.event_counts[type(event).__name__] += 1
-            if self.recorder is not None:
-                self._pending.append(self.recorder.event(event, now_ns))
+            if self.recorder is not None and (record := self.recorder.event(event, now_ns)):
+                self._pending.append(record)
             if isinstance(event, events.LinkChanged) and self.say_link:
                 self._say_link(event)
 

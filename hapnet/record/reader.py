@@ -78,8 +78,8 @@ class LogData:
     signals: Columns = field(default_factory=Columns)
     stats: list[dict[str, Any]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
-    rx_unread: Counter[str] = field(default_factory=Counter)
-    """Datagrams refused unread, by status (``/hapnet/rx_unread``, summed)."""
+    rx_counted: Counter[str] = field(default_factory=Counter)
+    """Rejected datagrams counted, not copied, by status (``/hapnet/rx_counted``, summed)."""
     writer: list[dict[str, Any]] = field(default_factory=list)
     messages: int = 0
     complete: bool = False
@@ -130,8 +130,8 @@ def _dispatch(log: LogData, topic: str, time_ns: int, message: dict[str, Any]) -
         log.tx.values.setdefault("closing", []).append(bool(message.get("closing", False)))
     elif topic == "/hapnet/rx":
         log.rx.add(time_ns, message, (*_RX_FIELDS, "status", "energy_in_j"))
-    elif topic == "/hapnet/rx_unread":
-        log.rx_unread.update({str(k): int(v) for k, v in message.get("statuses", {}).items()})
+    elif topic == "/hapnet/rx_counted":
+        log.rx_counted.update({str(k): int(v) for k, v in message.get("statuses", {}).items()})
     elif topic == "/hapnet/stats":
         log.stats.append({"time_ns": time_ns, **message})
     elif topic == "/hapnet/events":

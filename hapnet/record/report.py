@@ -168,7 +168,7 @@ def side_report(log: LogData) -> SideReport:
     k = int(config["k"])
     accepted = _accepted(log.rx)
     statuses = Counter(log.rx.values.get("status", []))
-    statuses.update(log.rx_unread)  # refused unread: counted, not copied
+    statuses.update(log.rx_counted)  # a flood's bulk: counted, not copied
     tx_wire = log.tx.array("wire_bytes")
     rx_wire = log.rx.array("size_bytes")[accepted] + UDP_IP_HEADER_BYTES
     rx_times = log.rx.times()[accepted]
@@ -301,7 +301,7 @@ def path_report(sender: LogData, receiver: LogData) -> PathEndToEnd:
         lost=missing,
         sent_before_receiver_started=before_start,
         sent_after_receiver_stopped=after_end,
-        receiver_statuses=dict(Counter(receiver.rx.values.get("status", [])) + receiver.rx_unread),
+        receiver_statuses=dict(Counter(receiver.rx.values.get("status", [])) + receiver.rx_counted),
         transit_ms=Percentiles.of(percentiles(np.asarray(transit_ms))),
         energy_claims_altered=int(mismatched),
         min_margin_j=tuple(margin.tolist()),

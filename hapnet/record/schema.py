@@ -78,13 +78,14 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "datagram": _doc(_B64, "the exact datagram, base64"),
         },
     ),
-    "/hapnet/rx_unread": _object(
-        "hapnet.RxUnread",
+    "/hapnet/rx_counted": _object(
+        "hapnet.RxCounted",
         {
             "statuses": _doc(
                 {"type": "object", "additionalProperties": {"type": "integer"}},
-                "datagrams refused unread since the last tick, by receive status (a HELLO "
-                "flood over its budget: counted, never copied; /hapnet/rx holds every other)",
+                "rejected datagrams counted, not copied, since the last tick, by receive status: "
+                "past the first 10 of a status each second (those are in /hapnet/rx), and "
+                "HELLOs refused unread (a flood over its budget)",
             ),
             "size_bytes": _doc(_INT, "their UDP payload bytes in all"),
         },

@@ -7,9 +7,11 @@ spaced and two hosts' logs line up as well as their clocks do):
 ``/hapnet/config``  once at start: the effective configuration (never the key, nor any session
                     key: sessions appear as ``SessionEstablished`` events).
 ``/hapnet/tx``      every datagram sent: the frame, its cumulative ``E_in`` and its exact bytes.
-``/hapnet/rx``      every datagram received, accepted or not, with its receive status.
+``/hapnet/rx``      every datagram received and accepted, with its receive status, and the first
+                    ``FULL_REJECTIONS_PER_S`` rejected of each status each second, bytes and all.
+``/hapnet/rx_counted`` the other rejections (a flood's bulk, and HELLOs refused unread): counts
+                    by status, once a tick when there were any. Every count stays exact.
 ``/hapnet/handshake`` every handshake message sent (HELLO, RESPONSE); never any key.
-``/hapnet/rx_unread`` datagrams refused unread (a HELLO flood over budget): counts, per tick.
 ``/hapnet/energy``  every tick: ``E_in`` of the encoder and its mirror of the peer decoder's output;
                     the local decoder's credit and debit (eq. 8-9, 15). ``dec_credit_j −
                     dec_out_j ≥ 0`` at every tick is the ledger's guarantee.
@@ -17,7 +19,8 @@ spaced and two hosts' logs line up as well as their clocks do):
                     the encoder (``wave_out``) and the decoder's output (``wave_in``).
 ``/hapnet/stats``   once a second: counters, buffer depth, playout offset, and the last second's
                     RTT, bit rates and tick lateness.
-``/hapnet/events``  every event of the endpoint, with a readable reason.
+``/hapnet/events``  every event of the endpoint, with a readable reason (``DatagramRejected``:
+                    as ``/hapnet/rx``, the first of each status each second).
 ``/hapnet/log``     how many records were dropped so far, written whenever some had to be.
 
 The :class:`Recorder` turns the endpoint's state after each receive and tick into messages; it is
@@ -27,6 +30,7 @@ pure (explicit times, no I/O), so the shell only hands its output to the sink.
 from __future__ import annotations
 
 import base64
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -110,6 +114,13 @@ def _percentile(values: list[int], q: float, scale: float) -> float:
     return value / scale
 
 
+FULL_REJECTIONS_PER_S = 10
+"""Rejected datagrams of one status logged in full (their ``/hapnet/rx`` record, bytes and all,
+and their ``DatagramRejected`` event) per second; the rest are counted in ``/hapnet/rx_counted``.
+A flood is recorded, not copied: at 20,000 datagrams a second a copy of each made the writer drop
+94-160k records per 5 s, once including ``SessionEstablished``."""
+
+
 @dataclass(slots=True)
 class Recorder:
     """Turns an endpoint's state into log records; pure: the shell passes every time in.
@@ -123,14 +134,23 @@ class Recorder:
     _rtt_ns: list[int] = field(default_factory=list)
     _tx_bytes: int = 0
     _rx_bytes: int = 0
+    _second: int = -1
+    _full: Counter[str] = field(default_factory=Counter)
+    """Records (``rx:STATUS``) and events (``event:STATUS``) of rejections logged this second."""
+    _counted: Counter[str] = field(default_factory=Counter)
+    _counted_bytes: int = 0
 
     def config(self, config: Mapping[str, object], now_ns: int) -> Record:
         """The ``/hapnet/config`` record (call once, first)."""
         message = config_message(config)
         return ("/hapnet/config", now_ns + self.clock_offset_ns, message)
 
-    def received(self, data: bytes, receipt: Receipt, now_ns: int) -> Record:
-        """The ``/hapnet/rx`` record of the datagram the endpoint just handled."""
+    def received(self, data: bytes, receipt: Receipt, now_ns: int) -> Record | None:
+        """The ``/hapnet/rx`` record of the datagram the endpoint just handled, or None if it is
+        a rejection past this second's ``FULL_REJECTIONS_PER_S`` of its status (counted)."""
+        if not receipt.status.accepted and not self._in_full(f"rx:{receipt.status}", now_ns):
+            self.count(receipt.status, len(data))
+            return None
         datagram = receipt.datagram
         if receipt.rtt_ns >= 0:
             self._rtt_ns.append(receipt.rtt_ns)
@@ -147,11 +167,32 @@ class Recorder:
         }
         return ("/hapnet/rx", now_ns + self.clock_offset_ns, message)
 
-    def unread(self, statuses: Mapping[str, int], size_bytes: int, now_ns: int) -> Record:
-        """The ``/hapnet/rx_unread`` record: datagrams the shell refused unread since the last
-        tick (a HELLO flood's bulk), counted by status, not copied."""
-        message = {"statuses": dict(statuses), "size_bytes": size_bytes}
-        return ("/hapnet/rx_unread", now_ns + self.clock_offset_ns, message)
+    def count(self, status: str, size_bytes: int) -> None:
+        """A rejected datagram counted, not copied (past its status's records this second, or
+        refused unread by the shell)."""
+        self._counted[status] += 1
+        self._counted_bytes += size_bytes
+
+    def counted(self, now_ns: int) -> Record | None:
+        """The ``/hapnet/rx_counted`` record of the rejections counted since the last call, or
+        None if there were none (the shell asks once a tick)."""
+        if not self._counted:
+            return None
+        message = {"statuses": dict(self._counted), "size_bytes": self._counted_bytes}
+        self._counted, self._counted_bytes = Counter(), 0
+        return ("/hapnet/rx_counted", now_ns + self.clock_offset_ns, message)
+
+    def _in_full(self, key: str, now_ns: int) -> bool:
+        """Whether one more rejection record or event of ``key`` is logged in full this second
+        (of the shell's clock: a budget, not a timeline)."""
+        second = now_ns // 1_000_000_000
+        if second != self._second:
+            self._second = second
+            self._full.clear()
+        if self._full[key] >= FULL_REJECTIONS_PER_S:
+            return False
+        self._full[key] += 1
+        return True
 
     def handshakes(self, now_ns: int) -> list[Record]:
         """The ``/hapnet/handshake`` records of the handshake messages sent since the last call."""
@@ -170,8 +211,13 @@ class Recorder:
             for data, addr in self.endpoint.take_handshakes_sent()
         ]
 
-    def event(self, event: events.Event, now_ns: int) -> Record:
-        """The ``/hapnet/events`` record of one event."""
+    def event(self, event: events.Event, now_ns: int) -> Record | None:
+        """The ``/hapnet/events`` record of one event (None: a ``DatagramRejected`` past this
+        second's ``FULL_REJECTIONS_PER_S`` of its status; ``/hapnet/rx_counted`` counts it)."""
+        if isinstance(event, events.DatagramRejected) and not self._in_full(
+            f"event:{event.status}", now_ns
+        ):
+            return None
         message = {
             "tick": event.tick,
             "kind": type(event).__name__,

@@ -39,14 +39,16 @@ class Side:
 
 def _drain(side: Side, now: int) -> None:
     while (event := side.endpoint.next_event()) is not None:
-        side.records.append(side.recorder.event(event, now))
+        if (record := side.recorder.event(event, now)) is not None:
+            side.records.append(record)
 
 
 def _receive(side: Side, data: bytes, now: int) -> None:
     source = TO_ADDR if side.endpoint.config.role == "operator" else OP_ADDR
     receipt = side.endpoint.receive_datagram(data, now, source)
     side.received.append((data, receipt.status))
-    side.records.append(side.recorder.received(data, receipt, now))
+    if (record := side.recorder.received(data, receipt, now)) is not None:
+        side.records.append(record)
     side.records.extend(side.recorder.handshakes(now))
     for out, _ in side.endpoint.datagrams_to_send():  # a RESPONSE goes straight back
         side.sent.append(out)
@@ -79,6 +81,8 @@ def run_logged(
                 side.link.send(now, data, len(data) + 28)
             _drain(side, now)
             side.records.extend(side.recorder.handshakes(now))
+            if (counted := side.recorder.counted(now)) is not None:
+                side.records.append(counted)
             side.records.extend(side.recorder.ticked(now, 7_000, device, result))
     return op, to
 

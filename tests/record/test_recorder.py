@@ -14,9 +14,10 @@ from hypothesis import strategies as st
 from hapnet.core import events
 from hapnet.core.energy import accumulate_energy
 from hapnet.record.schema import SCHEMAS, config_schema
-from hapnet.record.topics import config_message, describe
+from hapnet.record.topics import FULL_REJECTIONS_PER_S, config_message, describe
 from hapnet.sim.faithful import MS, make_pair
 from hapnet.sim.link import LinkConfig
+from hapnet.status import ReceiveStatus
 from hapnet.wire import MessageType
 from tests.record.logged import CLOCK_OFFSET_NS, Side, column, decoded, run_logged
 
@@ -68,6 +69,38 @@ def test_every_record_matches_its_schema_on_a_lossy_jittery_link() -> None:
     assert sum(len(s.topic("/hapnet/events")) for s in (op, to)) > 0
 
 
+def _logged_in_full_or_counted(side: Side) -> None:
+    """Every datagram is in ``/hapnet/rx`` (in order) or counted in ``/hapnet/rx_counted``;
+    rejections in full: at most ``FULL_REJECTIONS_PER_S`` of a status in any second."""
+    rx = side.topic("/hapnet/rx")
+    counted: Counter[str] = Counter()
+    for m in side.topic("/hapnet/rx_counted"):
+        counted.update(m["statuses"])
+    assert Counter(m["status"] for m in rx) + counted == side.endpoint.statuses
+    received = iter(side.received)
+    assert all((decoded(m), m["status"]) in received for m in rx), "a subsequence, in order"
+    full = Counter(
+        ((t - CLOCK_OFFSET_NS) // 1_000_000_000, m["status"])  # the recorder's own clock
+        for t, m in zip(side.times("/hapnet/rx"), rx, strict=True)
+        if not ReceiveStatus(m["status"]).accepted
+    )
+    assert all(n <= FULL_REJECTIONS_PER_S for n in full.values())
+
+
+def test_a_flood_is_logged_as_its_first_datagrams_in_full_and_counts() -> None:
+    garbage = [b"\xff" + bytes([n % 256]) * 40 for n in range(500)]  # no hapnet version
+    _, to = run_logged(
+        make_pair("eds", 10, seed=2), 1200, inject=lambda n: garbage if n in (100, 1100) else []
+    )
+    _logged_in_full_or_counted(to)
+    malformed = [m for m in to.topic("/hapnet/rx") if m["status"] == "malformed"]
+    assert len(malformed) == 2 * FULL_REJECTIONS_PER_S  # two seconds, the first 10 of each
+    assert to.endpoint.statuses["malformed"] == 1000
+    assert sum(m["statuses"].get("malformed", 0) for m in to.topic("/hapnet/rx_counted")) == 980
+    rejected_events = [m for m in to.topic("/hapnet/events") if m["kind"] == "DatagramRejected"]
+    assert len(rejected_events) == 2 * FULL_REJECTIONS_PER_S
+
+
 def test_every_datagram_appears_exactly_once_per_side() -> None:
     link = LinkConfig(delay_ns=2 * MS, loss=0.1, duplicate=0.05)
     op, to = run_logged(make_pair("ids", 5, link, seed=1), 2000)
@@ -82,8 +115,11 @@ def test_every_datagram_appears_exactly_once_per_side() -> None:
         start = side.endpoint.first_session_tick
         assert len(tx) == side.endpoint.tx.datagrams == (2000 - start) // 5
         rx = side.topic("/hapnet/rx")
-        assert [(decoded(m), m["status"]) for m in rx] == side.received
-        assert Counter(m["status"] for m in rx) == side.endpoint.statuses
+        _logged_in_full_or_counted(side)
+        accepted = [(d, s) for d, s in side.received if ReceiveStatus(s).accepted]
+        assert [(decoded(m), m["status"]) for m in rx if ReceiveStatus(m["status"]).accepted] == (
+            accepted
+        ), "every accepted datagram logged in full, in order"
     # the sent bytes of one side are what the other side logged as received (the link's losses
     # and duplicates aside): nothing altered on the way into the log
     assert {decoded(m) for m in to.topic("/hapnet/rx")} <= set(op.sent)
@@ -154,7 +190,7 @@ def test_logged_ledger_is_never_negative(
             assert all(c - d >= 0 for c, d in zip(m["dec_credit_j"], m["dec_out_j"], strict=True))
             assert all(i - o >= 0 for i, o in zip(m["enc_in_j"], m["enc_out_j"], strict=True))
     rejected = [m for m in to.topic("/hapnet/rx") if m["status"] in ("malformed", "bad_auth")]
-    assert len(rejected) == sum(1 for data, s in to.received if s in ("malformed", "bad_auth"))
+    _logged_in_full_or_counted(to)
     for m in rejected:
         assert m["seq"] == -1 or m["status"] == "malformed"
         assert m["playout_tick"] == -1
