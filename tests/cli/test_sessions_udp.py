@@ -521,3 +521,55 @@ def loopback_key_file(tmp_path: Path) -> Path:
     with os.fdopen(fd, "w") as handle:
         handle.write(LOOPBACK_KEY.hex() + "\n")
     return path
+
+
+def _captured_hellos(key_file: Path, count: int) -> list[bytes]:
+    """Distinct authentic HELLOs of this link (the daemons' defaults), stamped 30 s ago: inside
+    the 2-minute window, as an attacker who captured a live operator's retries has them."""
+    from hapnet.keys import load_key_file
+    from hapnet.session import Session
+    from hapnet.wire import VERSION, LinkParams
+
+    key = load_key_file(str(key_file))
+    params = LinkParams(VERSION, 2, 10, 1, 40.0, 1000.0)  # eds, k = 10, 1 DoF
+    wall = time.time_ns() - time.monotonic_ns() - 30 * 10**9
+    hellos = []
+    for _ in range(count):
+        op = Session(
+            "operator", params, key, os.urandom, peer=("127.0.0.1", 9), wall_offset_ns=wall
+        )
+        op.poll(time.monotonic_ns())
+        hellos.append(op.outbox[0][0])
+    return hellos
+
+
+def test_a_flood_of_garbage_and_captured_hellos_costs_the_live_session_nothing(
+    key_file: Path,
+) -> None:
+    hellos = _captured_hellos(key_file, 1500)
+    garbage = [os.urandom(60) for _ in range(1500)]
+    port = free_port()
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
+    listening(to)
+    op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--seconds", "3")
+    wait_for_line(op, "link both_ways")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flooder:  # another port: apart
+        for data in [x for pair in zip(garbage, hellos, strict=True) for x in pair]:
+            flooder.sendto(data, ("127.0.0.1", port))
+    op_summary, _ = finish(op)
+    to.send_signal(signal.SIGTERM)
+    to_summary, _ = finish(to)
+    # Not one of the session's datagrams was lost on either path (its own socket held none of
+    # the flood), and the session was never replaced.
+    assert rx(to_summary)["lost"] == 0 and rx(op_summary)["lost"] == 0
+    assert to_summary["session"]["sessions"] == 1 and to_summary["socket"]["peer_sockets"] == 1
+    # Every flooded datagram is counted, under the status that names why (those the kernel
+    # dropped for a full buffer aside: counted there).
+    statuses = rx(to_summary)["statuses"]
+    garbage_counted = statuses.get("malformed", 0) + statuses.get("bad_version", 0)
+    hellos_counted = statuses.get("rate_limited", 0) + statuses.get("stale_hello", 0)
+    drops = to_summary["socket"]["kernel_drops"]
+    assert garbage_counted + hellos_counted + drops == len(garbage) + len(hellos)
+    assert statuses.get("stale_hello", 0) <= 16, "the flooder's bucket: a few Noise reads"
+    # Answered: the real operator's HELLOs only (a busy machine may make it retry), no capture.
+    assert 1 <= statuses.get("handshake", 0) <= op_summary["session"]["hellos_sent"]
