@@ -85,18 +85,23 @@ def captured_hellos(key: bytes, count: int) -> list[bytes]:
     return out
 
 
+STARTED: list[subprocess.Popen[str]] = []
+"""Every process the bench started: any still running at its end is killed (a case that fails
+must not leave SCHED_FIFO daemons running beside whatever runs next)."""
+
+
 class Daemon(Watched):
     """A daemon (stderr lines read and timed by bench_roam's :class:`Watched`)."""
 
     def __init__(self, role: str, key_file: Path, *args: str) -> None:
-        super().__init__(
-            subprocess.Popen(
-                [*EXE, role, "--key-file", str(key_file), "--json", *args],
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
+        proc = subprocess.Popen(
+            [*EXE, role, "--key-file", str(key_file), "--json", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
         )
+        STARTED.append(proc)
+        super().__init__(proc)
 
     def tick_cpu_s(self) -> float:
         """CPU seconds of the tick thread (``hapnet-tick``) so far."""
@@ -243,6 +248,7 @@ def start_inside_a_flood(
         stdout=subprocess.PIPE,
         text=True,
     )
+    STARTED.append(flood)
     time.sleep(2.0)
     op = Daemon("operator", key_file, "--peer", f"127.0.0.1:{port}")
     first_hello = op.wait("listening on")
@@ -262,6 +268,16 @@ def start_inside_a_flood(
 
 
 def main() -> None:
+    try:
+        _main()
+    finally:
+        for proc in STARTED:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
+def _main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--rates", default="20000,100000")
