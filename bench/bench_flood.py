@@ -46,13 +46,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.bench_roam import Watched
 from hapnet.keys import generate_key_file, load_key_file
-from hapnet.session import Session
-from hapnet.wire import VERSION, LinkParams, MessageType
+from hapnet.wire import VERSION, MessageType
+from tests.captures import captured_hellos
 
 EXE = [sys.executable, "-m", "hapnet.cli.main"]
 K = 10
 SOURCE = Path(__file__).with_name("flood.c")
-EDS_WIRE_ID = 2
 
 
 def build_flooder(directory: Path) -> Path:
@@ -69,20 +68,6 @@ def write_datagrams(path: Path, datagrams: list[bytes]) -> Path:
         for data in datagrams:
             f.write(struct.pack(">H", len(data)) + data)
     return path
-
-
-def captured_hellos(key: bytes, count: int) -> list[bytes]:
-    """``count`` distinct authentic HELLOs of this link, stamped 30 s ago (inside the window)."""
-    params = LinkParams(VERSION, EDS_WIRE_ID, K, 1, 40.0, 1000.0)
-    wall = time.time_ns() - time.monotonic_ns() - 30 * 10**9
-    out = []
-    for _ in range(count):
-        op = Session(
-            "operator", params, key, os.urandom, peer=("127.0.0.1", 9), wall_offset_ns=wall
-        )
-        op.poll(time.monotonic_ns())
-        out.append(op.outbox[0][0])
-    return out
 
 
 STARTED: list[subprocess.Popen[str]] = []

@@ -695,6 +695,28 @@ def test_late_answers_to_retried_hellos_are_superseded_not_rejected() -> None:
     assert statuses == ["handshake", "superseded", "superseded"]
 
 
+def test_an_old_stamped_mismatch_refuses_only_when_repeated_as_a_live_retry() -> None:
+    """A mismatched HELLO 60 s behind (inside the window, past HELLO_CURRENT_NS) refuses only if
+    its source's next one follows as a live operator's retry: stamped 250 ms later, arriving
+    250 ms later. A replay of captures arrives far faster than it was stamped."""
+    wrong = LinkParams(3, 2, 20, 1, 40.0, 1000.0)
+
+    def mismatched(seed: int, stamped_ms: int) -> bytes:
+        op = operator(seed, params=wrong, wall=WALL_NS - 60_000 * MS + stamped_ms * MS)
+        op.poll(0)
+        return op.outbox.pop()[0]
+
+    replayed = _responder_at_wall(40)
+    assert replayed.receive(mismatched(41, 0), EVIL, 10 * MS).status == "mismatch"
+    assert replayed.receive(mismatched(42, 250), EVIL, 11 * MS).status == "mismatch"
+    assert replayed.refusal is None, "captures replayed in a burst refuse nothing"
+    live = _responder_at_wall(43)
+    assert live.receive(mismatched(44, 0), OP, 10 * MS).status == "mismatch"
+    assert live.refusal is None, "one old-stamped HELLO alone is not current"
+    assert live.receive(mismatched(45, 250), OP, 260 * MS).status == "mismatch"
+    assert live.refusal is not None and "k = 20" in live.refusal
+
+
 def test_a_refusal_followed_by_a_served_peer_no_longer_fails_the_run() -> None:
     to = _responder_at_wall(11)
     wrong = operator(12, params=LinkParams(3, 2, 20, 1, 40.0, 1000.0), wall=WALL_NS)

@@ -49,15 +49,14 @@ from hapnet.core.histogram import LogHistogram
 from hapnet.core.pacing import Pacer
 
 RECEIVE_BUDGET = 256
-"""Rejected datagrams handled per socket per tick at most (authentic ones are not counted: they
-are bounded by the protocol). A rejection costs ~5-8 µs in a hot loop and 18-20 µs in the daemon
-(docs/timing.md), so the time budget below usually stops a flood first."""
+"""Datagrams other than the peer's DATA handled per socket per tick at most (the peer's DATA is
+bounded by the protocol; answered handshakes count, each may cost a DH). A rejection costs
+~5-8 µs in a hot loop and 18-20 µs in the daemon (docs/timing.md), so the time budget below
+usually stops a flood first."""
 RECEIVE_BUDGET_FRACTION = 0.3
-"""Of each period, the most spent on rejected datagrams (the rest is the tick's and the peer's).
-The first version counted every datagram: in one loopback process on this VM, cold-cache raw
-datagrams (~50-100 µs each) used the budget up, the backlog grew to 85 ms of RTT and 1055
-frames were late; counting only rejections gave 0 and 7 late frames in two runs (RTT p99 1.4 and
-3.1 ms)."""
+"""Of each period, the most spent on the listening sockets' datagrams other than the peer's DATA
+(the rest is the tick's and the session socket's). Counting the peer's DATA too let cold-cache
+raw datagrams use the budget up (docs/findings.md)."""
 SWITCH_INTERVAL_S = 2e-4
 """The GIL switch interval while the tick thread runs (Python's default is 5 ms)."""
 GC_EVERY_TICKS = 100

@@ -21,8 +21,10 @@ import pytest
 from click.testing import CliRunner
 from hapnet.cli.main import main
 
+from hapnet.keys import load_key_file
 from hapnet.record.reader import read_log
 from hapnet.wire import MessageType
+from tests.captures import captured_hellos
 from tests.procs import EXE, free_port, listening, wait_for_line
 from tests.results import load_result
 
@@ -523,30 +525,10 @@ def loopback_key_file(tmp_path: Path) -> Path:
     return path
 
 
-def _captured_hellos(key_file: Path, count: int) -> list[bytes]:
-    """Distinct authentic HELLOs of this link (the daemons' defaults), stamped 30 s ago: inside
-    the 2-minute window, as an attacker who captured a live operator's retries has them."""
-    from hapnet.keys import load_key_file
-    from hapnet.session import Session
-    from hapnet.wire import VERSION, LinkParams
-
-    key = load_key_file(str(key_file))
-    params = LinkParams(VERSION, 2, 10, 1, 40.0, 1000.0)  # eds, k = 10, 1 DoF
-    wall = time.time_ns() - time.monotonic_ns() - 30 * 10**9
-    hellos = []
-    for _ in range(count):
-        op = Session(
-            "operator", params, key, os.urandom, peer=("127.0.0.1", 9), wall_offset_ns=wall
-        )
-        op.poll(time.monotonic_ns())
-        hellos.append(op.outbox[0][0])
-    return hellos
-
-
 def test_a_flood_of_garbage_and_captured_hellos_costs_the_live_session_nothing(
     key_file: Path,
 ) -> None:
-    hellos = _captured_hellos(key_file, 1500)
+    hellos = captured_hellos(load_key_file(str(key_file)), 1500)
     garbage = [os.urandom(60) for _ in range(1500)]
     port = free_port()
     to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
