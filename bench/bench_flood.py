@@ -10,6 +10,9 @@ machine) aimed at the teleoperator's listening port. Three kinds of flood:
 - ``hellos``: captured authentic HELLOs, all distinct (``--hellos``, 60,000 by default), made
   with the link's own key and parameters and stamped 30 s ago: inside the 2-minute window, so
   each is new to the teleoperator and must be refused by its budgets, not by its age;
+- ``hosts``: the same HELLOs from ``--sources`` source addresses in turn (1,024 by default,
+  127.1.x.y: every one local here), as a flood that spoofs many hosts looks to the receiver:
+  each address has a full bucket, so only the tick's budget and the cookie reply stop it;
 - ``data``: forged DATA with the live session's direction id (sniffed off the loopback interface
   from the operator's own datagrams, root only): sequence numbers ahead of the window's, tags
   that do not verify, so each costs an AEAD attempt.
@@ -167,7 +170,7 @@ def run(
     op = Daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", *log_args("op"))
     to.wait("link both_ways")
     payload = "-"
-    if kind == "hellos":
+    if kind in ("hellos", "hosts"):
         payload = str(work / "hellos.bin")
     elif kind == "data":
         captured = sniff_data(port)
@@ -180,8 +183,9 @@ def run(
     cpu1, t1 = to.tick_cpu_s(), time.monotonic()
     sent = None
     if rate:
+        sources = str(args.sources if kind == "hosts" else 0)
         done = subprocess.run(
-            [str(flooder), "127.0.0.1", str(port), str(rate), str(args.seconds), payload],
+            [str(flooder), "127.0.0.1", str(port), str(rate), str(args.seconds), payload, sources],
             capture_output=True,
             text=True,
             check=True,
@@ -215,9 +219,10 @@ def run(
 
 
 def start_inside_a_flood(
-    args: argparse.Namespace, key_file: Path, flooder: Path, rate: int, work: Path
+    args: argparse.Namespace, key_file: Path, flooder: Path, rate: int, work: Path, sources: int
 ) -> dict[str, Any]:
-    """A teleoperator started inside a flood of old HELLOs; how soon it serves the real operator."""
+    """A teleoperator started inside a flood of old HELLOs (from ``sources`` addresses, 0: one);
+    how soon it serves the real operator."""
     port = free_port()
     to = Daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
     to.wait("listening on")
@@ -229,6 +234,7 @@ def start_inside_a_flood(
             str(rate),
             str(args.seconds + 10),
             str(work / "hellos.bin"),
+            str(sources),
         ],
         stdout=subprocess.PIPE,
         text=True,
@@ -248,6 +254,7 @@ def start_inside_a_flood(
         "confirmed_after_ms": (both - first_hello) * 1e3,
         "rate_limited": statuses.get("rate_limited", 0),
         "answered": statuses.get("handshake", 0),
+        "cookies": statuses.get("cookie", 0),
         "load": loadavg(),
     }
 
@@ -266,7 +273,8 @@ def _main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--rates", default="20000,100000")
-    parser.add_argument("--kinds", default="random,hellos,data")
+    parser.add_argument("--kinds", default="random,hellos,hosts,data")
+    parser.add_argument("--sources", type=int, default=1024)
     parser.add_argument("--hellos", type=int, default=60_000)
     parser.add_argument("--log", action="store_true")
     args = parser.parse_args()
@@ -277,7 +285,7 @@ def _main() -> None:
         key_file = work / "link.key"
         generate_key_file(key_file)
         kinds = args.kinds.split(",")
-        if "hellos" in kinds:
+        if "hellos" in kinds or "hosts" in kinds:
             print(f"# making {args.hellos} distinct authentic HELLOs ...", flush=True)
             write_datagrams(
                 work / "hellos.bin", captured_hellos(load_key_file(str(key_file)), args.hellos)
@@ -333,13 +341,17 @@ def _main() -> None:
                 r["load"],
             )
             print(" ".join(f"{c!s:>9}" for c in cells))
-        if "hellos" in kinds:
+        for kind, sources in (("hellos", 0), ("hosts", args.sources)):
+            if kind not in kinds:
+                continue
             for rate in rates:
-                s = start_inside_a_flood(args, key_file, flooder, rate, work)
+                s = start_inside_a_flood(args, key_file, flooder, rate, work, sources)
+                where = f"{sources} addresses" if sources else "one address"
                 print(
-                    f"teleoperator started inside {rate}/s of old HELLOs: confirmed the real "
-                    f"operator {s['confirmed_after_ms']:.0f} ms after its start; answered "
-                    f"{s['answered']}, rate-limited {s['rate_limited']} (load {s['load']})"
+                    f"teleoperator started inside {rate}/s of old HELLOs from {where}: confirmed "
+                    f"the real operator {s['confirmed_after_ms']:.0f} ms after its start; "
+                    f"answered {s['answered']}, cookies {s['cookies']}, rate-limited "
+                    f"{s['rate_limited']} (load {s['load']})"
                 )
 
 

@@ -1,11 +1,13 @@
 /* A UDP flooder for bench/bench_flood.py: sendmmsg in batches, paced every millisecond, since
  * Python cannot send 100k datagrams a second on this machine.
  *
- *   flood DST_IP PORT RATE_PER_S SECONDS FILE
+ *   flood DST_IP PORT RATE_PER_S SECONDS FILE [SOURCES]
  *
  * FILE holds the datagrams to cycle through, each as a 2-byte big-endian length and its bytes
- * ("-": random 60-byte datagrams). Prints the number of datagrams the kernel accepted. Sends
- * only to DST_IP (the bench gives it a loopback address).
+ * ("-": random 60-byte datagrams). SOURCES > 0 sends from that many source addresses in turn,
+ * 127.1.x.y (all local on Linux), one batch of at most 8 each: a flood that spoofs many hosts,
+ * as seen by the receiver. Prints the number of datagrams the kernel accepted. Sends only to
+ * DST_IP (the bench gives it a loopback address).
  */
 #define _GNU_SOURCE
 #include <arpa/inet.h>
@@ -21,6 +23,7 @@
 
 #define BATCH 64
 #define MAX_DATAGRAMS 200000
+#define MAX_SOURCES 4096
 
 static uint8_t *payloads[MAX_DATAGRAMS];
 static size_t sizes[MAX_DATAGRAMS];
@@ -56,17 +59,39 @@ static size_t load(const char *path) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 6) {
-        fprintf(stderr, "usage: flood DST_IP PORT RATE_PER_S SECONDS FILE|-\n");
+    if (argc != 6 && argc != 7) {
+        fprintf(stderr, "usage: flood DST_IP PORT RATE_PER_S SECONDS FILE|- [SOURCES]\n");
         return 2;
     }
     struct sockaddr_in dst = {.sin_family = AF_INET, .sin_port = htons(atoi(argv[2]))};
     if (inet_pton(AF_INET, argv[1], &dst.sin_addr) != 1) { fprintf(stderr, "bad ip\n"); return 2; }
     double rate = atof(argv[3]), seconds = atof(argv[4]);
     size_t count = load(argv[5]);
-    int sock = socket(AF_INET, SOCK_DGRAM, 0);
-    if (sock < 0) { perror("socket"); return 2; }
-    if (connect(sock, (struct sockaddr *)&dst, sizeof dst) < 0) { perror("connect"); return 2; }
+    int sources = argc == 7 ? atoi(argv[6]) : 0;
+    if (sources < 0 || sources > MAX_SOURCES) { fprintf(stderr, "bad SOURCES\n"); return 2; }
+    static int socks[MAX_SOURCES];
+    int nsocks = sources > 0 ? sources : 1;
+    for (int i = 0; i < nsocks; i++) {
+        socks[i] = socket(AF_INET, SOCK_DGRAM, 0);
+        if (socks[i] < 0) { perror("socket"); return 2; }
+        int small = 4096; /* the cookie replies it gets: the kernel drops what does not fit */
+        setsockopt(socks[i], SOL_SOCKET, SO_RCVBUF, &small, sizeof small);
+        if (sources > 0) {
+            struct sockaddr_in src = {.sin_family = AF_INET, .sin_port = 0};
+            src.sin_addr.s_addr = htonl((127u << 24) | (1u << 16) | ((unsigned)(i / 200) << 8)
+                                        | (unsigned)(i % 200 + 1));
+            if (bind(socks[i], (struct sockaddr *)&src, sizeof src) < 0) {
+                perror("bind");
+                return 2;
+            }
+        }
+        if (connect(socks[i], (struct sockaddr *)&dst, sizeof dst) < 0) {
+            perror("connect");
+            return 2;
+        }
+    }
+    int batch_max = sources > 0 ? 8 : BATCH;
+    int turn = 0;
     struct mmsghdr msgs[BATCH];
     struct iovec iov[BATCH];
     double start = now_s(), due = 0;
@@ -76,7 +101,7 @@ int main(int argc, char **argv) {
         due = rate * elapsed;
         while ((double)sent < due) {
             int batch = (int)(due - (double)sent);
-            if (batch > BATCH) batch = BATCH;
+            if (batch > batch_max) batch = batch_max;
             if (batch < 1) batch = 1;
             memset(msgs, 0, sizeof msgs);
             for (int i = 0; i < batch; i++) {
@@ -86,6 +111,8 @@ int main(int argc, char **argv) {
                 msgs[i].msg_hdr.msg_iov = &iov[i];
                 msgs[i].msg_hdr.msg_iovlen = 1;
             }
+            int sock = socks[turn];
+            turn = (turn + 1) % nsocks;
             int done = sendmmsg(sock, msgs, batch, 0);
             if (done <= 0) { sent += batch; continue; } /* ECONNREFUSED etc.: counted as tried */
             sent += (unsigned long long)done;

@@ -52,6 +52,13 @@ from enum import StrEnum
 
 from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
 
+from hapnet.admission import (
+    COOKIE_LIFETIME_NS,
+    UNDER_LOAD_NS,
+    CookieJar,
+    SourceBuckets,
+    TickBudget,
+)
 from hapnet.core.codecs.base import Frame
 from hapnet.errors import WireError
 from hapnet.status import ReceiveStatus
@@ -69,7 +76,17 @@ from hapnet.wire import (
     seal,
 )
 from hapnet.wire.noise import DH_BYTES, Initiator, Responder, SessionKeys
-from hapnet.wire.packet import RESENT, handshake_message, mac1_key, noise_part
+from hapnet.wire.packet import (
+    HELLO_TYPES,
+    RESENT,
+    cookie_hello,
+    cookie_key,
+    handshake_message,
+    hello_mac1,
+    mac1_key,
+    noise_part,
+    open_cookie,
+)
 
 Address = tuple[str, int]
 Entropy = Callable[[int], bytes]
@@ -123,11 +140,14 @@ a RESPONSE): a live operator sends 4 a second, each possibly twice (to the confi
 last authentic address; the copy is ``replayed`` before any bucket). A source beyond it is
 ``rate_limited`` after one keyed hash, and no other source pays for it."""
 SOURCES_TRACKED = 4096
-"""Source buckets kept (the least recently used is forgotten: it starts again full)."""
+"""Source buckets kept per lane (the least recently used is forgotten: it starts again full)."""
 HANDSHAKES_PER_TICK = 2
 """In all, HELLOs given Noise work per tick (``1 / fs_hz`` of ``now_ns``): a flood spread over
 many source addresses still costs at most two reads and DHs a tick (~0.2 ms on this VM's
-slowest path); the rest are ``rate_limited`` after one keyed hash."""
+slowest path); the rest get a cookie (or are ``rate_limited``) after one keyed hash."""
+COOKIES_PER_TICK = 4
+"""HELLOs answered with a cookie per tick (each a keyed hash, an AEAD seal and a 50-byte send,
+~10 µs here); the rest are ``rate_limited``, unread by the shell once these are spent."""
 
 
 class State(StrEnum):
@@ -291,15 +311,36 @@ class Session:
     first (per source: ``_pending_of``)."""
     _pending_of: dict[Address | None, deque[int]] = field(default_factory=dict)
     """Responder: each source's pending sessions, oldest first."""
-    _pending_meta: dict[int, tuple[Address | None, int]] = field(default_factory=dict)
-    """Responder: each pending session's source and when it was answered."""
+    _pending_meta: dict[int, tuple[Address | None, int, bool]] = field(default_factory=dict)
+    """Responder: each pending session's source, when it was answered, and whether its HELLO's
+    mac2 proved that source."""
     _seen: deque[bytes] = field(default_factory=deque)
     _seen_set: set[bytes] = field(default_factory=set)
     _newest_hello_ts: int = -1
-    _buckets: dict[Address | None, tuple[float, int]] = field(default_factory=dict)
-    """Responder: each source's HELLO tokens and when they were counted (least recent first)."""
-    _work_tick: int = -1
-    _work_left: int = HANDSHAKES_PER_TICK
+    cookies_sent: int = 0
+    """Responder: HELLOs answered with a cookie instead of Noise work (under load)."""
+    cookies_received: int = 0
+    """Initiator: cookies received (its HELLOs then carry mac2)."""
+    pending_evicted: int = 0
+    """Responder: sources whose unproven pending sessions made room for a proven source's."""
+    _plain: SourceBuckets = field(
+        default_factory=lambda: SourceBuckets(
+            SOURCE_HELLO_BURST, SOURCE_HELLO_RATE_PER_S, SOURCES_TRACKED
+        )
+    )
+    """Responder: each source's tokens for HELLOs that prove nothing of their address."""
+    _proven: SourceBuckets = field(
+        default_factory=lambda: SourceBuckets(
+            SOURCE_HELLO_BURST, SOURCE_HELLO_RATE_PER_S, SOURCES_TRACKED
+        )
+    )
+    """Responder: each source's tokens for HELLOs whose mac2 proves their address: a spoofer
+    of that address cannot spend them."""
+    _loaded_until_ns: int | None = None
+    _hello_macs: dict[int, bytes] = field(default_factory=dict)
+    """Initiator: the mac1 of each HELLO a cookie reply may answer (once)."""
+    _cookie: tuple[bytes, int] | None = None
+    """Initiator: the newest cookie and when it arrived."""
     _mismatch_from: dict[Address | None, tuple[int, int]] = field(default_factory=dict)
     """Responder: each source's last mismatched HELLO (its timestamp, its arrival)."""
     _retired: deque[int] = field(default_factory=deque)
@@ -314,6 +355,12 @@ class Session:
             raise ValueError(f"role {self.role_name!r}")
         self.role = Role.INITIATOR if self.role_name == "operator" else Role.RESPONDER
         self._mac1_key = mac1_key(self.psk)
+        fs_hz = int(self.params.fs_hz)
+        self._work = TickBudget(HANDSHAKES_PER_TICK, fs_hz)
+        self._demand = TickBudget(HANDSHAKES_PER_TICK, fs_hz)
+        self._cookie_replies = TickBudget(COOKIES_PER_TICK, fs_hz)
+        self._jar = CookieJar(self.psk, self.entropy)
+        self._cookie_cipher: ChaCha20Poly1305 | None = None
         if self.role is Role.RESPONDER and self.peer is not None:
             # A responder's configured peer names a host that may open sessions (any port:
             # a NAT may rebind it), not one fixed address.
@@ -365,7 +412,15 @@ class Session:
         while len(self._sent_ids) > SENT_HELLO_IDS:
             self._sent_ids.popleft()
         assert self.peer is not None
-        hello = handshake_message(MessageType.HELLO, hello_id, message, self._mac1_key)
+        cookie = self._fresh_cookie(now_ns)
+        if cookie is None:
+            hello = handshake_message(MessageType.HELLO, hello_id, message, self._mac1_key)
+        else:
+            kind = MessageType.COOKIE_HELLO
+            hello = cookie_hello(handshake_message(kind, hello_id, message, self._mac1_key), cookie)
+        self._hello_macs[hello_id] = hello_mac1(hello)
+        while len(self._hello_macs) > PENDING_HELLOS:
+            del self._hello_macs[next(iter(self._hello_macs))]
         self.outbox.append((hello, self.peer))
         # And where the peer was last heard from, if that differs (it roamed away from the
         # configured address, or the name now points elsewhere): one of the two reaches it. The
@@ -384,8 +439,10 @@ class Session:
             header = peek(data)
             if header.type is MessageType.DATA:
                 return self._data(data, header, addr, now_ns)
-            if header.type is MessageType.HELLO:
+            if header.type in HELLO_TYPES:
                 return self._hello(data, header, addr, now_ns)
+            if header.type is MessageType.COOKIE:
+                return self._cookie_reply(data, header, now_ns)
             return self._response(data, header, addr, now_ns)
         except WireError as exc:
             return Received(ReceiveStatus(exc.reason), None, str(exc))
@@ -480,9 +537,18 @@ class Session:
             return Received(
                 ReceiveStatus.UNEXPECTED_HANDSHAKE, None, f"HELLO from {host}, not a --peer host"
             )
-        limited = self._admit_hello(addr, now_ns)  # before any Noise work
+        if not self._demand.spend(now_ns):  # more new HELLOs this tick than it may read
+            self._loaded_until_ns = now_ns + UNDER_LOAD_NS
+        proven = header.type is MessageType.COOKIE_HELLO and self._jar.proves(data, addr, now_ns)
+        if not proven:
+            why = self._cookie_first(addr, now_ns)
+            if why:
+                return self._answer_cookie(data, header, addr, now_ns, why)
+        limited = self._admit_hello(addr, now_ns, proven)  # before any Noise work
         if limited:
-            return Received(ReceiveStatus.RATE_LIMITED, None, limited)
+            if proven:
+                return Received(ReceiveStatus.RATE_LIMITED, None, limited)
+            return self._answer_cookie(data, header, addr, now_ns, limited)
         responder, raw = Responder.read_first(self.psk, PROLOGUE, message)
         hello = HandshakePayload.unpack(raw)
         # Authentic from here on: remember it, so every copy is refused above, cheaply (the real
@@ -521,81 +587,150 @@ class Session:
                 self.news.append(Refused(differs))
             return Received(ReceiveStatus.MISMATCH, None, differs)
         keyed = self._keyed(keys, addr, now_ns)
-        self._add_pending(keyed, addr, now_ns)
+        self._add_pending(keyed, addr, now_ns, proven)
         return Received(
             ReceiveStatus.HANDSHAKE, None, f"answered; pending session {keyed.session_id:#010x}"
         )
 
-    def hello_over_budget(self, addr: Address | None, now_ns: int) -> bool:
-        """Whether a HELLO from ``addr`` now would be ``rate_limited`` whatever it holds: this
-        tick's handshakes or its source's bucket are spent. Changes nothing, and costs a counter
-        and a dict lookup, so the shell may refuse such a datagram unread (a flood's bulk costs
-        no keyed hash); a forger cannot spend anyone's bucket (only HELLOs whose mac1 checks
-        do, :meth:`_admit_hello`)."""
-        if self.role is not Role.RESPONDER:
+    def hello_over_budget(self, kind: int, addr: Address | None, now_ns: int) -> bool:
+        """Whether a HELLO of type ``kind`` from ``addr`` now would be ``rate_limited`` whatever
+        it holds: no cookie reply is left this tick, and this tick's handshakes or the lane's
+        bucket of its source are spent (or, for a plain HELLO, the responder is under load).
+        Changes nothing, and costs counters and a dict lookup, so the shell may refuse such a
+        datagram unread (a flood's bulk costs no keyed hash); a forger cannot spend anyone's
+        bucket (only HELLOs whose mac1 checks do, :meth:`_admit_hello`)."""
+        if self.role is not Role.RESPONDER or kind not in HELLO_TYPES:
             return False
-        tick = now_ns * int(self.params.fs_hz) // 1_000_000_000
-        if tick == self._work_tick and self._work_left <= 0:
+        if self._cookie_replies.has_room(now_ns):
+            return False  # it may at least earn a cookie: read it
+        if not self._work.has_room(now_ns):
             return True
-        bucket = self._buckets.get(addr)
-        if bucket is None:
-            return False
-        refill = (now_ns - bucket[1]) / 1e9 * SOURCE_HELLO_RATE_PER_S
-        return bucket[0] + refill < 1
+        if kind == MessageType.COOKIE_HELLO and self._proven.has_token(addr, now_ns):
+            return False  # if its mac2 proves nothing, it is a plain HELLO: judged below
+        return self._loaded(now_ns) or not self._plain.has_token(addr, now_ns)
 
-    def _admit_hello(self, addr: Address | None, now_ns: int) -> str:
-        """Whether a new authentic-looking HELLO from ``addr`` may have Noise work now: ``""``
-        if so (a token of its source and of this tick are spent), else why not. The cheapest
-        refusals first (a counter, then one dict entry), so a flood beyond the budgets costs no
-        more than that."""
-        tick = now_ns * int(self.params.fs_hz) // 1_000_000_000
-        if tick != self._work_tick:
-            self._work_tick, self._work_left = tick, HANDSHAKES_PER_TICK
-        if self._work_left <= 0:
-            return f"this tick's {HANDSHAKES_PER_TICK} handshakes are spent"
-        tokens, at_ns = self._buckets.pop(addr, (float(SOURCE_HELLO_BURST), now_ns))
-        refill = (now_ns - at_ns) / 1e9 * SOURCE_HELLO_RATE_PER_S
-        tokens = min(float(SOURCE_HELLO_BURST), tokens + refill)
-        self._buckets[addr] = (tokens, now_ns)  # the most recently used last
-        while len(self._buckets) > SOURCES_TRACKED:
-            del self._buckets[next(iter(self._buckets))]
-        if tokens < 1:
+    def backlogged(self, now_ns: int) -> None:
+        """The shell left datagrams queued on the listening socket (its receive budget was
+        spent): a responder is then under load, as WireGuard's is when its handshake queue
+        fills, since a HELLO in that queue may wait or be dropped by the kernel."""
+        if self.role is Role.RESPONDER:
+            self._loaded_until_ns = now_ns + UNDER_LOAD_NS
+
+    def _loaded(self, now_ns: int) -> bool:
+        """Whether this responder is under load: within ``UNDER_LOAD_NS``, a tick read more new
+        authentic-looking HELLOs than its ``HANDSHAKES_PER_TICK`` (whatever they then got), one
+        found the pending table full, or the shell left datagrams queued (:meth:`backlogged`).
+        Then only HELLOs whose mac2 proves their address get Noise work; a flood keeps the load
+        on for as long as it lasts."""
+        return self._loaded_until_ns is not None and now_ns < self._loaded_until_ns
+
+    def _cookie_first(self, addr: Address | None, now_ns: int) -> str:
+        """Why a HELLO without a proving mac2 gets a cookie and no Noise work (``""``: it may have
+        Noise work): the responder is under load, or its source's plain bucket is spent (by a
+        flood that may spoof that address: its real owner receives the cookie, a spoofer not)."""
+        if self._loaded(now_ns):
+            return "under load"
+        if not self._plain.has_token(addr, now_ns):
             return f"this source's {SOURCE_HELLO_RATE_PER_S:g} HELLOs a second are spent"
-        if addr not in self._pending_of:
-            young = self._young_pending(now_ns)
-            if len(young) >= PENDING_SOURCES:
-                return f"{PENDING_SOURCES} sources' pending sessions are all young"
-            host = None if addr is None else addr[0]
-            if sum(1 for a in young if (None if a is None else a[0]) == host) >= PENDING_PER_HOST:
-                return f"this host's {PENDING_PER_HOST} ports' pending sessions are all young"
-        self._buckets[addr] = (tokens - 1, now_ns)
-        self._work_left -= 1
         return ""
 
-    def _young_pending(self, now_ns: int) -> set[Address | None]:
-        """The sources with a young pending session (past its lifetime, one makes room)."""
-        return {a for a, at in self._pending_meta.values() if now_ns - at <= PENDING_LIFETIME_NS}
+    def _answer_cookie(
+        self, data: bytes, header: Header, addr: Address | None, now_ns: int, why: str
+    ) -> Received:
+        """Answer a HELLO with a cookie for its source (no Noise work), within this tick's
+        ``COOKIES_PER_TICK``; else it is ``rate_limited``."""
+        if addr is None or not self._cookie_replies.spend(now_ns):
+            return Received(
+                ReceiveStatus.RATE_LIMITED, None, f"{why}; this tick's cookie replies are spent"
+            )
+        self.outbox.append((self._jar.reply(data, header.index, addr, now_ns), addr))
+        self.cookies_sent += 1
+        return Received(ReceiveStatus.COOKIE, None, f"{why}: answered with a cookie")
 
-    def _add_pending(self, keyed: Keyed, addr: Address | None, now_ns: int) -> None:
+    def _admit_hello(self, addr: Address | None, now_ns: int, proven: bool) -> str:
+        """Whether a new authentic-looking HELLO from ``addr`` may have Noise work now: ``""``
+        if so (a token of its source's lane and of this tick are spent), else why not. The
+        cheapest refusals first (a counter, then one dict entry), so a flood beyond the budgets
+        costs no more than that. A global budget found spent puts the responder under load."""
+        if not self._work.has_room(now_ns):
+            self._loaded_until_ns = now_ns + UNDER_LOAD_NS
+            return f"this tick's {HANDSHAKES_PER_TICK} handshakes are spent"
+        lane = self._proven if proven else self._plain
+        if not lane.touch(addr, now_ns):
+            return f"this source's {SOURCE_HELLO_RATE_PER_S:g} HELLOs a second are spent"
+        if addr not in self._pending_of:
+            young = self._young_pending(now_ns, proven)
+            host = None if addr is None else addr[0]
+            if len(young) >= PENDING_SOURCES:
+                self._loaded_until_ns = now_ns + UNDER_LOAD_NS
+                return f"{PENDING_SOURCES} sources' pending sessions are all young"
+            if sum(1 for a in young if (None if a is None else a[0]) == host) >= PENDING_PER_HOST:
+                # One host's share: not a global load (its ports get cookies; a proven one
+                # takes an unproven port's place, _make_room).
+                return f"this host's {PENDING_PER_HOST} ports' pending sessions are all young"
+        lane.spend(addr, now_ns)
+        self._work.spend(now_ns)
+        return ""
+
+    def _young_pending(self, now_ns: int, proven: bool = False) -> set[Address | None]:
+        """The sources with a young pending session (past its lifetime, one makes room); with
+        ``proven``, only those whose young sessions include a proven one (its HELLO's mac2)."""
+        return {
+            a
+            for a, at, by_cookie in self._pending_meta.values()
+            if now_ns - at <= PENDING_LIFETIME_NS and (by_cookie or not proven)
+        }
+
+    def _add_pending(self, keyed: Keyed, addr: Address | None, now_ns: int, proven: bool) -> None:
         """``keyed`` is one of ``addr``'s pending sessions, its oldest making room past
         ``PENDING_PER_SOURCE``; other sources' make room only once past
-        ``PENDING_LIFETIME_NS`` (:meth:`_admit_hello` refused this HELLO otherwise)."""
+        ``PENDING_LIFETIME_NS`` (:meth:`_admit_hello` refused this HELLO otherwise), or, for a
+        ``proven`` source, if they proved nothing (:meth:`_make_room`)."""
         own = self._pending_of.get(addr)
         while own and len(own) >= PENDING_PER_SOURCE:
             self._drop_pending(own[0])
-        for receive_id, (_, at) in list(self._pending_meta.items()):
+        for receive_id, (_, at, _) in list(self._pending_meta.items()):
             if now_ns - at > PENDING_LIFETIME_NS:  # dead: the initiator gave up on it
                 self._drop_pending(receive_id)
+        if proven and addr not in self._pending_of:
+            self._make_room(addr, now_ns)
         self._pending[keyed.receive_id] = keyed
         self._pending_of.setdefault(addr, deque()).append(keyed.receive_id)
-        self._pending_meta[keyed.receive_id] = (addr, now_ns)
+        self._pending_meta[keyed.receive_id] = (addr, now_ns, proven)
+
+    def _make_room(self, addr: Address | None, now_ns: int) -> None:
+        """A proven source's first pending session: where the table (``PENDING_SOURCES``) or
+        its host (``PENDING_PER_HOST``) is full of young sources, the oldest that proved
+        nothing make room (:meth:`_admit_hello` counted only proven ones, so there is one)."""
+        host = None if addr is None else addr[0]
+
+        def of_host(a: Address | None) -> bool:
+            return (None if a is None else a[0]) == host
+
+        young = self._young_pending(now_ns)
+        proven = self._young_pending(now_ns, proven=True)
+        unproven = [a for a in self._pending_of if a in young and a not in proven]  # oldest first
+        while len(young) >= PENDING_SOURCES and unproven:
+            self._drop_source(unproven.pop(0), young)
+        while sum(1 for a in young if of_host(a)) >= PENDING_PER_HOST:
+            victim = next((a for a in unproven if of_host(a)), None)
+            if victim is None:
+                break
+            unproven.remove(victim)
+            self._drop_source(victim, young)
+
+    def _drop_source(self, source: Address | None, young: set[Address | None]) -> None:
+        for receive_id in list(self._pending_of.get(source, ())):
+            self._drop_pending(receive_id)
+        young.discard(source)
+        self.pending_evicted += 1
 
     def _drop_pending(self, receive_id: int | None) -> Keyed | None:
         """Forget one pending session (confirmed, replaced or expired); returns it."""
         keyed = None if receive_id is None else self._pending.pop(receive_id, None)
         if keyed is None:
             return None
-        source, _ = self._pending_meta.pop(keyed.receive_id)
+        source, _, _ = self._pending_meta.pop(keyed.receive_id)
         own = self._pending_of[source]
         own.remove(keyed.receive_id)
         if not own:
@@ -617,6 +752,41 @@ class Session:
         if last is None or timestamp_ns <= last[0]:
             return False
         return abs((timestamp_ns - last[0]) - (now_ns - last[1])) <= RETRY_MATCH_NS
+
+    def _fresh_cookie(self, now_ns: int) -> bytes | None:
+        """Initiator: the cookie its HELLOs carry, if it has one younger than
+        ``COOKIE_LIFETIME_NS``."""
+        if self._cookie is None or now_ns - self._cookie[1] > COOKIE_LIFETIME_NS:
+            return None
+        return self._cookie[0]
+
+    def _cookie_reply(self, data: bytes, header: Header, now_ns: int) -> Received:
+        """Initiator: a responder under load sent a cookie for one of its HELLOs; keep it and
+        send a HELLO with mac2 at once (once per HELLO: each HELLO's mac1 is used once)."""
+        if self.role is Role.RESPONDER or self.state is State.REFUSED:
+            return Received(
+                ReceiveStatus.UNEXPECTED_HANDSHAKE, None, "a cookie this side did not ask for"
+            )
+        hello_mac = self._hello_macs.get(header.index)
+        if hello_mac is None:
+            why = f"a cookie for no HELLO {header.index:#010x}"
+            return Received(ReceiveStatus.UNEXPECTED_HANDSHAKE, None, why)
+        cookie = open_cookie(data, hello_mac, self._jar_cipher())  # bad_auth unless PSK holder's
+        del self._hello_macs[header.index]
+        self._cookie = (cookie, now_ns)
+        self.cookies_received += 1
+        if self.state is State.ESTABLISHED and self.alive(now_ns):
+            return Received(ReceiveStatus.COOKIE, None, "a cookie; the current session is alive")
+        if self.peer is not None:
+            self._send_hello(now_ns)
+        return Received(
+            ReceiveStatus.COOKIE, None, "the responder is under load: HELLOs now carry its cookie"
+        )
+
+    def _jar_cipher(self) -> ChaCha20Poly1305:
+        if self._cookie_cipher is None:
+            self._cookie_cipher = ChaCha20Poly1305(cookie_key(self.psk))
+        return self._cookie_cipher
 
     def _response(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
         if self.role is Role.RESPONDER or self.state is State.REFUSED:

@@ -35,6 +35,9 @@ class ReceiveStatus(StrEnum):
     RATE_LIMITED = "rate_limited"
     """A HELLO refused before any Noise work: its source's bucket, the tick's handshake budget or
     the pending table had no room (PROTOCOL.md §Responding to HELLOs)."""
+    COOKIE = "cookie"
+    """Responder: a HELLO answered with a cookie instead of Noise work (under load, or its
+    source's bucket spent). Initiator: a cookie reply (its HELLOs now carry mac2)."""
     UNEXPECTED_HANDSHAKE = "unexpected_handshake"
     """A message type this role never receives, or an unknown hello id."""
     SUPERSEDED = "superseded"
@@ -83,7 +86,7 @@ ACCEPTED_STATUSES: tuple[ReceiveStatus, ...] = tuple(s for s in ReceiveStatus if
 _S = ReceiveStatus
 HANDSHAKE_STATUSES: tuple[ReceiveStatus, ...] = (
     _S.HANDSHAKE, _S.MISMATCH, _S.WRONG_ROLE, _S.REFLECTED, _S.STALE_HELLO, _S.RATE_LIMITED,
-    _S.UNEXPECTED_HANDSHAKE, _S.SUPERSEDED,
+    _S.COOKIE, _S.UNEXPECTED_HANDSHAKE, _S.SUPERSEDED,
 )  # fmt: skip
 """The statuses the session layer gives handshake messages."""
 SESSION_STATUSES: tuple[ReceiveStatus, ...] = (

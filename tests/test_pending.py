@@ -5,7 +5,8 @@ own address and from theirs), and time.
 Invariants: a source holds at most its own newest 8 pending sessions, and the newest a source
 was answered stays pending while it is young whatever other sources send; no HELLO is ever
 answered (a DH) twice; a source beyond its bucket or a tick beyond its budget gets no Noise work
-at all."""
+at all; what the shell would refuse unread is refused with nothing done; an operator that gets
+a cookie under load proves its address with its next HELLO."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from hapnet.session import (
     PENDING_SOURCES,
     Session,
 )
+from hapnet.wire import MessageType
 from hapnet.wire.packet import noise_part
 from tests.test_session import MAC1, WALL_NS, operator, send, teleoperator
 
@@ -44,20 +46,26 @@ class PendingTable(RuleBasedStateMachine):
         self.operators: dict[tuple[str, int], Session] = {}
 
     def _receive(self, hello: bytes, source: tuple[str, int]) -> tuple[str, bytes | None]:
-        """Deliver a HELLO; its status and the RESPONSE, if one was sent."""
+        """Deliver a HELLO; its status and what was sent back (a RESPONSE or a COOKIE)."""
+        over = self.to.hello_over_budget(hello[1], source, self.now)
         pending_before = set(self.to._pending)
         status = self.to.receive(hello, source, self.now).status
         assert len(self.to.outbox) in (0, 1)
-        answer = self.to.outbox.pop()[0] if self.to.outbox else None
-        if answer is not None:
+        reply = self.to.outbox.pop()[0] if self.to.outbox else None
+        if reply is not None and reply[1] == MessageType.RESPONSE:
             ephemeral = ephemeral_of(hello)
             self.answered[ephemeral] = self.answered.get(ephemeral, 0) + 1
+        if over:  # what the shell refuses unread: refused here too, with nothing done
+            assert status in ("rate_limited", "replayed") and reply is None
+            assert set(self.to._pending) == pending_before
         if status == "handshake":
             (added,) = set(self.to._pending) - pending_before
             self.newest[source] = (added, self.now)
-        elif status == "rate_limited":  # refused before any Noise work: nothing changed
-            assert set(self.to._pending) == pending_before and answer is None
-        return str(status), answer
+        elif status in ("rate_limited", "cookie"):  # no Noise work: nothing changed
+            assert set(self.to._pending) == pending_before
+            kind = None if reply is None else reply[1]
+            assert kind == (None if status == "rate_limited" else MessageType.COOKIE)
+        return str(status), reply
 
     @rule(which=st.integers(0, len(SOURCES) - 1))
     def an_operator_says_hello(self, which: int) -> None:
@@ -69,6 +77,14 @@ class PendingTable(RuleBasedStateMachine):
         self.captured.append(hello)
         source = SOURCES[which]
         status, answer = self._receive(hello, source)
+        if status == "cookie" and answer is not None:  # under load: it proves its address
+            assert op.receive(answer, ("10.0.0.2", 2), self.now).status == "cookie"
+            (cookied, _), *_ = op.outbox
+            op.outbox.clear()
+            assert cookied[1] == MessageType.COOKIE_HELLO
+            self.captured.append(cookied)
+            status, answer = self._receive(cookied, source)
+            assert status != "cookie", "a proven source never gets a second cookie"
         if status == "handshake" and answer is not None:
             assert op.receive(answer, ("10.0.0.2", 2), self.now).status == "handshake"
             self.operators[source] = op

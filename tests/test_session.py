@@ -13,8 +13,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 
+from hapnet.admission import COOKIE_SECRET_NS, UNDER_LOAD_NS
 from hapnet.core.codecs.base import Frame
 from hapnet.session import (
+    COOKIES_PER_TICK,
     HANDSHAKES_PER_TICK,
     HELLO_RETRY_NS,
     HELLO_WINDOW_NS,
@@ -35,7 +37,7 @@ from hapnet.session import (
 from hapnet.status import HANDSHAKE_STATUSES, SESSION_STATUSES
 from hapnet.wire import PROLOGUE, HandshakePayload, LinkParams, MessageType
 from hapnet.wire.noise import Initiator, Responder
-from hapnet.wire.packet import handshake_message, mac1_key, noise_part
+from hapnet.wire.packet import COOKIE_MESSAGE_BYTES, handshake_message, mac1_key, noise_part
 
 MAC1 = mac1_key(bytes(range(32)))
 
@@ -71,6 +73,11 @@ def exchange(a: Session, b: Session, now: int) -> None:
             out, src.outbox = src.outbox, []
             for data, _ in out:
                 dst.receive(data, addr, now)
+
+
+def kinds(outbox: list[tuple[bytes, tuple[str, int]]]) -> list[MessageType]:
+    """The message types of an outbox's datagrams."""
+    return [MessageType(data[1]) for data, _ in outbox]
 
 
 def send(session: Session, now: int) -> bytes:
@@ -293,7 +300,10 @@ def test_old_hellos_cost_their_source_no_more_than_its_bucket_when_the_link_is_d
     for seed in range(SOURCE_HELLO_BURST + 5):  # one a tick: the tick's budget is no limit
         statuses.append(to.receive(old_hello(200 + seed), EVIL, dead + seed * MS).status)
     assert statuses.count("handshake") == SOURCE_HELLO_BURST
-    assert statuses.count("rate_limited") == 5
+    # Beyond its bucket, a cookie instead of a DH (a spoofer may have spent the bucket of the
+    # address: its real owner receives the cookie and proves it, a spoofer cannot).
+    assert statuses.count("cookie") == 5
+    assert kinds(to.outbox)[-5:] == [MessageType.COOKIE] * 5
     assert to.session_id == op.session_id, "answering a hello never changes the session"
     # The bucket refills at its rate: one more a 1 / rate later.
     later = dead + 100 * MS + round(1e9 / SOURCE_HELLO_RATE_PER_S)
@@ -308,12 +318,13 @@ def test_a_tick_gives_at_most_its_handshake_budget_whatever_the_sources() -> Non
         str(to.receive(old_hello(500 + i), src, now).status) for i, src in enumerate(sources)
     ]
     assert statuses.count("handshake") == HANDSHAKES_PER_TICK
-    assert statuses.count("rate_limited") == 3
-    assert len(to.outbox) == HANDSHAKES_PER_TICK  # no answer, and no DH, for the rest
-    # A rate-limited HELLO had no Noise work, so it is not "seen": the next tick answers it.
-    assert to.receive(old_hello(500 + HANDSHAKES_PER_TICK), sources[-3], now + MS).status == (
-        "handshake"
-    )
+    assert statuses.count("cookie") == 3  # no answer, and no DH, for the rest: a cookie
+    assert kinds(to.outbox) == [MessageType.RESPONSE] * 2 + [MessageType.COOKIE] * 3
+    # The responder is under load for UNDER_LOAD_NS: a HELLO that proves nothing gets a cookie.
+    again = old_hello(500 + HANDSHAKES_PER_TICK)
+    assert to.receive(again, sources[-3], now + MS).status == "cookie"
+    # It had no Noise work, so it is not "seen": once the load is over, it is answered.
+    assert to.receive(again, sources[-3], now + UNDER_LOAD_NS).status == "handshake"
 
 
 def test_a_flood_from_one_source_never_costs_the_real_operator_its_answer() -> None:
@@ -334,21 +345,30 @@ def test_a_flood_from_one_source_never_costs_the_real_operator_its_answer() -> N
 def test_over_budget_says_what_the_next_hello_would_get_and_changes_nothing() -> None:
     to = teleoperator(30)
     now = 20 * MS
-    assert not to.hello_over_budget(EVIL, now)  # a source never heard from: a full bucket
+    hello, cookied = MessageType.HELLO, MessageType.COOKIE_HELLO
+    assert not to.hello_over_budget(hello, EVIL, now)  # a source never heard from: a full bucket
     for seed in range(HANDSHAKES_PER_TICK):
         assert to.receive(old_hello(4000 + seed), ("10.3.3.3", seed), now).status == "handshake"
-    assert to.hello_over_budget(EVIL, now), "this tick's handshakes are spent"
-    assert not to.hello_over_budget(EVIL, now + MS), "the next tick has its own"
-    for seed in range(SOURCE_HELLO_BURST):
-        to.receive(old_hello(4100 + seed), EVIL, now + (1 + seed) * MS)
-    later = now + (1 + SOURCE_HELLO_BURST) * MS
-    before = (dict(to._buckets), to._work_tick, to._work_left)
-    assert to.hello_over_budget(EVIL, later) and not to.hello_over_budget(OP, later)
-    assert (dict(to._buckets), to._work_tick, to._work_left) == before
-    assert to.receive(old_hello(4200), EVIL, later).status == "rate_limited"  # as it said
-    refilled = later + round(1e9 / SOURCE_HELLO_RATE_PER_S)
-    assert not to.hello_over_budget(EVIL, refilled)
-    assert not operator(31).hello_over_budget(EVIL, now), "an initiator answers no HELLO"
+    assert not to.hello_over_budget(hello, EVIL, now), "a cookie is left: read it"
+    for seed in range(COOKIES_PER_TICK):
+        assert to.receive(old_hello(4050 + seed), EVIL, now).status == "cookie"
+    assert to.hello_over_budget(hello, EVIL, now), "no handshake and no cookie left this tick"
+    assert to.hello_over_budget(cookied, EVIL, now)
+    assert not to.hello_over_budget(hello, EVIL, now + MS), "the next tick has its own"
+    before = (to._plain.snapshot(), to._work.state(), to._cookie_replies.state())
+    assert to.hello_over_budget(hello, OP, now) and not to.hello_over_budget(
+        MessageType.DATA, OP, now
+    )
+    assert (to._plain.snapshot(), to._work.state(), to._cookie_replies.state()) == before
+    assert to.receive(old_hello(4200), EVIL, now).status == "rate_limited"  # as it said
+    assert not to.outbox[HANDSHAKES_PER_TICK + COOKIES_PER_TICK :]
+    # Under load, a plain HELLO gets no Noise work: with the cookies spent, it is over budget
+    # in the next tick too, while a proven source's COOKIE_HELLO is read.
+    later = now + 5 * MS
+    for seed in range(COOKIES_PER_TICK):
+        to.receive(old_hello(4300 + seed), EVIL, later)
+    assert to.hello_over_budget(hello, OP, later) and not to.hello_over_budget(cookied, OP, later)
+    assert not operator(31).hello_over_budget(hello, EVIL, now), "an initiator answers no HELLO"
 
 
 def test_answers_to_a_slow_paths_retries_still_confirm() -> None:
@@ -380,7 +400,7 @@ def test_one_host_holds_at_most_its_share_of_the_pending_table() -> None:
     ]
     assert statuses.count("handshake") == PENDING_PER_HOST
     refused = to.receive(old_hello(3100), ("10.6.6.6", 41_000), 30 * MS)
-    assert refused.status == "rate_limited" and "this host's" in refused.detail
+    assert refused.status == "cookie" and "this host's" in refused.detail
     # Another host is answered, and a port already pending may renew its own session.
     assert to.receive(old_hello(3101), OP, 31 * MS).status == "handshake"
     assert to.receive(old_hello(3102), ("10.6.6.6", 40_000), 32 * MS).status == "handshake"
@@ -395,8 +415,8 @@ def test_young_pending_sessions_are_never_evicted_by_other_sources() -> None:
         )
     young = dict(to._pending)
     refused = to.receive(old_hello(2999), ("10.7.7.7", 7), now + PENDING_SOURCES * MS)
-    assert refused.status == "rate_limited" and "young" in refused.detail
-    assert to._pending == young and not to.outbox[PENDING_SOURCES:]
+    assert refused.status == "cookie" and "young" in refused.detail
+    assert to._pending == young and kinds(to.outbox[PENDING_SOURCES:]) == [MessageType.COOKIE]
     # Once the oldest is past its lifetime, it makes room (the initiator gave up on it).
     aged = now + PENDING_LIFETIME_NS + MS
     assert to.receive(old_hello(2998), ("10.7.7.7", 7), aged).status == "handshake"
@@ -732,3 +752,110 @@ def test_a_refusal_followed_by_a_served_peer_no_longer_fails_the_run() -> None:
     again.poll(3 * MS)
     exchange(again, to, 3 * MS)  # a newer refusal counts again
     assert not to.served_since_refusal
+
+
+# --- cookies (PROTOCOL.md §Responding to HELLOs: under load) --------------------------------
+
+
+def _loaded_teleoperator(seed: int, now: int) -> Session:
+    """A teleoperator put under load by a flood of captures from more sources than a tick's
+    handshakes (each source's bucket full: a flood that spoofs many addresses)."""
+    to = teleoperator(seed)
+    for i in range(HANDSHAKES_PER_TICK + 1):
+        to.receive(old_hello(7000 + seed * 10 + i), (f"10.44.0.{i}", 44), now)
+    to.outbox.clear()
+    return to
+
+
+def test_under_load_a_hello_gets_a_cookie_and_the_proven_retry_a_session() -> None:
+    now = 100 * MS
+    to = _loaded_teleoperator(40, now)
+    op = operator(41, wall=WALL_NS)
+    op.poll(now + MS)
+    ((hello, _),) = op.outbox
+    op.outbox.clear()
+    got = to.receive(hello, OP, now + MS)
+    assert got.status == "cookie" and OP not in to._pending_of  # no Noise work: no DH
+    ((cookie, _),) = to.outbox
+    to.outbox.clear()
+    assert len(cookie) == COOKIE_MESSAGE_BYTES < len(hello), "a reply amplifies nothing"
+    # The operator keeps the cookie and at once sends a HELLO that carries mac2.
+    assert op.receive(cookie, TO, now + 2 * MS).status == "cookie"
+    assert op.cookies_received == 1 and kinds(op.outbox) == [MessageType.COOKIE_HELLO]
+    ((proven, _),) = op.outbox
+    op.outbox.clear()
+    assert to.receive(proven, OP, now + 3 * MS).status == "handshake"
+    exchange(op, to, now + 4 * MS)
+    assert op.established
+    assert to.receive(send(op, now + 5 * MS), OP, now + 5 * MS).status == "ok"
+    assert to.established and to.session_id == op.session_id
+    # A cookie reply is used once: a replay of it is not answered with another HELLO.
+    assert op.receive(cookie, TO, now + 6 * MS).status == "unexpected_handshake"
+    assert not op.outbox
+
+
+def test_a_cookie_proves_only_its_own_address_and_only_under_its_secret() -> None:
+    now = 100 * MS
+    to = _loaded_teleoperator(42, now)
+    op = operator(43, wall=WALL_NS)
+    op.poll(now)
+    to.receive(op.outbox.pop()[0], OP, now)
+    op.receive(to.outbox.pop()[0], TO, now)
+    proven = op.outbox.pop()[0]
+    # The same COOKIE_HELLO from another address (a spoofer that captured it) proves nothing:
+    # a cookie for the spoofed address instead, and no Noise work.
+    assert to.receive(proven, EVIL, now + MS).status == "cookie"
+    assert EVIL not in to._pending_of and kinds(to.outbox) == [MessageType.COOKIE]
+    # From its own address, once the responder's secret has changed, it proves nothing either.
+    later = now + COOKIE_SECRET_NS
+    for i in range(HANDSHAKES_PER_TICK + 1):  # under load again
+        to.receive(old_hello(7900 + i), (f"10.45.0.{i}", 45), later)
+    assert to.receive(proven, OP, later).status == "cookie" and OP not in to._pending_of
+
+
+def test_a_forged_or_unasked_cookie_changes_nothing() -> None:
+    op = operator(44)
+    op.poll(0)
+    hello = op.outbox.pop()[0]
+    to = teleoperator(45)
+    forger = Session("teleoperator", PARAMS, bytes(32), entropy(46), wall_offset_ns=WALL_NS)
+    forged = forger._jar.reply(hello, int.from_bytes(hello[2:6], "big"), OP, 0)
+    assert op.receive(forged, TO, MS).status == "bad_auth"
+    assert op._cookie is None and not op.outbox
+    real = to._jar.reply(hello, 0x0BADF00D, OP, 0)  # a hello id this operator never sent
+    assert op.receive(real, TO, MS).status == "unexpected_handshake"
+    assert to.receive(real, OP, MS).status == "unexpected_handshake", "a responder asks none"
+
+
+def test_a_proven_source_takes_the_place_of_one_that_proved_nothing() -> None:
+    to = teleoperator(47)
+    now = 10 * MS
+    for i in range(PENDING_SOURCES):  # a table of young sessions that proved nothing
+        to.receive(old_hello(8000 + i), (f"10.8.{i}.1", 8), now + i * MS)
+    to.outbox.clear()
+    first = next(iter(to._pending_of))
+    later = now + PENDING_SOURCES * MS
+    op = operator(48, wall=WALL_NS + later)
+    op.poll(later)
+    assert to.receive(op.outbox.pop()[0], OP, later).status == "cookie"  # the table is full
+    op.receive(to.outbox.pop()[0], TO, later + MS)
+    assert to.receive(op.outbox.pop()[0], OP, later + 2 * MS).status == "handshake"
+    assert first not in to._pending_of and OP in to._pending_of
+    assert len(to._pending_of) == PENDING_SOURCES and to.pending_evicted == 1
+    # A proven source never makes room for one that proved nothing: the table stays full.
+    assert to.receive(old_hello(8999), ("10.7.7.7", 7), later + 3 * MS).status == "cookie"
+    assert OP in to._pending_of
+
+
+def test_a_backlog_left_on_the_listening_socket_puts_the_responder_under_load() -> None:
+    """One HELLO's Noise work may take a tick's time budget, so a tick reads one HELLO of a
+    flood and never sees more than its handshakes: the queue it leaves is the load."""
+    to = teleoperator(49)
+    op = operator(50, wall=WALL_NS)
+    op.poll(MS)
+    hello = op.outbox.pop()[0]
+    to.backlogged(MS)
+    assert to.receive(hello, OP, 2 * MS).status == "cookie"
+    assert to.receive(old_hello(9000), EVIL, MS + UNDER_LOAD_NS).status == "handshake"
+    op.backlogged(MS)  # an initiator answers no HELLO: nothing to load
+    assert op._loaded_until_ns is None

@@ -47,7 +47,7 @@ from hapnet.record.topics import Recorder
 from hapnet.results import Percentiles
 from hapnet.status import PEER_DATA_STATUSES, ReceiveStatus
 from hapnet.summary import DaemonSummary, DeviceSummary, RealtimeSummary, SocketSummary
-from hapnet.wire import MessageType
+from hapnet.wire.packet import HELLO_TYPES
 
 Address = tuple[str, int]
 
@@ -119,7 +119,7 @@ _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux; Python does not expo
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 _ANCILLARY_BYTES = socket.CMSG_SPACE(4)
 MAX_DATAGRAM_BYTES = 65_535
-_HELLO = int(MessageType.HELLO)
+_HELLO_TYPES = frozenset(int(kind) for kind in HELLO_TYPES)
 HARD_LIMIT = 1024
 """Datagrams handled in one call at most, accepted or not (a bound on any loop over a socket)."""
 
@@ -272,6 +272,8 @@ class Service:
         rejected = rejected_ns = 0
         for _ in range(HARD_LIMIT):
             if rejected >= budget or rejected_ns >= budget_ns:
+                if listening:  # datagrams left queued: HELLOs among them wait, or are dropped
+                    session.backlogged(time.monotonic_ns())
                 break
             try:
                 size, ancillary, _, addr = sock.recvmsg_into([view], _ANCILLARY_BYTES)
@@ -289,8 +291,8 @@ class Service:
             if (
                 listening
                 and size > 1
-                and view[1] == _HELLO
-                and session.hello_over_budget(source, started)
+                and view[1] in _HELLO_TYPES
+                and session.hello_over_budget(view[1], source, started)
             ):
                 self._refuse_unread(size)  # a flood's bulk: not even a keyed hash
                 rejected += 1

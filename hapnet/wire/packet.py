@@ -6,6 +6,15 @@ Every datagram starts with ``version`` (3) and ``type``; then:
   (:mod:`hapnet.wire.noise`), whose payload is a msgpack :class:`HandshakePayload`, and ``mac1``:
   a 16-byte keyed BLAKE2b over everything before it, keyed from the PSK (WireGuard's ``mac1``),
   so a forged handshake message is refused for the cost of one hash, before any Noise work.
+* ``COOKIE`` (4): a responder under load answers a HELLO with a cookie instead of a DH: the
+  HELLO's id, a 12-byte random nonce and a 16-byte cookie sealed with ChaCha20-Poly1305 under a
+  key from the PSK, with the HELLO's ``mac1`` as associated data (WireGuard's cookie reply).
+* ``COOKIE_HELLO`` (5): a HELLO whose sender holds a cookie: the HELLO's bytes (type 5), then
+  ``mac2``, a 16-byte keyed BLAKE2b under the cookie over everything before it. The cookie is a
+  keyed hash of the sender's address under a secret the responder changes every 2 minutes, so
+  a valid ``mac2`` proves that the sender receives at its address (a spoofed flood cannot).
+  Types 4 and 5 came after version 3's first release, in version 3: a peer without them
+  refuses them as an unknown type, and a responder sends a cookie only under load.
 * ``DATA`` (3): a 4-byte session id and an 8-byte sequence number in the clear, then the msgpack
   frame body sealed with ChaCha20-Poly1305 under the direction's session key, with the sequence
   number as the nonce and the 14 header bytes as associated data. Besides the frame, the body
@@ -61,6 +70,13 @@ DATA_HEADER_BYTES = _DATA_HEADER.size
 HANDSHAKE_HEADER_BYTES = _HANDSHAKE_HEADER.size
 MAC1_BYTES = 16
 _MAC1_PERSON = b"hapnet-v3-mac1"
+MAC2_BYTES = 16
+COOKIE_BYTES = 16
+COOKIE_NONCE_BYTES = 12
+COOKIE_MESSAGE_BYTES = HANDSHAKE_HEADER_BYTES + COOKIE_NONCE_BYTES + COOKIE_BYTES + TAG_BYTES
+"""50 bytes: smaller than the HELLO it answers (at least 70), so a cookie reply to a spoofed
+source amplifies nothing."""
+_COOKIE_PERSON = b"hapnet-v3-cook"
 
 
 class LinkFlags(IntFlag):
@@ -94,6 +110,14 @@ class MessageType(IntEnum):
     """Responder → initiator: Noise ``<- e, ee`` with the responder's link parameters."""
     DATA = 3
     """One codec frame of one wave path, sealed under the direction's session key."""
+    COOKIE = 4
+    """Responder → initiator, under load: a cookie for the HELLO's source address, instead of
+    an answer (no Noise work)."""
+    COOKIE_HELLO = 5
+    """A HELLO carrying ``mac2`` under a cookie: proof that its sender receives at its address."""
+
+
+HELLO_TYPES = frozenset({MessageType.HELLO, MessageType.COOKIE_HELLO})
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,13 +233,16 @@ class Datagram:
     (0: none yet): whether, and how far, the peer hears this side."""
 
 
+_HANDSHAKE_TYPES = frozenset({MessageType.HELLO, MessageType.RESPONSE, MessageType.COOKIE_HELLO})
+
+
 @dataclass(frozen=True, slots=True)
 class Header:
     """What can be read of a datagram before any cryptography."""
 
     type: MessageType
     index: int
-    """DATA: the direction id; HELLO and RESPONSE: the hello id."""
+    """DATA: the direction id; the handshake types and COOKIE: the hello id."""
     seq: int
     """DATA: the sequence number; 0 otherwise."""
 
@@ -258,11 +285,19 @@ def peek(data: bytes) -> Header:
         if seq > _U63:
             raise WireError(f"seq {seq} exceeds 2^63 - 1")
         return Header(MessageType.DATA, session, seq)
-    if kind in (MessageType.HELLO, MessageType.RESPONSE):
-        if size < HANDSHAKE_HEADER_BYTES + DH_BYTES + TAG_BYTES + MAC1_BYTES:
+    if kind in _HANDSHAKE_TYPES:
+        least = HANDSHAKE_HEADER_BYTES + DH_BYTES + TAG_BYTES + MAC1_BYTES
+        if kind == MessageType.COOKIE_HELLO:
+            least += MAC2_BYTES
+        if size < least:
             raise WireError(f"size {size}: too short for a handshake message")
         _, _, hello_id = _HANDSHAKE_HEADER.unpack_from(data)
         return Header(MessageType(kind), hello_id, 0)
+    if kind == MessageType.COOKIE:
+        if size != COOKIE_MESSAGE_BYTES:
+            raise WireError(f"size {size}: a cookie reply is {COOKIE_MESSAGE_BYTES} bytes")
+        _, _, hello_id = _HANDSHAKE_HEADER.unpack_from(data)
+        return Header(MessageType.COOKIE, hello_id, 0)
     raise WireError(f"type {kind} unknown")
 
 
@@ -284,11 +319,71 @@ def handshake_message(kind: MessageType, hello_id: int, noise_message: bytes, ke
 
 
 def noise_part(data: bytes, key: bytes) -> bytes:
-    """The Noise message inside a HELLO or RESPONSE, once its ``mac1`` checks (else bad_auth)."""
+    """The Noise message inside a HELLO, COOKIE_HELLO or RESPONSE, once its ``mac1`` checks (else
+    bad_auth); a COOKIE_HELLO's ``mac2`` is not checked here (:func:`mac2_matches`)."""
+    if data[1] == MessageType.COOKIE_HELLO:
+        data = data[:-MAC2_BYTES]
     body, mac = bytes(data[:-MAC1_BYTES]), bytes(data[-MAC1_BYTES:])
     if not hmac.compare_digest(mac, _mac1(key, body)):
         raise WireError("handshake mac1 does not match", "bad_auth")
     return body[HANDSHAKE_HEADER_BYTES:]
+
+
+def hello_mac1(data: bytes) -> bytes:
+    """A HELLO's or COOKIE_HELLO's ``mac1``: what a cookie reply to it is bound to."""
+    end = len(data) - (MAC2_BYTES if data[1] == MessageType.COOKIE_HELLO else 0)
+    return bytes(data[end - MAC1_BYTES : end])
+
+
+def cookie_hello(hello: bytes, cookie: bytes) -> bytes:
+    """A COOKIE_HELLO: ``hello`` (a :func:`handshake_message` of that type, ``mac1`` last) and
+    its ``mac2`` under ``cookie``."""
+    return hello + _mac2(cookie, hello)
+
+
+def mac2_matches(data: bytes, cookie: bytes) -> bool:
+    """Whether a COOKIE_HELLO's ``mac2`` is the one ``cookie`` gives (constant time)."""
+    body, mac = bytes(data[:-MAC2_BYTES]), bytes(data[-MAC2_BYTES:])
+    return hmac.compare_digest(mac, _mac2(cookie, body))
+
+
+def _mac2(cookie: bytes, data: bytes) -> bytes:
+    return hashlib.blake2b(data, digest_size=MAC2_BYTES, key=cookie).digest()
+
+
+def cookie_key(psk: bytes) -> bytes:
+    """The key cookie replies are sealed under: BLAKE2b-256 of the PSK under its own
+    personalisation (only a PSK holder reads a cookie, and only a responder makes one)."""
+    return hashlib.blake2b(psk, digest_size=32, person=_COOKIE_PERSON).digest()
+
+
+def address_cookie(secret: bytes, address: bytes) -> bytes:
+    """The cookie of a source ``address`` (its host and port, :func:`address_bytes`) under the
+    responder's current secret: a keyed BLAKE2b, so it proves nothing but that address."""
+    return hashlib.blake2b(address, digest_size=COOKIE_BYTES, key=secret).digest()
+
+
+def address_bytes(host: str, port: int) -> bytes:
+    """A source address as the cookie hashes it."""
+    return host.encode("ascii", "replace") + b"|" + port.to_bytes(2, "big")
+
+
+def cookie_message(
+    hello_id: int, nonce_bytes: bytes, cookie: bytes, hello_mac: bytes, cipher: ChaCha20Poly1305
+) -> bytes:
+    """A COOKIE datagram: ``cookie`` sealed to the HELLO it answers (``hello_mac``, its mac1)."""
+    header = _HANDSHAKE_HEADER.pack(VERSION, int(MessageType.COOKIE), hello_id & _U32)
+    return header + nonce_bytes + cipher.encrypt(nonce_bytes, cookie, hello_mac)
+
+
+def open_cookie(data: bytes, hello_mac: bytes, cipher: ChaCha20Poly1305) -> bytes:
+    """The cookie in a COOKIE datagram answering the HELLO whose mac1 is ``hello_mac``."""
+    start = HANDSHAKE_HEADER_BYTES
+    nonce_bytes = bytes(data[start : start + COOKIE_NONCE_BYTES])
+    try:
+        return cipher.decrypt(nonce_bytes, bytes(data[start + COOKIE_NONCE_BYTES :]), hello_mac)
+    except InvalidTag:
+        raise WireError("cookie reply does not open", "bad_auth") from None
 
 
 def body(datagram: Datagram) -> bytes:

@@ -18,7 +18,7 @@ from hapnet.aio import realtime
 from hapnet.aio.service import Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, TickLoop, _ReceiveBudget, run_prepared
 from hapnet.results import to_json
-from hapnet.session import HANDSHAKES_PER_TICK, SOURCE_HELLO_BURST
+from hapnet.session import COOKIES_PER_TICK, HANDSHAKES_PER_TICK, SOURCE_HELLO_BURST
 from hapnet.sim.faithful import make_pair, run_pair
 
 
@@ -256,11 +256,16 @@ def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactl
             pass
         to.tick(time.monotonic_ns())  # one tick: the log batch, with the unread count
         statuses = to.endpoint.statuses
-        assert statuses["handshake"] + statuses["rate_limited"] == len(hellos)
-        # One source: its bucket's burst, and what it refilled while the drains ran (< 1 s).
+        refused = statuses["cookie"] + statuses["rate_limited"]
+        assert statuses["handshake"] + refused == len(hellos)
+        # One source: its bucket's burst, and what it refilled while the drains ran (< 1 s);
+        # beyond it, cookies (the source's real owner may prove itself), 4 a tick at most.
         assert HANDSHAKES_PER_TICK <= statuses["handshake"] <= SOURCE_HELLO_BURST + 8
-        # The bulk was refused unread: no event (and no /hapnet/rx record) for each.
-        assert to.event_counts["DatagramRejected"] < statuses["rate_limited"] / 10
+        assert statuses["cookie"] >= COOKIES_PER_TICK
+        # The bulk was refused unread: no event (and no /hapnet/rx record) for each; a cookie
+        # reply was read, and has its event.
+        events = to.event_counts["DatagramRejected"]
+        assert events - statuses["cookie"] < statuses["rate_limited"] / 10
     finally:
         to.close()
     command = side_report(read_log(log)).command  # the teleoperator receives the command path
@@ -268,8 +273,9 @@ def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactl
     replayed = command.statuses
     assert replayed["rate_limited"] == statuses["rate_limited"]
     assert replayed["handshake"] == statuses["handshake"]
+    assert replayed["cookie"] == statuses["cookie"]
     live: Any = to_json(to.summary())["command"]
-    assert live["rejected"] == statuses["rate_limited"]
+    assert live["rejected"] == refused
 
 
 def test_a_port_in_use_is_still_refused_though_the_port_is_shared() -> None:

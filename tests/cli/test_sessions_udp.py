@@ -549,9 +549,63 @@ def test_a_flood_of_garbage_and_captured_hellos_costs_the_live_session_nothing(
     # dropped for a full buffer aside: counted there).
     statuses = rx(to_summary)["statuses"]
     garbage_counted = statuses.get("malformed", 0) + statuses.get("bad_version", 0)
-    hellos_counted = statuses.get("rate_limited", 0) + statuses.get("stale_hello", 0)
+    hellos_counted = sum(statuses.get(k, 0) for k in ("rate_limited", "stale_hello", "cookie"))
     drops = to_summary["socket"]["kernel_drops"]
     assert garbage_counted + hellos_counted + drops == len(garbage) + len(hellos)
     assert statuses.get("stale_hello", 0) <= 16, "the flooder's bucket: a few Noise reads"
     # Answered: the real operator's HELLOs only (a busy machine may make it retry), no capture.
     assert 1 <= statuses.get("handshake", 0) <= op_summary["session"]["hellos_sent"]
+
+
+def _flood_from_many_addresses(
+    hellos: list[bytes], port: int, sources: int, stop: threading.Event
+) -> None:
+    """Bursts of captured HELLOs, one from each of ``sources`` addresses (127.1.0.x: local here,
+    as a flood that spoofs many hosts looks to the receiver), until ``stop``."""
+    socks = []
+    try:
+        for i in range(sources):
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            socks.append(sock)
+            sock.bind((f"127.1.0.{i + 1}", 0))
+        n = 0
+        while not stop.is_set():
+            for sock in socks:
+                sock.sendto(hellos[n % len(hellos)], ("127.0.0.1", port))
+                n += 1
+            stop.wait(0.01)
+    finally:
+        for sock in socks:
+            sock.close()
+
+
+def test_under_a_flood_from_many_addresses_the_operator_proves_itself_with_a_cookie(
+    key_file: Path,
+) -> None:
+    """A flood of captured HELLOs from 32 addresses, each with a full bucket, keeps a starting
+    teleoperator under load: it answers HELLOs with cookies, and the real operator, which
+    receives its cookie, is served through its proven HELLO."""
+    hellos = captured_hellos(load_key_file(str(key_file)), 2000)
+    port = free_port()
+    to = daemon("teleoperator", key_file, "--listen", f"127.0.0.1:{port}")
+    listening(to)
+    stop = threading.Event()
+    flood = threading.Thread(target=_flood_from_many_addresses, args=(hellos, port, 32, stop))
+    flood.start()
+    try:
+        op = daemon("operator", key_file, "--peer", f"127.0.0.1:{port}", "--seconds", "1")
+        wait_for_line(op, "link both_ways")
+        op_summary, _ = finish(op)
+    finally:
+        stop.set()
+        flood.join()
+    to.send_signal(signal.SIGTERM)
+    to_summary, _ = finish(to)
+    assert rx(op_summary)["statuses"].get("cookie", 0) >= 1, "the operator was given a cookie"
+    assert to_summary["session"]["sessions"] == 1
+    statuses = rx(to_summary)["statuses"]
+    assert statuses.get("cookie", 0) >= 1
+    # Noise work went to the real operator's HELLOs and to captures only in the ticks before
+    # the load began (2 a tick), never to a capture under load: far fewer than the flood.
+    answered = statuses.get("handshake", 0) + statuses.get("stale_hello", 0)
+    assert answered <= op_summary["session"]["hellos_sent"] + 2 * 32

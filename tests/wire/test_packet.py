@@ -35,11 +35,20 @@ from hapnet.wire import (
 )
 from hapnet.wire.noise import Initiator, Responder, nonce
 from hapnet.wire.packet import (
+    COOKIE_MESSAGE_BYTES,
     DATA_HEADER_BYTES,
+    address_bytes,
+    address_cookie,
+    cookie_hello,
+    cookie_key,
+    cookie_message,
     datagram_bytes,
     handshake_message,
+    hello_mac1,
     mac1_key,
+    mac2_matches,
     noise_part,
+    open_cookie,
     packed_datagram_bytes,
 )
 
@@ -155,6 +164,43 @@ def test_golden_bytes_handshake() -> None:
     assert initiator_keys == keys
     assert (keys.initiator_to_responder.hex(), keys.responder_to_initiator.hex()) == GOLDEN_KEYS
     assert len(GOLDEN_HELLO) == len(GOLDEN_RESPONSE) == 103
+
+
+# Under load (PROTOCOL.md): the cookie of 192.0.2.1:40000 under the secret 50 50 … 50, sealed
+# with the nonce 60 … 60 to the golden HELLO's mac1, and the same HELLO as a COOKIE_HELLO.
+GOLDEN_COOKIE = bytes.fromhex(
+    "03040badcafe6060606060606060606060600464299fdee738a6ce4c95eb7badd3d526d95894b3224b9c1ff5"
+    "03d9a75c1abe"
+)
+GOLDEN_COOKIE_HELLO = bytes.fromhex(
+    "03050badcafe06453fcd9cef5a1f53acc4f942104c0c8e9e27d5c7b37f5507cdcd16281059635358e7977f7e"
+    "4a354d722ae7a048d9194f973f5271820e1394d0c345ffa6bbd8caac4ab281e6ce5b8895ce3325fc8758c931"
+    "c58e0e4a8f350dd6ab2488dfaada6d96b8232e0bf93fceb2c2c27291c2667b"
+)
+
+
+def test_golden_bytes_cookie_reply_and_cookie_hello() -> None:
+    key = cookie_key(KEY)
+    assert key.hex() == "96db0cc42ba9d48277c24ed2769ef867cd1f223d2f1217ddc621ce849a23ed49"
+    cookie = address_cookie(bytes([0x50]) * 32, address_bytes("192.0.2.1", 40000))
+    assert cookie.hex() == "42de093f2ec2ab489c67311e8b5a8607"
+    cipher = ChaCha20Poly1305(key)
+    reply = cookie_message(0x0BADCAFE, bytes([0x60]) * 12, cookie, hello_mac1(GOLDEN_HELLO), cipher)
+    assert reply == GOLDEN_COOKIE and len(reply) == COOKIE_MESSAGE_BYTES == 50
+    assert peek(reply).type is MessageType.COOKIE and peek(reply).index == 0x0BADCAFE
+    assert open_cookie(reply, hello_mac1(GOLDEN_HELLO), cipher) == cookie
+    with pytest.raises(WireError, match="does not open"):  # bound to the HELLO it answers
+        open_cookie(reply, bytes(16), cipher)
+    hello_payload = HandshakePayload("operator", PARAMS, HELLO_TS).pack()
+    _, first = Initiator.write_first(KEY, PROLOGUE, bytes([0x20]) * 32, hello_payload)
+    cookied = handshake_message(MessageType.COOKIE_HELLO, 0x0BADCAFE, first, MAC1_KEY)
+    assert cookie_hello(cookied, cookie) == GOLDEN_COOKIE_HELLO
+    assert len(GOLDEN_COOKIE_HELLO) == len(GOLDEN_HELLO) + 16
+    assert noise_part(GOLDEN_COOKIE_HELLO, MAC1_KEY) == first  # mac1 as a HELLO's
+    assert mac2_matches(GOLDEN_COOKIE_HELLO, cookie)
+    assert not mac2_matches(GOLDEN_COOKIE_HELLO, bytes(16))
+    with pytest.raises(WireError, match="a cookie reply is 50 bytes"):
+        peek(reply + b"\0")
 
 
 @settings(max_examples=300)
