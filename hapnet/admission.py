@@ -57,6 +57,11 @@ class TickBudget:
         tick = now_ns * self.fs_hz // NS_PER_S
         return tick != self._tick or self._left > 0
 
+    def used(self, now_ns: int) -> bool:
+        """Whether any of this tick's units was spent (changes nothing)."""
+        tick = now_ns * self.fs_hz // NS_PER_S
+        return tick == self._tick and self._left < self.per_tick
+
     def spend(self, now_ns: int) -> bool:
         """Spend one unit of this tick's, if one is left."""
         self._roll(now_ns)

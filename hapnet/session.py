@@ -146,8 +146,15 @@ HANDSHAKES_PER_TICK = 2
 many source addresses still costs at most two reads and DHs a tick (~0.2 ms on this VM's
 slowest path); the rest get a cookie (or are ``rate_limited``) after one keyed hash."""
 COOKIES_PER_TICK = 4
-"""HELLOs answered with a cookie per tick (each a keyed hash, an AEAD seal and a 50-byte send,
-~10 µs here); the rest are ``rate_limited``, unread by the shell once these are spent."""
+"""HELLOs answered with a cookie per tick (each a keyed hash, an AEAD seal and a 50-byte send:
+~30 µs here, against ~400 µs for a Noise read, a DH and a RESPONSE); the rest are
+``rate_limited``, unread by the shell once these are spent."""
+SOURCE_COOKIE_BURST = 4
+SOURCE_COOKIE_RATE_PER_S = 2.0
+"""Per source address, cookie replies: an operator needs one per 110 s (``COOKIE_LIFETIME_NS``)
+and a few more while it retries, so a flood from one address takes 2 a second of the tick's
+cookie replies, not all of them. The price: a flood that spoofs the operator's own address spends
+this bucket too, and then keeps that operator out while it lasts."""
 
 
 class State(StrEnum):
@@ -336,6 +343,12 @@ class Session:
     )
     """Responder: each source's tokens for HELLOs whose mac2 proves their address: a spoofer
     of that address cannot spend them."""
+    _cookie_buckets: SourceBuckets = field(
+        default_factory=lambda: SourceBuckets(
+            SOURCE_COOKIE_BURST, SOURCE_COOKIE_RATE_PER_S, SOURCES_TRACKED
+        )
+    )
+    """Responder: each source's cookie replies."""
     _loaded_until_ns: int | None = None
     _hello_macs: dict[int, bytes] = field(default_factory=dict)
     """Initiator: the mac1 of each HELLO a cookie reply may answer (once)."""
@@ -537,9 +550,10 @@ class Session:
             return Received(
                 ReceiveStatus.UNEXPECTED_HANDSHAKE, None, f"HELLO from {host}, not a --peer host"
             )
-        if not self._demand.spend(now_ns):  # more new HELLOs this tick than it may read
-            self._loaded_until_ns = now_ns + UNDER_LOAD_NS
         proven = header.type is MessageType.COOKIE_HELLO and self._jar.proves(data, addr, now_ns)
+        wants_work = proven or self._plain.has_token(addr, now_ns)  # else refused anyway
+        if wants_work and not self._demand.spend(now_ns):  # more this tick than it may read
+            self._loaded_until_ns = now_ns + UNDER_LOAD_NS
         if not proven:
             why = self._cookie_first(addr, now_ns)
             if why:
@@ -594,14 +608,15 @@ class Session:
 
     def hello_over_budget(self, kind: int, addr: Address | None, now_ns: int) -> bool:
         """Whether a HELLO of type ``kind`` from ``addr`` now would be ``rate_limited`` whatever
-        it holds: no cookie reply is left this tick, and this tick's handshakes or the lane's
-        bucket of its source are spent (or, for a plain HELLO, the responder is under load).
+        it holds: no cookie reply is left for it (this tick's, or its source's), and this tick's
+        handshakes or its lane's bucket of its source are spent (or, for a plain HELLO, the
+        responder is under load).
         Changes nothing, and costs counters and a dict lookup, so the shell may refuse such a
         datagram unread (a flood's bulk costs no keyed hash); a forger cannot spend anyone's
         bucket (only HELLOs whose mac1 checks do, :meth:`_admit_hello`)."""
         if self.role is not Role.RESPONDER or kind not in HELLO_TYPES:
             return False
-        if self._cookie_replies.has_room(now_ns):
+        if self._cookie_replies.has_room(now_ns) and self._cookie_buckets.has_token(addr, now_ns):
             return False  # it may at least earn a cookie: read it
         if not self._work.has_room(now_ns):
             return True
@@ -611,15 +626,19 @@ class Session:
 
     def backlogged(self, now_ns: int) -> None:
         """The shell left datagrams queued on the listening socket (its receive budget was
-        spent): a responder is then under load, as WireGuard's is when its handshake queue
-        fills, since a HELLO in that queue may wait or be dropped by the kernel."""
-        if self.role is Role.RESPONDER:
+        spent). If this tick gave Noise work, that work is what left them (one Noise read and
+        DH may take a tick's whole time budget, so a tick that reads one HELLO of a flood from
+        many sources never sees more than its handshakes): the responder is under load, as
+        WireGuard's is when its handshake queue fills. A queue of cheap refusals (one source's
+        flood, garbage) is not a load: it costs no Noise work, and a cookie would not help."""
+        if self.role is Role.RESPONDER and self._work.used(now_ns):
             self._loaded_until_ns = now_ns + UNDER_LOAD_NS
 
     def _loaded(self, now_ns: int) -> bool:
         """Whether this responder is under load: within ``UNDER_LOAD_NS``, a tick read more new
-        authentic-looking HELLOs than its ``HANDSHAKES_PER_TICK`` (whatever they then got), one
-        found the pending table full, or the shell left datagrams queued (:meth:`backlogged`).
+        authentic-looking HELLOs that could have Noise work (their source has a token) than its
+        ``HANDSHAKES_PER_TICK``, one found the pending table full, or Noise work left the
+        listening socket's queue unread (:meth:`backlogged`).
         Then only HELLOs whose mac2 proves their address get Noise work; a flood keeps the load
         on for as long as it lasts."""
         return self._loaded_until_ns is not None and now_ns < self._loaded_until_ns
@@ -639,10 +658,14 @@ class Session:
     ) -> Received:
         """Answer a HELLO with a cookie for its source (no Noise work), within this tick's
         ``COOKIES_PER_TICK``; else it is ``rate_limited``."""
-        if addr is None or not self._cookie_replies.spend(now_ns):
+        if addr is None or not self._cookie_buckets.touch(addr, now_ns):
+            spent = f"this source's {SOURCE_COOKIE_RATE_PER_S:g} cookies a second are spent"
+            return Received(ReceiveStatus.RATE_LIMITED, None, f"{why}; {spent}")
+        if not self._cookie_replies.spend(now_ns):
             return Received(
                 ReceiveStatus.RATE_LIMITED, None, f"{why}; this tick's cookie replies are spent"
             )
+        self._cookie_buckets.spend(addr, now_ns)
         self.outbox.append((self._jar.reply(data, header.index, addr, now_ns), addr))
         self.cookies_sent += 1
         return Received(ReceiveStatus.COOKIE, None, f"{why}: answered with a cookie")

@@ -25,6 +25,7 @@ from hapnet.session import (
     PENDING_PER_HOST,
     PENDING_PER_SOURCE,
     PENDING_SOURCES,
+    SOURCE_COOKIE_BURST,
     SOURCE_HELLO_BURST,
     SOURCE_HELLO_RATE_PER_S,
     TRANSITIONS,
@@ -302,8 +303,11 @@ def test_old_hellos_cost_their_source_no_more_than_its_bucket_when_the_link_is_d
     assert statuses.count("handshake") == SOURCE_HELLO_BURST
     # Beyond its bucket, a cookie instead of a DH (a spoofer may have spent the bucket of the
     # address: its real owner receives the cookie and proves it, a spoofer cannot).
-    assert statuses.count("cookie") == 5
-    assert kinds(to.outbox)[-5:] == [MessageType.COOKIE] * 5
+    # Its cookies have a bucket too (a burst of SOURCE_COOKIE_BURST): one source's flood
+    # does not take every cookie a tick may give.
+    assert statuses.count("cookie") == SOURCE_COOKIE_BURST
+    assert statuses.count("rate_limited") == 5 - SOURCE_COOKIE_BURST
+    assert kinds(to.outbox)[-SOURCE_COOKIE_BURST:] == [MessageType.COOKIE] * SOURCE_COOKIE_BURST
     assert to.session_id == op.session_id, "answering a hello never changes the session"
     # The bucket refills at its rate: one more a 1 / rate later.
     later = dead + 100 * MS + round(1e9 / SOURCE_HELLO_RATE_PER_S)
@@ -354,7 +358,8 @@ def test_over_budget_says_what_the_next_hello_would_get_and_changes_nothing() ->
         assert to.receive(old_hello(4050 + seed), EVIL, now).status == "cookie"
     assert to.hello_over_budget(hello, EVIL, now), "no handshake and no cookie left this tick"
     assert to.hello_over_budget(cookied, EVIL, now)
-    assert not to.hello_over_budget(hello, EVIL, now + MS), "the next tick has its own"
+    assert not to.hello_over_budget(hello, OP, now + MS), "the next tick has its own"
+    assert to.hello_over_budget(hello, EVIL, now + MS), "but EVIL's cookie bucket is spent"
     before = (to._plain.snapshot(), to._work.state(), to._cookie_replies.state())
     assert to.hello_over_budget(hello, OP, now) and not to.hello_over_budget(
         MessageType.DATA, OP, now
@@ -366,7 +371,7 @@ def test_over_budget_says_what_the_next_hello_would_get_and_changes_nothing() ->
     # in the next tick too, while a proven source's COOKIE_HELLO is read.
     later = now + 5 * MS
     for seed in range(COOKIES_PER_TICK):
-        to.receive(old_hello(4300 + seed), EVIL, later)
+        to.receive(old_hello(4300 + seed), ("10.3.3.4", seed), later)
     assert to.hello_over_budget(hello, OP, later) and not to.hello_over_budget(cookied, OP, later)
     assert not operator(31).hello_over_budget(hello, EVIL, now), "an initiator answers no HELLO"
 
@@ -847,14 +852,18 @@ def test_a_proven_source_takes_the_place_of_one_that_proved_nothing() -> None:
     assert OP in to._pending_of
 
 
-def test_a_backlog_left_on_the_listening_socket_puts_the_responder_under_load() -> None:
+def test_a_backlog_that_noise_work_left_puts_the_responder_under_load() -> None:
     """One HELLO's Noise work may take a tick's time budget, so a tick reads one HELLO of a
-    flood and never sees more than its handshakes: the queue it leaves is the load."""
+    flood from many sources and never sees more than its handshakes: the queue that work left
+    is the load. A queue of cheap refusals is not."""
     to = teleoperator(49)
     op = operator(50, wall=WALL_NS)
     op.poll(MS)
     hello = op.outbox.pop()[0]
-    to.backlogged(MS)
+    to.backlogged(MS)  # a queue of cheap refusals only: no load
+    assert not to._loaded(MS)
+    assert to.receive(old_hello(9001), EVIL, MS).status == "handshake"
+    to.backlogged(MS)  # a queue that Noise work left unread: load
     assert to.receive(hello, OP, 2 * MS).status == "cookie"
     assert to.receive(old_hello(9000), EVIL, MS + UNDER_LOAD_NS).status == "handshake"
     op.backlogged(MS)  # an initiator answers no HELLO: nothing to load

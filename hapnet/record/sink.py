@@ -4,7 +4,10 @@ The control loop calls :meth:`McapSink.put` with one tick's records. It packs th
 a bounded buffer and writes what the pipe takes without blocking; the writer process
 (:mod:`hapnet.record.writer`) does JSON, chunking and compression outside the daemon's GIL. If the
 writer or the disk cannot keep up and the buffer is full, the batch is dropped and counted; the
-count reaches the file on ``/hapnet/log`` as soon as there is room, and the exit summary.
+count reaches the file on ``/hapnet/log`` as soon as there is room, and the exit summary. The last
+eighth of the buffer is the events' own (``KEPT_TOPICS``): once the rest is full, a batch's other
+records are dropped and its events, rejection counts and drop reports still go, so the log keeps
+its story (a session established, a device fault) and exact counts while signals are lost.
 
 What a SIGKILL can lose:
 - the daemon alone: nothing that it handed over (the writer sees the pipe close, writes the rest
@@ -30,6 +33,11 @@ from hapnet.record.records import Record
 from hapnet.summary import LogSummary
 
 _PIPE_BYTES = 1 << 20
+KEPT_TOPICS = frozenset({"/hapnet/events", "/hapnet/rx_counted", "/hapnet/log", "/hapnet/config"})
+"""Records with room of their own in the buffer: what the log's story and counts need."""
+RESERVED_FRACTION = 8
+"""1/8 of the buffer (2 MiB of 16) is for ``KEPT_TOPICS`` only: ~10,000 events at ~200 bytes,
+minutes of a writer that stopped, since a flood logs at most 10 rejections a status a second."""
 _F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 
 
@@ -60,6 +68,8 @@ class McapSink:
         self._frames: deque[list[int]] = deque()
         """``[bytes not yet written, records]`` of each frame in the buffer."""
         self._limit = buffer_limit_bytes
+        self._room = buffer_limit_bytes - buffer_limit_bytes // RESERVED_FRACTION
+        """What records outside ``KEPT_TOPICS`` may fill; the rest is theirs."""
         self.accepted = 0
         """Records handed to the writer."""
         self.dropped = 0
@@ -128,14 +138,31 @@ class McapSink:
         except (OverflowError, TypeError, ValueError):  # a value msgpack cannot hold: never raise
             self.dropped += len(batch)
             return False
-        if self.failure or len(self._buffer) + len(frame) > self._limit:
+        if self.failure:
             self.dropped += len(batch)
-            self._pump()
             return False
-        self._append(frame, len(batch))
-        self.accepted += len(batch)
+        if len(self._buffer) + len(frame) > self._room:
+            self._pump()  # room may have come back
+        if len(self._buffer) + len(frame) <= self._room:
+            self._append(frame, len(batch))
+            self.accepted += len(batch)
+            self._pump()
+            return True
+        self._keep_only_events(batch)
         self._pump()
-        return True
+        return False
+
+    def _keep_only_events(self, batch: list[Record]) -> None:
+        """The buffer's open room is full: ``batch``'s ``KEPT_TOPICS`` records go into the
+        reserved room, if they fit; everything else is dropped and counted."""
+        kept = [record for record in batch if record[0] in KEPT_TOPICS]
+        frame = pack_frame(kept) if kept else b""
+        if kept and len(self._buffer) + len(frame) <= self._limit:
+            self._append(frame, len(kept))
+            self.accepted += len(kept)
+            self.dropped += len(batch) - len(kept)
+        else:
+            self.dropped += len(batch)
 
     def _report_drops(self, log_time_ns: int) -> None:
         message = {"dropped": self.dropped, "reason": "the log writer could not keep up"}

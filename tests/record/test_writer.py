@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -140,6 +141,15 @@ def test_unknown_topics_and_unserialisable_values_are_counted_not_fatal() -> Non
     assert (writer.written, writer.errors) == (5, 2)
 
 
+def _read_to_end(fd: int) -> bytes:
+    """Everything written to a pipe until its write end closes (blocking)."""
+    os.set_blocking(fd, True)
+    chunks = []
+    while chunk := os.read(fd, 1 << 16):
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
 def _drain(fd: int) -> list[list[Record]]:
     buffer = bytearray()
     os.set_blocking(fd, False)
@@ -171,6 +181,29 @@ def test_sink_never_blocks_and_counts_what_it_drops() -> None:
     reports = [f[0][2] for f in frames if f[0][0] == "/hapnet/log"]
     assert sum(len(f) for f in data) == sink.accepted
     assert reports and reports[-1]["dropped"] == sink.dropped
+
+
+def test_a_full_sink_drops_signals_and_keeps_events_in_their_reserved_room() -> None:
+    read_fd, write_fd = os.pipe()
+    sink = McapSink(write_fd, buffer_limit_bytes=400_000)  # 50,000 bytes for events
+    signals: list[Record] = [("/hapnet/signals", 10 + i, {"x": [0.1] * 8}) for i in range(30)]
+    offered = 400  # far more than the pipe and the buffer's open room hold while nobody reads
+    for n in range(offered):
+        sink.put([*signals, *_events(n + 1, start=n)])  # one event a batch, behind 30 signals
+    assert sink.dropped > 0, "the open room filled: signals were dropped"
+    read: list[bytes] = []
+    reader = threading.Thread(target=lambda: read.append(_read_to_end(read_fd)))
+    reader.start()  # the reader comes back: close hands over the rest
+    sink.close()
+    reader.join()
+    os.close(read_fd)
+    records = [r for f in unpack_frames(bytearray(read[0])) for r in f]
+    events = [r for r in records if r[0] == "/hapnet/events"]
+    assert [r[2]["tick"] for r in events] == list(range(offered)), "every event, in order"
+    written = [r for r in records if r[0] != "/hapnet/log"]
+    assert len(written) == sink.accepted
+    assert sink.accepted + sink.dropped == offered * (len(signals) + 1)
+    assert sink.dropped % len(signals) == 0, "only whole batches' signals were dropped"
 
 
 def test_sink_after_the_writer_died_drops_and_says_why() -> None:
