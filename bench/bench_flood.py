@@ -23,8 +23,10 @@ arrived; not the last few still in flight at the stop) and late at the teleopera
 reflection frames lost and late at the operator, the teleoperator's
 tick-thread CPU (ms per second of thread time, /proc, idle phase and flood phase apart), its
 tick lateness p99 (whole run: the summary), the kernel's drops on its sockets, and with
-``--log`` the log writer's dropped records. A run without a flood comes first: its lateness p99
-is the reference the flooded runs are divided by. Then the start case: a teleoperator started
+``--log`` the log writer's dropped records and the tick lateness p99 of the run's idle phase and
+of its flood phase apart (from the teleoperator's log: the goal's measure). A run without a
+flood comes first: its lateness p99 is the reference the flooded runs' whole-run p99 is divided
+by. Then the start case: a teleoperator started
 inside a flood of old HELLOs, and the time from the operator's "listening" line (its first HELLO
 follows at once) to the teleoperator's "link both_ways".
 
@@ -45,10 +47,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.bench_roam import Watched
 from hapnet.keys import generate_key_file, load_key_file
+from hapnet.record.reader import read_log
 from hapnet.wire import VERSION, MessageType
 from tests.captures import captured_hellos
 
@@ -151,6 +156,17 @@ def loadavg() -> str:
     return Path("/proc/loadavg").read_text().split()[0]
 
 
+def phase_p99_us(log: Path, walls: tuple[int, int, int]) -> tuple[float, float]:
+    """The teleoperator's tick lateness p99 in the idle phase and in the flood phase of one run,
+    from its log's per-tick ``tick_lateness_ns`` (the goal's measure: the same run's idle phase)."""
+    data = read_log(log)
+    times = data.signals.times()
+    lateness = data.signals.array("tick_lateness_ns")
+    idle = lateness[(times >= walls[0]) & (times < walls[1])]
+    flood = lateness[(times >= walls[1]) & (times < walls[2])]
+    return float(np.percentile(idle, 99)) / 1e3, float(np.percentile(flood, 99)) / 1e3
+
+
 def paths(side: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """(tx, rx) of a side's summary."""
     a, b = side["command"], side["reflection"]
@@ -178,9 +194,9 @@ def run(
             op.stop(), to.stop()
             return {"kind": kind, "rate": rate, "skipped": "needs root (AF_PACKET) to sniff"}
         payload = str(write_datagrams(work / "data.bin", forged_data(captured)))
-    cpu0, t0 = to.tick_cpu_s(), time.monotonic()
+    cpu0, t0, wall0 = to.tick_cpu_s(), time.monotonic(), time.time_ns()
     time.sleep(args.seconds)
-    cpu1, t1 = to.tick_cpu_s(), time.monotonic()
+    cpu1, t1, wall1 = to.tick_cpu_s(), time.monotonic(), time.time_ns()
     sent = None
     if rate:
         sources = str(args.sources if kind == "hosts" else 0)
@@ -193,7 +209,7 @@ def run(
         sent = int(done.stdout)
     else:
         time.sleep(args.seconds)
-    cpu2, t2 = to.tick_cpu_s(), time.monotonic()
+    cpu2, t2, wall2 = to.tick_cpu_s(), time.monotonic(), time.time_ns()
     load = loadavg()
     op_summary = op.stop()
     to_summary = to.stop()
@@ -210,6 +226,11 @@ def run(
         "cpu_idle_ms_per_s": 1e3 * (cpu1 - cpu0) / (t1 - t0),
         "cpu_flood_ms_per_s": 1e3 * (cpu2 - cpu1) / (t2 - t1),
         "p99_us": to_summary["tick_lateness_us"]["p99"],
+        "phases_p99_us": (
+            phase_p99_us(work / f"{kind}-{rate}-to.mcap", (wall0, wall1, wall2))
+            if args.log
+            else None
+        ),
         "kernel_drops": to_summary["socket"]["kernel_drops"],
         "peer_sockets": to_summary["socket"].get("peer_sockets"),
         "rejected": to_rx["rejected"],
@@ -299,7 +320,9 @@ def _main() -> None:
         idle_p99 = rows[0]["p99_us"]
         print(
             f"eDS k={K}, {args.seconds:g} s idle then {args.seconds:g} s of flood per run, "
-            f"log {'on' if args.log else 'off'}; p99 ratio: to the run without a flood"
+            f"log {'on' if args.log else 'off'}; p99 µs: the teleoperator's tick lateness over "
+            "the run, ×idle: its ratio to the run without a flood"
+            + ("; p99 idle, flood, ×: the same run's two phases (from its log)" if args.log else "")
         )
         head = (
             "flood",
@@ -317,13 +340,14 @@ def _main() -> None:
             "rejected",
             "log drop",
             "load",
+            *(("p99 idle", "p99 flood", "×") if args.log else ()),
         )
         print(" ".join(f"{h:>9}" for h in head))
         for r in rows:
             if "skipped" in r:
                 print(f"{r['kind']:>9} {r['rate']:>9} skipped: {r['skipped']}")
                 continue
-            cells = (
+            cells: list[object] = [
                 r["kind"],
                 r["rate"],
                 r["flood_sent"] or 0,
@@ -339,7 +363,10 @@ def _main() -> None:
                 r["rejected"],
                 "-" if r["log_dropped"] is None else r["log_dropped"],
                 r["load"],
-            )
+            ]
+            if r["phases_p99_us"] is not None:  # the same run's phases, from its log
+                idle, flood = r["phases_p99_us"]
+                cells += [f"{idle:.0f}", f"{flood:.0f}", f"{flood / idle:.2f}"]
             print(" ".join(f"{c!s:>9}" for c in cells))
         for kind, sources in (("hellos", 0), ("hosts", args.sources)):
             if kind not in kinds:

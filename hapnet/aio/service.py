@@ -32,7 +32,7 @@ import os
 import socket
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +47,7 @@ from hapnet.record.topics import Recorder
 from hapnet.results import Percentiles
 from hapnet.status import PEER_DATA_STATUSES, ReceiveStatus
 from hapnet.summary import DaemonSummary, DeviceSummary, RealtimeSummary, SocketSummary
-from hapnet.wire.packet import HELLO_TYPES
+from hapnet.wire.packet import HELLO_TYPES, MessageType
 
 Address = tuple[str, int]
 
@@ -122,6 +122,22 @@ MAX_DATAGRAM_BYTES = 65_535
 _HELLO_TYPES = frozenset(int(kind) for kind in HELLO_TYPES)
 HARD_LIMIT = 1024
 """Datagrams handled in one call at most, accepted or not (a bound on any loop over a socket)."""
+HANDSHAKE_WORK_NS = 500_000
+"""What a handshake message may cost: a Noise read, a DH and an answer took ~400 µs of thread
+time here (bench/bench_flood.py's machine, 2 cores, busy). One read later than this before the
+next wake waits for that tick's start (:meth:`Service.run_deferred`)."""
+DEFER_MAX_NS = 20_000_000
+"""A handshake message waits 20 ms at most for a tick with time to spare."""
+DEFERRED_HANDSHAKES = 8
+"""Handshake messages kept for the next tick's start at most (a live peer sends one per 250 ms;
+a flood's beyond these are refused unread)."""
+_HANDSHAKE_TYPES = frozenset(int(kind) for kind in (*HELLO_TYPES, MessageType.RESPONSE))
+
+
+def _handshake(view: memoryview, size: int) -> bool:
+    """Whether a datagram's type byte says it may cost Noise work (HELLO, COOKIE_HELLO or
+    RESPONSE; it is judged in full later)."""
+    return size > 1 and view[1] in _HANDSHAKE_TYPES
 
 
 _SO_REUSEPORT = getattr(socket, "SO_REUSEPORT", None)
@@ -237,6 +253,8 @@ class Service:
     _shares_port: bool = False
     _peer_sock_for: Address | None = None
     _drops: dict[socket.socket, int] = field(default_factory=dict)
+    _deferred: deque[tuple[bytes, Address, int]] = field(default_factory=deque)
+    """Handshake messages read too close to a deadline, for the next tick's start."""
 
     def open(self) -> Address:
         """Bind the socket; returns the bound address (port 0 picks a free one)."""
@@ -258,23 +276,31 @@ class Service:
             counted, counted_ns = counted + n, counted_ns + n_ns
         return counted, counted_ns
 
-    def drain_socket(self, sock: socket.socket, budget: int, budget_ns: int) -> tuple[int, int]:
+    def drain_socket(
+        self, sock: socket.socket, budget: int, budget_ns: int, until_ns: int = 1 << 62
+    ) -> tuple[int, int]:
         """Read and handle what waits on ``sock`` until ``budget`` datagrams that are not the
         peer's DATA have been handled or their handling took ``budget_ns``; returns
         ``(counted, their ns)``.
 
         The peer's authentic DATA is not counted: it is bounded by the protocol (one per ``k``
         ticks). Everything else is, rejections and answered handshakes alike (an answer costs a
-        DH), so a flood is bounded whatever it sends. ``HARD_LIMIT`` bounds the rest."""
+        DH), so a flood is bounded whatever it sends. ``HARD_LIMIT`` bounds the rest. A
+        handshake message read on the listening socket less than ``HANDSHAKE_WORK_NS`` before
+        ``until_ns`` (the wake before the next deadline) waits for the next tick's start
+        (:meth:`run_deferred`): its Noise work would make that tick late."""
         view = memoryview(self._buffer)
         session = self.endpoint.session
         listening = sock is self.sock
         rejected = rejected_ns = 0
+        if listening and self._deferred:
+            rejected, rejected_ns = self.run_deferred(until_ns)
         for _ in range(HARD_LIMIT):
             if rejected >= budget or rejected_ns >= budget_ns:
                 if listening:  # datagrams left queued: HELLOs among them wait, or are dropped
                     session.backlogged(time.monotonic_ns())
                 break
+            started = time.monotonic_ns()  # the read counts too: it is most of a refusal's cost
             try:
                 size, ancillary, _, addr = sock.recvmsg_into([view], _ANCILLARY_BYTES)
             except (BlockingIOError, InterruptedError):
@@ -286,7 +312,6 @@ class Service:
             for level, kind, value in ancillary:
                 if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
                     self._count_drops(sock, int.from_bytes(value[:4], sys.byteorder))
-            started = time.monotonic_ns()
             source = (str(addr[0]), int(addr[1]))
             if (
                 listening
@@ -298,6 +323,11 @@ class Service:
                 rejected += 1
                 rejected_ns += time.monotonic_ns() - started
                 continue
+            if listening and until_ns - started < HANDSHAKE_WORK_NS and _handshake(view, size):
+                self._defer(bytes(view[:size]), source)
+                rejected += 1
+                rejected_ns += time.monotonic_ns() - started
+                continue
             status = self.on_datagram(bytes(view[:size]), source)
             if status not in PEER_DATA_STATUSES:
                 rejected += 1
@@ -305,6 +335,36 @@ class Service:
             if sock is not self.sock and sock is not self.peer_sock:
                 break  # the session moved and this socket was closed under the loop
         return rejected, rejected_ns
+
+    @property
+    def has_deferred(self) -> bool:
+        """Whether handshake messages wait for a tick's start."""
+        return bool(self._deferred)
+
+    def _defer(self, data: bytes, source: Address) -> None:
+        """Keep a handshake message for the next tick's start; beyond ``DEFERRED_HANDSHAKES``
+        it is refused unread, as a flood's HELLO over budget is."""
+        if len(self._deferred) >= DEFERRED_HANDSHAKES:
+            self._refuse_unread(len(data))
+            return
+        self._deferred.append((data, source, time.monotonic_ns()))
+
+    def run_deferred(self, until_ns: int) -> tuple[int, int]:
+        """Handle the handshake messages kept for a tick's start, while ``HANDSHAKE_WORK_NS``
+        remain before ``until_ns`` (or once one has waited ``DEFER_MAX_NS``: a loop too busy to
+        have that much time still answers); returns ``(counted, their ns)`` as
+        :meth:`drain_socket`."""
+        counted = counted_ns = 0
+        while self._deferred:
+            data, source, read_ns = self._deferred[0]
+            started = time.monotonic_ns()
+            if until_ns - started < HANDSHAKE_WORK_NS and started - read_ns < DEFER_MAX_NS:
+                break  # not now, unless a busy loop has kept it past DEFER_MAX_NS
+            self._deferred.popleft()
+            if self.on_datagram(data, source) not in PEER_DATA_STATUSES:
+                counted += 1
+                counted_ns += time.monotonic_ns() - started
+        return counted, counted_ns
 
     def _refuse_unread(self, size: int) -> None:
         self.endpoint.refuse_unread(ReceiveStatus.RATE_LIMITED)

@@ -123,17 +123,24 @@ class _ReceiveBudget:
         """The listening sockets' time budget is used up."""
         return self.spent_ns >= self.budget_ns
 
-    def drain(self, ready: list[socket.socket]) -> None:
+    def drain(self, ready: list[socket.socket], until_ns: int = 1 << 62) -> None:
         """Handle what waits on the ``ready`` sockets (in ``open_sockets`` order: sessions
-        first), within the budget."""
+        first), within the budget; the listening sockets' drains also stop by ``until_ns`` (the
+        wake before the next deadline), so a flood read just before a deadline cannot make the
+        tick late (what is left waits for the next wait, or the kernel drops it)."""
         for sock in ready:
             owner = self.owner.get(sock)
             if owner is None or not self._open(sock):
                 continue
             peer = sock in self.peer
-            left_ns = (1 << 62) if peer else self.budget_ns - self.spent_ns
+            if peer:
+                left_ns = 1 << 62
+            else:
+                left_ns = min(self.budget_ns - self.spent_ns, until_ns - time.monotonic_ns())
+                if left_ns <= 0:
+                    continue
             counted, counted_ns = owner.drain_socket(
-                sock, RECEIVE_BUDGET - self.counts[sock], left_ns
+                sock, RECEIVE_BUDGET - self.counts[sock], left_ns, until_ns
             )
             self.counts[sock] += counted
             if not peer:
@@ -142,6 +149,16 @@ class _ReceiveBudget:
                 break  # a session socket opened or moved: re-read before any more
         self.refresh()
         self.open_sockets[:] = [sock for sock in self.counts if self._open(sock)]
+
+    def run_deferred(self, until_ns: int) -> None:
+        """Handshake messages kept from the last wait, now that the tick is done (the most time
+        before the next deadline): counted on their listening socket."""
+        for service in self.services:
+            if service.sock is None or not service.has_deferred:
+                continue
+            counted, counted_ns = service.run_deferred(until_ns)
+            self.counts[service.sock] = self.counts.get(service.sock, 0) + counted
+            self.spent_ns += counted_ns
 
     def account(self) -> None:
         """Count a deferral on every socket whose budget ran out this tick."""
@@ -278,6 +295,7 @@ class TickLoop:
         at p50 here, all of it on the critical path). A loop already behind its deadline, with no
         wait to make, looks at its sockets once without waiting."""
         wake_ns = deadline_ns - self.spin_ns
+        budget.run_deferred(wake_ns)
         waited = False
         while not self._stop.is_set():
             remaining = wake_ns - time.monotonic_ns()
@@ -289,7 +307,7 @@ class TickLoop:
                 break
             ready, _, _ = select.select(budget.open_sockets, [], [], remaining / 1e9)
             if ready:
-                budget.drain(ready)
+                budget.drain(ready, wake_ns)
         if not waited and budget.open_sockets:
             # Behind already (no deadline ahead to wait for): look once without waiting, or a
             # loop that stays behind would never read its socket. Late anyway, so off the

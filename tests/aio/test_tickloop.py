@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from hapnet.aio import realtime
-from hapnet.aio.service import Service, attach_log
+from hapnet.aio.service import DEFER_MAX_NS, HANDSHAKE_WORK_NS, Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, TickLoop, _ReceiveBudget, run_prepared
 from hapnet.results import to_json
 from hapnet.session import COOKIES_PER_TICK, HANDSHAKES_PER_TICK, SOURCE_HELLO_BURST
@@ -111,6 +111,58 @@ def test_the_receive_budget_stops_at_its_count_per_socket() -> None:
     finally:
         a.close()
         b.close()
+
+
+def test_a_listening_drain_stops_by_the_wake_before_the_deadline() -> None:
+    """A flood read just before a deadline would make the tick late: the listening socket's
+    drain stops by the wake (what is left waits, or the kernel drops it)."""
+    a = _service()
+    try:
+        _flood(a.listen[1], 20)
+        assert a.sock is not None
+        budget = _ReceiveBudget([a], budget_ns=10**12)
+        budget.drain([a.sock], until_ns=time.monotonic_ns())  # the wake is now: read nothing
+        assert budget.counts[a.sock] == 0 and not budget.spent()
+        budget.drain([a.sock], until_ns=time.monotonic_ns() + 10**9)
+        assert budget.counts[a.sock] == 20, "with time before the wake, all of it"
+    finally:
+        a.close()
+
+
+def test_a_handshake_read_close_to_the_wake_waits_for_the_next_tick_start(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Its Noise work (a read, a DH: ~400 µs here) would make the tick late: it is kept and
+    handled once the tick is done, or after DEFER_MAX_NS whatever the time left."""
+    from tests.test_session import old_hello
+
+    pair = make_pair("eds", 10)
+    to = Service(pair.to, pair.robot, ("127.0.0.1", 0))
+    to.open()
+    try:
+        assert to.sock is not None
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            sender.sendto(old_hello(7100), to.listen)
+            sender.sendto(old_hello(7101), to.listen)
+        _settle()
+        to.endpoint.start_clock(time.monotonic_ns())
+        soon = time.monotonic_ns() + HANDSHAKE_WORK_NS // 2
+        assert to.drain_socket(to.sock, 256, 10**12, until_ns=soon)[0] == 2
+        assert to.has_deferred and to.endpoint.statuses["handshake"] == 0
+        assert to.run_deferred(time.monotonic_ns() + HANDSHAKE_WORK_NS // 2) == (0, 0)
+        counted, _ = to.run_deferred(time.monotonic_ns() + 10**9)  # after a tick: time enough
+        assert counted == 2 and to.endpoint.statuses["handshake"] == 2 and not to.has_deferred
+        # Kept past DEFER_MAX_NS, it is answered even with no time to spare.
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            sender.sendto(old_hello(7102), to.listen)
+        _settle()
+        to.drain_socket(to.sock, 256, 10**12, until_ns=time.monotonic_ns())
+        assert to.has_deferred
+        real = time.monotonic_ns
+        monkeypatch.setattr(time, "monotonic_ns", lambda: real() + DEFER_MAX_NS)
+        assert to.run_deferred(real())[0] == 1 and to.endpoint.statuses["handshake"] == 3
+    finally:
+        to.close()
 
 
 def test_the_receive_budget_stops_at_its_time(monkeypatch: pytest.MonkeyPatch) -> None:
