@@ -265,17 +265,20 @@ def start_inside_a_flood(
     op = Daemon("operator", key_file, "--peer", f"127.0.0.1:{port}")
     first_hello = op.wait("listening on")
     both = to.wait("link both_ways", timeout_s=args.seconds + 8)
-    op.stop()
+    op_summary = op.stop()
     to_summary = to.stop()
     flood.kill()
     flood.wait()
     statuses = paths(to_summary)[1]["statuses"]
+    op_statuses = paths(op_summary)[1]["statuses"]
     return {
         "rate": rate,
         "confirmed_after_ms": (both - first_hello) * 1e3,
         "rate_limited": statuses.get("rate_limited", 0),
         "answered": statuses.get("handshake", 0),
         "cookies": statuses.get("cookie", 0),
+        "op_hellos": op_summary["session"]["hellos_sent"],
+        "op_cookies": op_statuses.get("cookie", 0),
         "load": loadavg(),
     }
 
@@ -378,7 +381,8 @@ def _main() -> None:
                     f"teleoperator started inside {rate}/s of old HELLOs from {where}: confirmed "
                     f"the real operator {s['confirmed_after_ms']:.0f} ms after its start; "
                     f"answered {s['answered']}, cookies {s['cookies']}, rate-limited "
-                    f"{s['rate_limited']} (load {s['load']})"
+                    f"{s['rate_limited']}; the operator sent {s['op_hellos']} HELLOs and got "
+                    f"{s['op_cookies']} cookies (load {s['load']})"
                 )
 
 

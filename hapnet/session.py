@@ -624,6 +624,20 @@ class Session:
             return False  # if its mac2 proves nothing, it is a plain HELLO: judged below
         return self._loaded(now_ns) or not self._plain.has_token(addr, now_ns)
 
+    def may_cost_noise_work(self, kind: int, addr: Address | None, now_ns: int) -> bool:
+        """Whether a handshake message of type ``kind`` from ``addr`` may get Noise work now
+        (a read, a DH): a RESPONSE to an initiator, or a HELLO that the budgets would not send
+        to a cookie. Changes nothing; the shell keeps such a message for a tick's start."""
+        if kind == MessageType.RESPONSE:
+            return self.role is Role.INITIATOR
+        if self.role is not Role.RESPONDER or kind not in HELLO_TYPES:
+            return False
+        if not self._work.has_room(now_ns):
+            return False
+        if kind == MessageType.COOKIE_HELLO and self._proven.has_token(addr, now_ns):
+            return True  # if its mac2 proves its address
+        return not self._loaded(now_ns) and self._plain.has_token(addr, now_ns)
+
     def backlogged(self, now_ns: int) -> None:
         """The shell left datagrams queued on the listening socket (its receive budget was
         spent). If this tick gave Noise work, that work is what left them (one Noise read and

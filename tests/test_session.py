@@ -868,3 +868,19 @@ def test_a_backlog_that_noise_work_left_puts_the_responder_under_load() -> None:
     assert to.receive(old_hello(9000), EVIL, MS + UNDER_LOAD_NS).status == "handshake"
     op.backlogged(MS)  # an initiator answers no HELLO: nothing to load
     assert op._loaded_until_ns is None
+
+
+def test_what_may_cost_noise_work_is_what_gets_it() -> None:
+    """The shell keeps such messages for a tick's start; a HELLO bound for a cookie is cheap."""
+    to, op = teleoperator(51), operator(52)
+    hello, cookied = MessageType.HELLO, MessageType.COOKIE_HELLO
+    assert to.may_cost_noise_work(hello, OP, MS) and to.may_cost_noise_work(cookied, OP, MS)
+    assert not to.may_cost_noise_work(MessageType.RESPONSE, OP, MS)
+    assert not to.may_cost_noise_work(MessageType.DATA, OP, MS)
+    assert op.may_cost_noise_work(MessageType.RESPONSE, TO, MS)
+    assert not op.may_cost_noise_work(hello, TO, MS)
+    to.receive(old_hello(9100), EVIL, MS)
+    to.backlogged(MS)  # under load: a plain HELLO gets a cookie, a proven one Noise work
+    assert not to.may_cost_noise_work(hello, OP, 2 * MS)
+    assert to.may_cost_noise_work(cookied, OP, 2 * MS)
+    assert to.receive(old_hello(9101), OP, 2 * MS).status == "cookie"

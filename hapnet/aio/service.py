@@ -47,7 +47,7 @@ from hapnet.record.topics import Recorder
 from hapnet.results import Percentiles
 from hapnet.status import PEER_DATA_STATUSES, ReceiveStatus
 from hapnet.summary import DaemonSummary, DeviceSummary, RealtimeSummary, SocketSummary
-from hapnet.wire.packet import HELLO_TYPES, MessageType
+from hapnet.wire.packet import HELLO_TYPES
 
 Address = tuple[str, int]
 
@@ -131,13 +131,6 @@ DEFER_MAX_NS = 20_000_000
 DEFERRED_HANDSHAKES = 8
 """Handshake messages kept for the next tick's start at most (a live peer sends one per 250 ms;
 a flood's beyond these are refused unread)."""
-_HANDSHAKE_TYPES = frozenset(int(kind) for kind in (*HELLO_TYPES, MessageType.RESPONSE))
-
-
-def _handshake(view: memoryview, size: int) -> bool:
-    """Whether a datagram's type byte says it may cost Noise work (HELLO, COOKIE_HELLO or
-    RESPONSE; it is judged in full later)."""
-    return size > 1 and view[1] in _HANDSHAKE_TYPES
 
 
 _SO_REUSEPORT = getattr(socket, "SO_REUSEPORT", None)
@@ -323,7 +316,12 @@ class Service:
                 rejected += 1
                 rejected_ns += time.monotonic_ns() - started
                 continue
-            if listening and until_ns - started < HANDSHAKE_WORK_NS and _handshake(view, size):
+            if (
+                listening
+                and until_ns - started < HANDSHAKE_WORK_NS
+                and size > 1
+                and session.may_cost_noise_work(view[1], source, started)
+            ):
                 self._defer(bytes(view[:size]), source)
                 rejected += 1
                 rejected_ns += time.monotonic_ns() - started
