@@ -264,7 +264,10 @@ def start_inside_a_flood(
     time.sleep(2.0)
     op = Daemon("operator", key_file, "--peer", f"127.0.0.1:{port}")
     first_hello = op.wait("listening on")
-    both = to.wait("link both_ways", timeout_s=args.seconds + 8)
+    try:
+        both = to.wait("link both_ways", timeout_s=args.seconds + 8)
+    except RuntimeError:  # never within the flood's time: said as such, not raised
+        both = float("inf")
     op_summary = op.stop()
     to_summary = to.stop()
     flood.kill()
@@ -299,6 +302,7 @@ def _main() -> None:
     parser.add_argument("--rates", default="20000,100000")
     parser.add_argument("--kinds", default="random,hellos,hosts,data")
     parser.add_argument("--sources", type=int, default=1024)
+    parser.add_argument("--starts", type=int, default=5, help="start cases per configuration")
     parser.add_argument("--hellos", type=int, default=60_000)
     parser.add_argument("--log", action="store_true")
     args = parser.parse_args()
@@ -375,14 +379,18 @@ def _main() -> None:
             if kind not in kinds:
                 continue
             for rate in rates:
-                s = start_inside_a_flood(args, key_file, flooder, rate, work, sources)
+                starts = [
+                    start_inside_a_flood(args, key_file, flooder, rate, work, sources)
+                    for _ in range(args.starts)
+                ]
                 where = f"{sources} addresses" if sources else "one address"
+                times = sorted(s["confirmed_after_ms"] for s in starts)
+                shown = ", ".join("never" if t == float("inf") else f"{t:.0f}" for t in times)
                 print(
                     f"teleoperator started inside {rate}/s of old HELLOs from {where}: confirmed "
-                    f"the real operator {s['confirmed_after_ms']:.0f} ms after its start; "
-                    f"answered {s['answered']}, cookies {s['cookies']}, rate-limited "
-                    f"{s['rate_limited']}; the operator sent {s['op_hellos']} HELLOs and got "
-                    f"{s['op_cookies']} cookies (load {s['load']})"
+                    f"the real operator after {shown} ms ({len(starts)} starts); per start, "
+                    f"the operator sent {[s['op_hellos'] for s in starts]} HELLOs and got "
+                    f"{[s['op_cookies'] for s in starts]} cookies (load {starts[-1]['load']})"
                 )
 
 

@@ -149,12 +149,18 @@ COOKIES_PER_TICK = 4
 """HELLOs answered with a cookie per tick (each a keyed hash, an AEAD seal and a 50-byte send:
 ~30 µs here, against ~400 µs for a Noise read, a DH and a RESPONSE); the rest are
 ``rate_limited``, unread by the shell once these are spent."""
-SOURCE_COOKIE_BURST = 4
-SOURCE_COOKIE_RATE_PER_S = 2.0
-"""Per source address, cookie replies: an operator needs one per 110 s (``COOKIE_LIFETIME_NS``)
-and a few more while it retries, so a flood from one address takes 2 a second of the tick's
-cookie replies, not all of them. The price: a flood that spoofs the operator's own address spends
-this bucket too, and then keeps that operator out while it lasts."""
+NOISE_WORK_RATE_PER_S = 16
+"""Noise work (HELLOs read, maybe a DH) a second, in all, beyond which the responder is under
+load: a live operator causes 4 a second, a flood from one address at most its bucket's 8, and
+one Noise read and DH may take a whole tick's time budget, so a flood from many addresses shows
+as a rate, never as more HELLOs in one tick than its handshakes."""
+SOURCE_COOKIE_BURST = 2
+SOURCE_COOKIE_RATE_PER_S = 0.5
+"""Per source address, cookie replies: an operator needs one per 110 s (``COOKIE_LIFETIME_NS``;
+every HELLO after it carries mac2, retries included), so a flood from one address takes one
+every 2 s of the tick's cookie replies, and one from 1,024 addresses half a tick's. The price:
+a flood that spoofs the operator's own address spends this bucket too, and then keeps that
+operator out while it lasts."""
 
 
 class State(StrEnum):
@@ -349,6 +355,10 @@ class Session:
         )
     )
     """Responder: each source's cookie replies."""
+    _noise_rate: SourceBuckets = field(
+        default_factory=lambda: SourceBuckets(NOISE_WORK_RATE_PER_S, NOISE_WORK_RATE_PER_S, 1)
+    )
+    """Responder: Noise work in all, as one bucket: emptied, it puts the responder under load."""
     _loaded_until_ns: int | None = None
     _hello_macs: dict[int, bytes] = field(default_factory=dict)
     """Initiator: the mac1 of each HELLO a cookie reply may answer (once)."""
@@ -638,21 +648,11 @@ class Session:
             return True  # if its mac2 proves its address
         return not self._loaded(now_ns) and self._plain.has_token(addr, now_ns)
 
-    def backlogged(self, now_ns: int) -> None:
-        """The shell left datagrams queued on the listening socket (its receive budget was
-        spent). If this tick gave Noise work, that work is what left them (one Noise read and
-        DH may take a tick's whole time budget, so a tick that reads one HELLO of a flood from
-        many sources never sees more than its handshakes): the responder is under load, as
-        WireGuard's is when its handshake queue fills. A queue of cheap refusals (one source's
-        flood, garbage) is not a load: it costs no Noise work, and a cookie would not help."""
-        if self.role is Role.RESPONDER and self._work.used(now_ns):
-            self._loaded_until_ns = now_ns + UNDER_LOAD_NS
-
     def _loaded(self, now_ns: int) -> bool:
         """Whether this responder is under load: within ``UNDER_LOAD_NS``, a tick read more new
         authentic-looking HELLOs that could have Noise work (their source has a token) than its
-        ``HANDSHAKES_PER_TICK``, one found the pending table full, or Noise work left the
-        listening socket's queue unread (:meth:`backlogged`).
+        ``HANDSHAKES_PER_TICK``, one found the pending table full, or Noise work ran beyond
+        ``NOISE_WORK_RATE_PER_S``.
         Then only HELLOs whose mac2 proves their address get Noise work; a flood keeps the load
         on for as long as it lasts."""
         return self._loaded_until_ns is not None and now_ns < self._loaded_until_ns
@@ -707,6 +707,10 @@ class Session:
                 return f"this host's {PENDING_PER_HOST} ports' pending sessions are all young"
         lane.spend(addr, now_ns)
         self._work.spend(now_ns)
+        if not self._noise_rate.touch(None, now_ns):
+            self._loaded_until_ns = now_ns + UNDER_LOAD_NS
+        else:
+            self._noise_rate.spend(None, now_ns)
         return ""
 
     def _young_pending(self, now_ns: int, proven: bool = False) -> set[Address | None]:

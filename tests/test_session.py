@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 
-from hapnet.admission import COOKIE_SECRET_NS, UNDER_LOAD_NS
+from hapnet.admission import COOKIE_SECRET_NS, UNDER_LOAD_NS, SourceBuckets
 from hapnet.core.codecs.base import Frame
 from hapnet.session import (
     COOKIES_PER_TICK,
@@ -21,6 +21,7 @@ from hapnet.session import (
     HELLO_RETRY_NS,
     HELLO_WINDOW_NS,
     MS,
+    NOISE_WORK_RATE_PER_S,
     PENDING_LIFETIME_NS,
     PENDING_PER_HOST,
     PENDING_PER_SOURCE,
@@ -354,8 +355,10 @@ def test_over_budget_says_what_the_next_hello_would_get_and_changes_nothing() ->
     for seed in range(HANDSHAKES_PER_TICK):
         assert to.receive(old_hello(4000 + seed), ("10.3.3.3", seed), now).status == "handshake"
     assert not to.hello_over_budget(hello, EVIL, now), "a cookie is left: read it"
-    for seed in range(COOKIES_PER_TICK):
+    for seed in range(SOURCE_COOKIE_BURST):  # EVIL's own cookies, then others' up to the tick's
         assert to.receive(old_hello(4050 + seed), EVIL, now).status == "cookie"
+    for seed in range(COOKIES_PER_TICK - SOURCE_COOKIE_BURST):
+        assert to.receive(old_hello(4060 + seed), ("10.3.4.4", seed), now).status == "cookie"
     assert to.hello_over_budget(hello, EVIL, now), "no handshake and no cookie left this tick"
     assert to.hello_over_budget(cookied, EVIL, now)
     assert not to.hello_over_budget(hello, OP, now + MS), "the next tick has its own"
@@ -411,8 +414,16 @@ def test_one_host_holds_at_most_its_share_of_the_pending_table() -> None:
     assert to.receive(old_hello(3102), ("10.6.6.6", 40_000), 32 * MS).status == "handshake"
 
 
+def unthrottled(to: Session) -> Session:
+    """``to`` without the rate of Noise work that puts it under load: a table of 64 young
+    pending sessions needs 32 a second, more than NOISE_WORK_RATE_PER_S, so the table's own
+    rules are tested apart from it."""
+    to._noise_rate = SourceBuckets(10**6, 1e6, 1)
+    return to
+
+
 def test_young_pending_sessions_are_never_evicted_by_other_sources() -> None:
-    to = teleoperator(6)
+    to = unthrottled(teleoperator(6))
     now = 10 * MS
     for i in range(PENDING_SOURCES):
         assert to.receive(old_hello(2000 + i), (f"10.8.{i}.1", 8), now + i * MS).status == (
@@ -833,7 +844,7 @@ def test_a_forged_or_unasked_cookie_changes_nothing() -> None:
 
 
 def test_a_proven_source_takes_the_place_of_one_that_proved_nothing() -> None:
-    to = teleoperator(47)
+    to = unthrottled(teleoperator(47))
     now = 10 * MS
     for i in range(PENDING_SOURCES):  # a table of young sessions that proved nothing
         to.receive(old_hello(8000 + i), (f"10.8.{i}.1", 8), now + i * MS)
@@ -852,22 +863,21 @@ def test_a_proven_source_takes_the_place_of_one_that_proved_nothing() -> None:
     assert OP in to._pending_of
 
 
-def test_a_backlog_that_noise_work_left_puts_the_responder_under_load() -> None:
-    """One HELLO's Noise work may take a tick's time budget, so a tick reads one HELLO of a
-    flood from many sources and never sees more than its handshakes: the queue that work left
-    is the load. A queue of cheap refusals is not."""
+def test_noise_work_beyond_its_rate_puts_the_responder_under_load() -> None:
+    """One Noise read and DH may take a tick's whole time budget, so a flood from many
+    addresses shows as a rate of Noise work, never as more HELLOs in a tick than its
+    handshakes; one address's flood is held to its bucket's 8 a second and causes no load."""
     to = teleoperator(49)
+    for i in range(SOURCE_HELLO_BURST + 20):  # one address, one HELLO a tick
+        to.receive(old_hello(9000 + i), EVIL, MS + i * MS)
+    assert not to._loaded(30 * MS), "one address's bucket: no load"
+    to.outbox.clear()
+    for i in range(NOISE_WORK_RATE_PER_S):  # many addresses, one a tick: a rate
+        to.receive(old_hello(9200 + i), (f"10.46.0.{i}", 46), 40 * MS + i * MS)
+    assert to._loaded(40 * MS + NOISE_WORK_RATE_PER_S * MS)
     op = operator(50, wall=WALL_NS)
-    op.poll(MS)
-    hello = op.outbox.pop()[0]
-    to.backlogged(MS)  # a queue of cheap refusals only: no load
-    assert not to._loaded(MS)
-    assert to.receive(old_hello(9001), EVIL, MS).status == "handshake"
-    to.backlogged(MS)  # a queue that Noise work left unread: load
-    assert to.receive(hello, OP, 2 * MS).status == "cookie"
-    assert to.receive(old_hello(9000), EVIL, MS + UNDER_LOAD_NS).status == "handshake"
-    op.backlogged(MS)  # an initiator answers no HELLO: nothing to load
-    assert op._loaded_until_ns is None
+    op.poll(60 * MS)
+    assert to.receive(op.outbox.pop()[0], OP, 60 * MS).status == "cookie"
 
 
 def test_what_may_cost_noise_work_is_what_gets_it() -> None:
@@ -879,8 +889,8 @@ def test_what_may_cost_noise_work_is_what_gets_it() -> None:
     assert not to.may_cost_noise_work(MessageType.DATA, OP, MS)
     assert op.may_cost_noise_work(MessageType.RESPONSE, TO, MS)
     assert not op.may_cost_noise_work(hello, TO, MS)
-    to.receive(old_hello(9100), EVIL, MS)
-    to.backlogged(MS)  # under load: a plain HELLO gets a cookie, a proven one Noise work
+    for i in range(HANDSHAKES_PER_TICK + 1):  # under load: a plain HELLO gets a cookie
+        to.receive(old_hello(9100 + i), (f"10.47.0.{i}", 47), MS)
     assert not to.may_cost_noise_work(hello, OP, 2 * MS)
     assert to.may_cost_noise_work(cookied, OP, 2 * MS)
-    assert to.receive(old_hello(9101), OP, 2 * MS).status == "cookie"
+    assert to.receive(old_hello(9150), OP, 2 * MS).status == "cookie"

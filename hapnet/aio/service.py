@@ -290,8 +290,6 @@ class Service:
             rejected, rejected_ns = self.run_deferred(until_ns)
         for _ in range(HARD_LIMIT):
             if rejected >= budget or rejected_ns >= budget_ns:
-                if listening:  # datagrams left queued: HELLOs among them wait, or are dropped
-                    session.backlogged(time.monotonic_ns())
                 break
             started = time.monotonic_ns()  # the read counts too: it is most of a refusal's cost
             try:

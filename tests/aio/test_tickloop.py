@@ -18,7 +18,7 @@ from hapnet.aio import realtime
 from hapnet.aio.service import DEFER_MAX_NS, HANDSHAKE_WORK_NS, Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, TickLoop, _ReceiveBudget, run_prepared
 from hapnet.results import to_json
-from hapnet.session import COOKIES_PER_TICK, HANDSHAKES_PER_TICK, SOURCE_HELLO_BURST
+from hapnet.session import HANDSHAKES_PER_TICK, SOURCE_COOKIE_BURST, SOURCE_HELLO_BURST
 from hapnet.sim.faithful import make_pair, run_pair
 
 
@@ -311,9 +311,9 @@ def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactl
         refused = statuses["cookie"] + statuses["rate_limited"]
         assert statuses["handshake"] + refused == len(hellos)
         # One source: its bucket's burst, and what it refilled while the drains ran (< 1 s);
-        # beyond it, cookies (the source's real owner may prove itself), 4 a tick at most.
+        # beyond it, cookies (the source's real owner may prove itself), within its own bucket.
         assert HANDSHAKES_PER_TICK <= statuses["handshake"] <= SOURCE_HELLO_BURST + 8
-        assert statuses["cookie"] >= COOKIES_PER_TICK
+        assert statuses["cookie"] >= SOURCE_COOKIE_BURST
         # The bulk was refused unread: no event (and no /hapnet/rx record) for each; a cookie
         # reply was read, and has its event.
         events = to.event_counts["DatagramRejected"]
