@@ -376,7 +376,7 @@ def _main() -> None:
                 cells += [f"{idle:.0f}", f"{flood:.0f}", f"{flood / idle:.2f}"]
             print(" ".join(f"{c!s:>9}" for c in cells))
         for kind, sources in (("hellos", 0), ("hosts", args.sources)):
-            if kind not in kinds:
+            if kind not in kinds or args.starts < 1:
                 continue
             for rate in rates:
                 starts = [
