@@ -609,3 +609,39 @@ def test_under_a_flood_from_many_addresses_the_operator_proves_itself_with_a_coo
     # the load began (2 a tick), never to a capture under load: far fewer than the flood.
     answered = statuses.get("handshake", 0) + statuses.get("stale_hello", 0)
     assert answered <= op_summary["session"]["hellos_sent"] + 2 * 32
+
+
+def test_forged_data_with_the_live_id_from_the_peers_address_and_elsewhere_changes_nothing(
+    key_file: Path,
+) -> None:
+    """The direction id is in clear: forged DATA that carries it, with sequence numbers just
+    ahead of the window, reaches the AEAD and no further, whether it spoofs the peer's own
+    4-tuple (it then shares the session socket) or comes from another address."""
+    forged = {"peer": 0, "other": 0}
+    elsewhere = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def forge(data: bytes, direction: str, relay: Relay) -> None:
+        if direction != "to_to" or data[1] != MessageType.DATA or forged["peer"] >= 400:
+            return
+        seq = int.from_bytes(data[6:14], "big")
+        for ahead in range(1, 5):
+            fake = data[:6] + (seq + ahead).to_bytes(8, "big") + os.urandom(len(data) - 14)
+            relay.inject(fake, "to_to")  # from the peer's own address: the session socket
+            forged["peer"] += 1
+            assert relay.to_addr is not None
+            elsewhere.sendto(fake, relay.to_addr)  # from another port: the listening socket
+            forged["other"] += 1
+
+    try:
+        op, to = relayed_pair(key_file, Relay(tamper=forge))
+    finally:
+        elsewhere.close()
+    assert_healthy(op)
+    assert_healthy(to)
+    assert forged["peer"] == 400
+    statuses = rx(to)["statuses"]
+    # Each was refused by its tag; the genuine datagrams that followed with those sequence
+    # numbers were still accepted (a forgery never advances the replay window).
+    assert statuses.get("bad_auth", 0) + to["socket"]["kernel_drops"] == sum(forged.values())
+    assert rx(to)["lost"] == 0 and rx(op)["lost"] == 0
+    assert to["session"]["sessions"] == 1
