@@ -93,7 +93,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/hapnet/handshake": _object(
         "hapnet.Handshake",
         {
-            "kind": _doc(_STR, "HELLO or RESPONSE (what this side sent; received ones are in rx)"),
+            "kind": _doc(_STR, "HELLO, COOKIE_HELLO, RESPONSE or COOKIE: what this side sent"),
             "to": _doc(_STR, "HOST:PORT it went to"),
             "size_bytes": _doc(_INT, "UDP payload bytes"),
             "datagram": _doc(_B64, "the exact datagram, base64 (ephemeral public keys only)"),

@@ -11,7 +11,10 @@ spaced and two hosts' logs line up as well as their clocks do):
                     ``FULL_REJECTIONS_PER_S`` rejected of each status each second, bytes and all.
 ``/hapnet/rx_counted`` the other rejections (a flood's bulk, and HELLOs refused unread): counts
                     by status, once a tick when there were any. Every count stays exact.
-``/hapnet/handshake`` every handshake message sent (HELLO, RESPONSE); never any key.
+``/hapnet/handshake`` every handshake message sent (HELLO, COOKIE_HELLO, RESPONSE, and the first
+                    ``FULL_REJECTIONS_PER_S`` COOKIE replies each second: the rest are the
+                    received HELLOs' ``cookie`` count); never any key. The live view leaves out
+                    the bytes of every handshake message, here and in ``/hapnet/rx``.
 ``/hapnet/energy``  every tick: ``E_in`` of the encoder and its mirror of the peer decoder's output;
                     the local decoder's credit and debit (eq. 8-9, 15). ``dec_credit_j −
                     dec_out_j ≥ 0`` at every tick is the ledger's guarantee.
@@ -195,20 +198,23 @@ class Recorder:
         return True
 
     def handshakes(self, now_ns: int) -> list[Record]:
-        """The ``/hapnet/handshake`` records of the handshake messages sent since the last call."""
+        """The ``/hapnet/handshake`` records of the handshake messages sent since the last call
+        (COOKIE replies past this second's ``FULL_REJECTIONS_PER_S`` are not copied: each
+        answered a HELLO counted ``cookie``)."""
         at = now_ns + self.clock_offset_ns
         return [
             (
                 "/hapnet/handshake",
                 at,
                 {
-                    "kind": "HELLO" if data[1] == MessageType.HELLO else "RESPONSE",
+                    "kind": MessageType(data[1]).name,
                     "to": f"{addr[0]}:{addr[1]}",
                     "size_bytes": len(data),
                     "datagram": _b64(data),
                 },
             )
             for data, addr in self.endpoint.take_handshakes_sent()
+            if data[1] != MessageType.COOKIE or self._in_full("tx:cookie", now_ns)
         ]
 
     def event(self, event: events.Event, now_ns: int) -> Record | None:

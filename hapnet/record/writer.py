@@ -20,6 +20,8 @@ records.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import contextlib
 import json
 import os
@@ -57,6 +59,24 @@ def _schemas(config: Record) -> dict[str, dict[str, Any]]:
         **SCHEMAS,
         EVENTS_LOG_TOPIC: FOXGLOVE_LOG_SCHEMA,
     }
+
+
+_HANDSHAKE_BYTES_TOPICS = frozenset({"/hapnet/handshake", "/hapnet/rx"})
+_HANDSHAKE_TYPE_BYTES = frozenset({1, 2, 4, 5})
+"""HELLO, RESPONSE, COOKIE, COOKIE_HELLO (PROTOCOL.md; tests/record/test_writer.py holds these to
+``hapnet.wire.MessageType``: this process does not import the wire)."""
+
+
+def _carries_a_handshake(message: Any) -> bool:
+    """Whether a ``/hapnet/handshake`` or ``/hapnet/rx`` message holds a handshake datagram's
+    bytes (its ``datagram`` field, base64: the type is its second byte)."""
+    if not isinstance(message, dict) or not isinstance(message.get("datagram"), str):
+        return False
+    try:
+        head = base64.b64decode(message["datagram"][:4])
+    except (binascii.Error, ValueError):
+        return True  # unreadable: keep it off the live view
+    return len(head) < 2 or head[1] in _HANDSHAKE_TYPE_BYTES
 
 
 class LiveView:
@@ -152,6 +172,11 @@ class LogWriter:
             self._writer.add_message(self._channels[topic], log_time_ns, data, log_time_ns)
         if self._live is not None:
             try:
+                if topic in _HANDSHAKE_BYTES_TOPICS and _carries_a_handshake(message):
+                    # Captured handshake bytes could be replayed at a teleoperator: the file
+                    # keeps them, the unauthenticated live view does not.
+                    safe = {k: v for k, v in message.items() if k != "datagram"}
+                    data = json.dumps(safe, allow_nan=False, separators=(",", ":")).encode()
                 self._live.add(topic, log_time_ns, data)
             except Exception:  # the viewer's side must never cost the file its records
                 self.live_errors += 1

@@ -312,8 +312,8 @@ def _mac1(key: bytes, data: bytes) -> bytes:
 
 
 def handshake_message(kind: MessageType, hello_id: int, noise_message: bytes, key: bytes) -> bytes:
-    """A HELLO or RESPONSE datagram around a Noise message, with ``mac1`` under ``key``
-    (:func:`mac1_key`)."""
+    """A HELLO, COOKIE_HELLO or RESPONSE datagram around a Noise message, with ``mac1`` under
+    ``key`` (:func:`mac1_key`)."""
     data = _HANDSHAKE_HEADER.pack(VERSION, int(kind), hello_id & _U32) + noise_message
     return data + _mac1(key, data)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 from collections import Counter
 from typing import Any
 
@@ -14,7 +15,7 @@ from hypothesis import strategies as st
 from hapnet.core import events
 from hapnet.core.energy import accumulate_energy
 from hapnet.record.schema import SCHEMAS, config_schema
-from hapnet.record.topics import FULL_REJECTIONS_PER_S, config_message, describe
+from hapnet.record.topics import FULL_REJECTIONS_PER_S, Recorder, config_message, describe
 from hapnet.sim.faithful import MS, make_pair
 from hapnet.sim.link import LinkConfig
 from hapnet.status import ReceiveStatus
@@ -249,3 +250,17 @@ def test_ticks_skipped_at_the_very_end_still_count_in_the_report() -> None:
     log.config.update(fs_hz=c.fs_hz, dof=c.dof, codec=c.codec, k=c.k)
     assert int(log.energy.array("tick")[-1]) + 1 == 200
     assert side_report(log).ticks == 203
+
+
+def test_cookie_replies_past_the_first_of_a_second_are_not_copied() -> None:
+    """A flood answered with cookies is recorded by its HELLOs' ``cookie`` count, not copied
+    reply by reply; every other handshake message sent is."""
+    cookie = (bytes([3, MessageType.COOKIE]) + bytes(48), ("192.0.2.1", 5))
+    hello = (bytes([3, MessageType.HELLO]) + bytes(100), ("192.0.2.2", 6))
+    sent = [cookie] * 50 + [hello]
+    stub = types.SimpleNamespace(take_handshakes_sent=lambda: sent)
+    recorder = Recorder(stub, 0)  # type: ignore[arg-type]
+    kinds = Counter(m["kind"] for _, _, m in recorder.handshakes(10**9))
+    assert kinds == {"COOKIE": FULL_REJECTIONS_PER_S, "HELLO": 1}
+    later = Counter(m["kind"] for _, _, m in recorder.handshakes(2 * 10**9))  # the next second
+    assert later["COOKIE"] == FULL_REJECTIONS_PER_S

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import os
@@ -9,6 +10,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -21,6 +23,7 @@ from hapnet.record.records import Record
 from hapnet.record.recover import RecoverError, recover
 from hapnet.record.sink import McapSink, unique_paths
 from hapnet.record.writer import LogWriter
+from hapnet.wire import MessageType
 
 CONFIG: Record = (
     "/hapnet/config",
@@ -314,3 +317,54 @@ def test_a_full_disk_ends_the_writer_with_its_reason_and_no_traceback() -> None:
     assert lines[0] == "ready" and done.returncode == 3
     assert json.loads(lines[-1])["failure"] == "No space left on device"
     assert b"Traceback" not in done.stderr, done.stderr
+
+
+class _Viewer:
+    """Stands in for the live view: what it would publish."""
+
+    def __init__(self) -> None:
+        self.published: list[tuple[str, dict[str, Any]]] = []
+
+    def open_channels(self, schemas: dict[str, dict[str, Any]]) -> None:
+        pass
+
+    def add(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        self.published.append((topic, json.loads(data)))
+
+    def stop(self) -> None:
+        pass
+
+
+def test_the_live_view_never_serves_handshake_bytes_and_the_file_keeps_them(
+    tmp_path: Path,
+) -> None:
+    def datagram(kind: int) -> str:
+        return base64.b64encode(bytes([3, kind]) + bytes(60)).decode()
+
+    sent = {"kind": "HELLO", "to": "a:1", "size_bytes": 62, "datagram": datagram(1)}
+    records: list[Record] = [("/hapnet/handshake", 5, sent)]
+    for kind in MessageType:
+        received = {
+            "session": -1, "seq": -1, "first_sample": -1, "status": "x", "playout_tick": -1,
+            "rtt_ns": -1, "energy_in_j": [], "size_bytes": 62, "datagram": datagram(kind),
+        }  # fmt: skip
+        records.append(("/hapnet/rx", 6 + kind, received))
+    viewer = _Viewer()
+    path = tmp_path / "log.mcap"
+    with path.open("wb") as stream:
+        writer = LogWriter(stream, CONFIG, live=viewer)  # type: ignore[arg-type]
+        writer.write(records)
+        writer.finish()
+    live_handshake = [m for t, m in viewer.published if t == "/hapnet/handshake"]
+    assert live_handshake and all("datagram" not in m for m in live_handshake)
+    kept = [m for t, m in viewer.published if t == "/hapnet/rx" and "datagram" in m]
+    assert [base64.b64decode(m["datagram"])[1] for m in kept] == [MessageType.DATA]
+    with path.open("rb") as back:
+        in_file = [json.loads(m.data) for _, _, m in make_reader(back).iter_messages()]
+    assert sum(1 for m in in_file if "datagram" in m) == 1 + len(MessageType)
+
+
+def test_the_writers_handshake_types_are_the_wires() -> None:
+    from hapnet.record.writer import _HANDSHAKE_TYPE_BYTES
+
+    assert {int(t) for t in MessageType if t != MessageType.DATA} == _HANDSHAKE_TYPE_BYTES
