@@ -150,3 +150,61 @@ class CookieJar:
         return cookie_message(
             hello_id, self.entropy(COOKIE_NONCE_BYTES), cookie, hello_mac1(hello), self._cipher
         )
+
+
+BLOCK_AFTER_REFUSALS = 500
+"""Datagrams refused from one source address within a second (HELLOs refused unread, and the
+``FLOOD_STATUSES``: garbage, forgeries, copies, HELLOs over budget) beyond which the shell drops
+that address's datagrams in the kernel (a socket filter): a live operator sends at most 8 HELLOs
+a second, so only a flood is ever blocked, and its queue no longer crowds out everyone else's."""
+BLOCK_NS = 2 * NS_PER_S
+"""How long a flooding source stays blocked; it is blocked again if it goes on."""
+BLOCKED_SOURCES = 8
+"""Sources blocked at once at most (the filter tests each in turn: 4 instructions a source)."""
+WATCHED_SOURCES = 4096
+"""Sources whose refusals are counted within a second (the rest are not: a flood from many
+addresses is the cookies' to handle, no block list's)."""
+
+
+@dataclass(slots=True)
+class FloodWatch:
+    """Which source addresses flood hard enough to be dropped in the kernel: a count of each
+    source's unread refusals per second of ``now_ns``, and the sources blocked until when."""
+
+    _second: int = -1
+    _counts: dict[Address, int] = field(default_factory=dict)
+    _until_ns: dict[Address, int] = field(default_factory=dict)
+    version: int = 0
+    """Changes whenever the blocked set does (the shell re-attaches its filter then only)."""
+    blocks: int = 0
+    """Times a source was blocked (again)."""
+
+    def refused(self, addr: Address, now_ns: int) -> None:
+        """One datagram from ``addr`` refused as a flood's would be."""
+        second = now_ns // NS_PER_S
+        if second != self._second:
+            self._second = second
+            self._counts.clear()
+        count = self._counts.get(addr, 0) + 1
+        if count == 1 and len(self._counts) >= WATCHED_SOURCES:
+            return
+        self._counts[addr] = count
+        full = len(self._until_ns) >= BLOCKED_SOURCES
+        if count == BLOCK_AFTER_REFUSALS and addr not in self._until_ns and not full:
+            self._until_ns[addr] = now_ns + BLOCK_NS
+            self.blocks += 1
+            self.version += 1
+
+    @property
+    def any_blocked(self) -> bool:
+        """Whether some source is blocked (or was, until :meth:`blocked` looks)."""
+        return bool(self._until_ns)
+
+    def blocked(self, now_ns: int) -> tuple[Address, ...]:
+        """The sources blocked now (expired ones leave)."""
+        expired = [a for a, until in self._until_ns.items() if now_ns >= until]
+        for addr in expired:
+            del self._until_ns[addr]
+        if expired:
+            self.version += 1
+        return tuple(self._until_ns)

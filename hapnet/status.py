@@ -81,6 +81,21 @@ PEER_DATA_STATUSES = frozenset(
 )
 """The peer's authentic DATA: bounded by the protocol (one per ``k`` ticks), so never counted
 against a receive budget. Everything else is, handshakes answered included (each may cost a DH)."""
+FLOOD_STATUSES = frozenset(
+    {
+        ReceiveStatus.MALFORMED,
+        ReceiveStatus.BAD_VERSION,
+        ReceiveStatus.BAD_AUTH,
+        ReceiveStatus.REPLAYED,
+        ReceiveStatus.RATE_LIMITED,
+        ReceiveStatus.COOKIE,
+        ReceiveStatus.STALE_HELLO,
+    }
+)
+"""Rejections no honest peer causes hundreds of times a second from one address: what counts
+towards dropping that address in the kernel (``hapnet.admission.FloodWatch``). Not the DATA of a
+session this side no longer has (``unknown_session``: an operator whose teleoperator restarted
+sends 1,000 a second at k = 1, and its HELLOs come from the same address)."""
 RECEIVE_STATUSES: tuple[ReceiveStatus, ...] = tuple(ReceiveStatus)
 ACCEPTED_STATUSES: tuple[ReceiveStatus, ...] = tuple(s for s in ReceiveStatus if s.accepted)
 _S = ReceiveStatus

@@ -122,10 +122,15 @@ class SocketSummary:
     """The UDP socket."""
 
     rcvbuf_bytes: int
-    kernel_drops: Annotated[int, "datagrams the kernel dropped for a full buffer (SO_RXQ_OVFL)"]
+    kernel_drops: Annotated[
+        int, "datagrams the kernel dropped: a full buffer, or a blocked source (SO_RXQ_OVFL)"
+    ]
     deferred_ticks: Annotated[int, "ticks whose receive budget was spent on rejected datagrams"]
     peer_sockets: Annotated[
         int, "session sockets opened, connect()ed to the peer (its datagrams apart from a flood's)"
+    ] = 0
+    sources_blocked: Annotated[
+        int, "times a source flooding HELLOs was dropped in the kernel for 2 s (a socket filter)"
     ] = 0
 
 

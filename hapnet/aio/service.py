@@ -37,6 +37,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hapnet.admission import FloodWatch
+from hapnet.aio import sockfilter
 from hapnet.core import events
 from hapnet.core.histogram import LogHistogram
 from hapnet.endpoint import Endpoint, TickResult, WavePort
@@ -45,7 +47,7 @@ from hapnet.record.records import Record
 from hapnet.record.sink import McapSink
 from hapnet.record.topics import Recorder
 from hapnet.results import Percentiles
-from hapnet.status import PEER_DATA_STATUSES, ReceiveStatus
+from hapnet.status import FLOOD_STATUSES, PEER_DATA_STATUSES, ReceiveStatus
 from hapnet.summary import DaemonSummary, DeviceSummary, RealtimeSummary, SocketSummary
 from hapnet.wire.packet import HELLO_TYPES
 
@@ -113,8 +115,13 @@ def resolve_all(flag: str, host: str, port: int, family: int = 0) -> list[Addres
 
 
 RCVBUF_BYTES = 4 << 20
-"""The socket's receive buffer: 4 MiB holds 0.2 s of a 20,000/s flood of 1 kB datagrams (or
-~50,000 small ones), so a flood the loop drains within its receive budget loses nothing valid."""
+"""A session socket's receive buffer (the kernel doubles it): its peer's datagrams only, so it
+never fills but across a stall of the tick thread."""
+LISTEN_RCVBUF_BYTES = 512 << 10
+"""The listening socket's (1 MiB granted): ~1,300 small datagrams, 65 ms of a 20,000/s flood.
+Only strangers' datagrams, HELLOs and a new session's first DATA come here, and a flood faster
+than the loop reads keeps any buffer full: a larger one only makes every HELLO in it wait (8 MiB
+held 0.5 s of such a flood; the operator's cookie then came 250 ms after its HELLO)."""
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux; Python does not export it
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 _ANCILLARY_BYTES = socket.CMSG_SPACE(4)
@@ -136,13 +143,13 @@ a flood's beyond these are refused unread)."""
 _SO_REUSEPORT = getattr(socket, "SO_REUSEPORT", None)
 
 
-def _tune(sock: socket.socket) -> int:
-    """Non-blocking, a flood-sized receive buffer and drop counting; the buffer granted."""
+def _tune(sock: socket.socket, rcvbuf_bytes: int = LISTEN_RCVBUF_BYTES) -> int:
+    """Non-blocking, a receive buffer of ``rcvbuf_bytes`` and drop counting; the buffer granted."""
     sock.setblocking(False)
     try:  # root may exceed net.core.rmem_max; others get what rmem_max allows
-        sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, RCVBUF_BYTES)
+        sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, rcvbuf_bytes)
     except OSError:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
     with contextlib.suppress(OSError):  # not Linux: drops are not counted
         sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
     return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
@@ -188,7 +195,7 @@ def _open_peer_socket(sock: socket.socket, peer: Address) -> socket.socket:
         peer_sock.setsockopt(socket.SOL_SOCKET, _SO_REUSEPORT, 1)
         peer_sock.bind(sock.getsockname())
         peer_sock.connect(peer)
-        _tune(peer_sock)
+        _tune(peer_sock, RCVBUF_BYTES)
     except OSError:
         peer_sock.close()
         raise
@@ -247,6 +254,9 @@ class Service:
     _peer_sock_for: Address | None = None
     _drops: dict[socket.socket, int] = field(default_factory=dict)
     _deferred: deque[tuple[bytes, Address, int]] = field(default_factory=deque)
+    _flood: FloodWatch = field(default_factory=FloodWatch)
+    """Sources whose HELLOs are refused unread so fast that the kernel drops them instead."""
+    _filter_version: int = 0
     """Handshake messages read too close to a deadline, for the next tick's start."""
 
     def open(self) -> Address:
@@ -311,6 +321,7 @@ class Service:
                 and session.hello_over_budget(view[1], source, started)
             ):
                 self._refuse_unread(size)  # a flood's bulk: not even a keyed hash
+                self._flood.refused(source, started)
                 rejected += 1
                 rejected_ns += time.monotonic_ns() - started
                 continue
@@ -328,9 +339,26 @@ class Service:
             if status not in PEER_DATA_STATUSES:
                 rejected += 1
                 rejected_ns += time.monotonic_ns() - started
+                if listening and status in FLOOD_STATUSES:
+                    self._flood.refused(source, started)
             if sock is not self.sock and sock is not self.peer_sock:
                 break  # the session moved and this socket was closed under the loop
         return rejected, rejected_ns
+
+    def refresh_filter(self, now_ns: int) -> None:
+        """After a tick: the listening socket's kernel filter drops the sources
+        :class:`~hapnet.admission.FloodWatch` blocks now, never the session's peer (a roaming
+        peer's DATA may come to the listening socket). Nothing happens unless the set changed."""
+        flood = self._flood
+        if flood.version == self._filter_version and not flood.any_blocked:
+            return
+        blocked = flood.blocked(now_ns)
+        if flood.version == self._filter_version or self.sock is None:
+            return
+        self._filter_version = flood.version
+        current = self.endpoint.session.current
+        peer = None if current is None else current.peer
+        sockfilter.block(self.sock, [a for a in blocked if a != peer])
 
     @property
     def has_deferred(self) -> bool:
@@ -561,7 +589,11 @@ class Service:
             tick_lateness_us=Percentiles.of(self.lateness.percentiles(1e3)),
             events=dict(self.event_counts),
             socket=SocketSummary(
-                self.rcvbuf_bytes, self.kernel_drops, self.deferred_ticks, self.peer_sockets_opened
+                self.rcvbuf_bytes,
+                self.kernel_drops,
+                self.deferred_ticks,
+                self.peer_sockets_opened,
+                self._flood.blocks,
             ),
             realtime=RealtimeSummary(**self.realtime) if self.realtime else None,  # type: ignore[arg-type]
             gc_pause_us=Percentiles.of(gc) if gc else None,

@@ -278,6 +278,8 @@ class TickLoop:
             budget.account()  # after the tick: bookkeeping is off the critical path
             budget.refresh()  # a tick may have opened a session socket
             budget.reset()
+            for service in services:
+                service.refresh_filter(now)
             if not finished and (all(s.done for s in services) or any(s.failure for s in services)):
                 finished = True
                 self._on_finished()

@@ -14,6 +14,7 @@ from typing import Any
 
 import pytest
 
+from hapnet.admission import BLOCK_AFTER_REFUSALS
 from hapnet.aio import realtime
 from hapnet.aio.service import DEFER_MAX_NS, HANDSHAKE_WORK_NS, Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, TickLoop, _ReceiveBudget, run_prepared
@@ -328,6 +329,45 @@ def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactl
     assert replayed["cookie"] == statuses["cookie"]
     live: Any = to_json(to.summary())["command"]
     assert live["rejected"] == refused
+
+
+def test_a_source_flooding_hellos_is_dropped_in_the_kernel_and_counted() -> None:
+    """Past BLOCK_AFTER_REFUSALS refusals in a second (copies of one HELLO), the listening
+    socket's filter drops that source's datagrams before they queue (counted as kernel drops);
+    every other source is still read."""
+    from tests.test_session import old_hello
+
+    pair = make_pair("eds", 10)
+    to = Service(pair.to, pair.robot, ("127.0.0.1", 0))
+    to.open()
+    hello = old_hello(7300)
+    try:
+        with (
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flooder,
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other,
+        ):
+            to.endpoint.start_clock(time.monotonic_ns())
+            # Bursts the socket buffer holds, drained as they come: 1,200 in all, so one
+            # second of the watch's own clock holds 500 of them even if a second ends midway.
+            for _ in range(4):
+                for _ in range(BLOCK_AFTER_REFUSALS * 3 // 5):
+                    flooder.sendto(hello, to.listen)
+                _settle()
+                while to.drain(RECEIVE_BUDGET, 10**12)[0]:
+                    pass
+            to.refresh_filter(time.monotonic_ns())  # after a tick, as the tick loop does
+            summary = to.summary().socket
+            assert summary is not None and summary.sources_blocked == 1
+            for _ in range(50):
+                flooder.sendto(hello, to.listen)
+            other.sendto(b"\xff" * 40, to.listen)
+            _settle()
+            before = dict(to.endpoint.statuses)
+            assert to.drain(RECEIVE_BUDGET, 10**12)[0] == 1, "only the other source's"
+            assert to.endpoint.statuses["malformed"] == before.get("malformed", 0) + 1
+            assert to.kernel_drops >= 50
+    finally:
+        to.close()
 
 
 def test_a_port_in_use_is_still_refused_though_the_port_is_shared() -> None:
