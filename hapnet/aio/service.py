@@ -30,6 +30,7 @@ import dataclasses
 import errno
 import os
 import socket
+import struct
 import sys
 import time
 from collections import Counter, deque
@@ -400,6 +401,14 @@ class Service:
         self.kernel_drops += total - self._drops.get(sock, 0)
         self._drops[sock] = total
 
+    def _poll_drops(self) -> None:
+        """Every open socket's drop count now (a datagram carries it only when one is read:
+        the drops of a blocked source's flood that nothing followed would go uncounted)."""
+        for sock in self.sockets():
+            total = _socket_drops(sock)
+            if total is not None:
+                self._count_drops(sock, total)
+
     def _follow_peer(self) -> None:
         """Keep the session's socket connected to the session's peer (a new session, a roam):
         opened when the peer is first known, moved when it moves. What waits on the old one is
@@ -419,6 +428,9 @@ class Service:
         self.sockets_epoch += 1
         if old is not None:
             left = _read_all(old)
+            total = _socket_drops(old)
+            if total is not None:
+                self._count_drops(old, total)
             self._drops.pop(old, None)
             old.close()
             for data, addr in left:
@@ -565,6 +577,7 @@ class Service:
             if self.recorder is not None and self.sink is not None and goodbye:
                 self._pending.extend(self.recorder.sent(goodbye, now))  # every packet is logged
             self._send_all()
+            self._poll_drops()  # the last count, while the sockets are open
             self.sock.close()
             if self.peer_sock is not None:
                 self.peer_sock.close()
@@ -583,6 +596,7 @@ class Service:
 
     def summary(self) -> DaemonSummary:
         """The endpoint's summary plus tick lateness, the socket, real time and event counts."""
+        self._poll_drops()
         gc = self.gc_pause_us
         return dataclasses.replace(
             self.endpoint.summary(),
@@ -600,6 +614,24 @@ class Service:
             log=None if self.sink is None else self.sink.summary(),
             device=_device_summary(self.device),
         )
+
+
+_SO_MEMINFO = 55
+"""Linux: ``struct sk_meminfo``, nine u32; ``SK_MEMINFO_DROPS`` (the 9th) is the socket's drop
+count, the one ``SO_RXQ_OVFL`` reports with each datagram."""
+_MEMINFO = struct.Struct("=9I")
+
+
+def _socket_drops(sock: socket.socket) -> int | None:
+    """A socket's drop count (full buffer or socket filter), or None where it cannot be read."""
+    if sock.fileno() < 0:
+        return None
+    try:
+        return int(
+            _MEMINFO.unpack(sock.getsockopt(socket.SOL_SOCKET, _SO_MEMINFO, _MEMINFO.size))[8]
+        )
+    except (OSError, struct.error):
+        return None
 
 
 def _read_all(sock: socket.socket) -> list[tuple[bytes, Address]]:

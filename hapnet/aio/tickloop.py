@@ -153,12 +153,18 @@ class _ReceiveBudget:
     def run_deferred(self, until_ns: int) -> None:
         """Handshake messages kept from the last wait, now that the tick is done (the most time
         before the next deadline): counted on their listening socket."""
+        ran = False
         for service in self.services:
             if service.sock is None or not service.has_deferred:
                 continue
+            ran = True
             counted, counted_ns = service.run_deferred(until_ns)
-            self.counts[service.sock] = self.counts.get(service.sock, 0) + counted
+            if service.sock in self.counts:
+                self.counts[service.sock] += counted
             self.spent_ns += counted_ns
+        if ran:  # a handshake may have opened or moved a session socket, closing the old one
+            self.refresh()
+            self.open_sockets[:] = [sock for sock in self.counts if self._open(sock)]
 
     def account(self) -> None:
         """Count a deferral on every socket whose budget ran out this tick."""

@@ -366,6 +366,14 @@ def test_a_source_flooding_hellos_is_dropped_in_the_kernel_and_counted() -> None
             assert to.drain(RECEIVE_BUDGET, 10**12)[0] == 1, "only the other source's"
             assert to.endpoint.statuses["malformed"] == before.get("malformed", 0) + 1
             assert to.kernel_drops >= 50
+            # Drops that no later datagram reports are still counted: the summary asks the
+            # socket itself (SO_MEMINFO).
+            dropped = to.kernel_drops
+            for _ in range(30):
+                flooder.sendto(hello, to.listen)
+            _settle()
+            summary = to.summary().socket
+            assert summary is not None and summary.kernel_drops == dropped + 30
     finally:
         to.close()
 
