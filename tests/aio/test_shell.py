@@ -31,6 +31,9 @@ class FailingSocket:
         self.sent += 1
         raise self.errors[(self.sent - 1) % len(self.errors)]
 
+    def fileno(self) -> int:
+        return -1  # as a closed socket: no drop count to read
+
     def close(self) -> None:
         pass
 
