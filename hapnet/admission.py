@@ -34,8 +34,9 @@ COOKIE_LIFETIME_NS = COOKIE_SECRET_NS - 10 * NS_PER_S
 """The initiator uses a cookie this long after it arrived (WireGuard keeps it 120 s less a
 margin): a cookie the responder no longer takes only costs the next HELLO a new cookie."""
 UNDER_LOAD_NS = NS_PER_S
-"""The responder is under load for 1 s after a tick read more new HELLOs than it may give Noise
-work, or a HELLO found the pending table full: WireGuard's ``UNDER_LOAD_TIMEOUT``."""
+"""The responder is under load for 1 s after Noise work ran beyond its rate, a tick read more new
+HELLOs than it may give Noise work, or a HELLO found the pending table full (``Session._loaded``):
+WireGuard's ``UNDER_LOAD_TIMEOUT``."""
 
 
 @dataclass(slots=True)
@@ -56,11 +57,6 @@ class TickBudget:
         """Whether one unit is left this tick (changes nothing)."""
         tick = now_ns * self.fs_hz // NS_PER_S
         return tick != self._tick or self._left > 0
-
-    def used(self, now_ns: int) -> bool:
-        """Whether any of this tick's units was spent (changes nothing)."""
-        tick = now_ns * self.fs_hz // NS_PER_S
-        return tick == self._tick and self._left < self.per_tick
 
     def spend(self, now_ns: int) -> bool:
         """Spend one unit of this tick's, if one is left."""
