@@ -23,6 +23,7 @@ from hapnet.wire.packet import (
     cookie_message,
     hello_mac1,
     mac2_matches,
+    open_cookie,
 )
 
 Address = tuple[str, int]
@@ -116,8 +117,9 @@ def _address(addr: Address | None) -> bytes:
 
 @dataclass(slots=True, repr=False)  # it holds the cookie secret
 class CookieJar:
-    """The responder's cookies: a secret drawn from ``entropy`` and replaced every
-    ``COOKIE_SECRET_NS``, the cookie of an address under it, and the reply that carries it."""
+    """Cookies: the responder's secret drawn from ``entropy`` and replaced every
+    ``COOKIE_SECRET_NS``, the cookie of an address under it and the reply that carries it, and
+    the initiator's opening of such a reply."""
 
     psk: bytes
     entropy: Callable[[int], bytes]
@@ -137,15 +139,23 @@ class CookieJar:
             return False  # no cookie given yet, or none under this secret
         return mac2_matches(data, address_cookie(self._secret, _address(addr)))
 
-    def reply(self, hello: bytes, hello_id: int, addr: Address | None, now_ns: int) -> bytes:
-        """The COOKIE datagram answering ``hello`` from ``addr``: its cookie, sealed to the
-        HELLO's ``mac1`` under the PSK's cookie key."""
+    def _sealer(self) -> ChaCha20Poly1305:
         if self._cipher is None:
             self._cipher = ChaCha20Poly1305(cookie_key(self.psk))
+        return self._cipher
+
+    def reply(self, hello: bytes, hello_id: int, addr: Address | None, now_ns: int) -> bytes:
+        """Responder: the COOKIE datagram answering ``hello`` from ``addr``: its cookie, sealed
+        to the HELLO's ``mac1`` under the PSK's cookie key."""
         cookie = address_cookie(self._current(now_ns), _address(addr))
         return cookie_message(
-            hello_id, self.entropy(COOKIE_NONCE_BYTES), cookie, hello_mac1(hello), self._cipher
+            hello_id, self.entropy(COOKIE_NONCE_BYTES), cookie, hello_mac1(hello), self._sealer()
         )
+
+    def open(self, data: bytes, hello_mac: bytes) -> bytes:
+        """Initiator: the cookie in a COOKIE datagram answering its HELLO whose mac1 is
+        ``hello_mac`` (``bad_auth`` unless a PSK holder sealed it to that HELLO)."""
+        return open_cookie(data, hello_mac, self._sealer())
 
 
 BLOCK_AFTER_REFUSALS = 500

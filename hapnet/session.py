@@ -80,12 +80,10 @@ from hapnet.wire.packet import (
     HELLO_TYPES,
     RESENT,
     cookie_hello,
-    cookie_key,
     handshake_message,
     hello_mac1,
     mac1_key,
     noise_part,
-    open_cookie,
 )
 
 Address = tuple[str, int]
@@ -330,8 +328,6 @@ class Session:
     _seen: deque[bytes] = field(default_factory=deque)
     _seen_set: set[bytes] = field(default_factory=set)
     _newest_hello_ts: int = -1
-    cookies_sent: int = 0
-    """Responder: HELLOs answered with a cookie instead of Noise work (under load)."""
     cookies_received: int = 0
     """Initiator: cookies received (its HELLOs then carry mac2)."""
     pending_evicted: int = 0
@@ -383,7 +379,6 @@ class Session:
         self._demand = TickBudget(HANDSHAKES_PER_TICK, fs_hz)
         self._cookie_replies = TickBudget(COOKIES_PER_TICK, fs_hz)
         self._jar = CookieJar(self.psk, self.entropy)
-        self._cookie_cipher: ChaCha20Poly1305 | None = None
         if self.role is Role.RESPONDER and self.peer is not None:
             # A responder's configured peer names a host that may open sessions (any port:
             # a NAT may rebind it), not one fixed address.
@@ -681,7 +676,6 @@ class Session:
             )
         self._cookie_buckets.spend(addr, now_ns)
         self.outbox.append((self._jar.reply(data, header.index, addr, now_ns), addr))
-        self.cookies_sent += 1
         return Received(ReceiveStatus.COOKIE, None, f"{why}: answered with a cookie")
 
     def _admit_hello(self, addr: Address | None, now_ns: int, proven: bool) -> str:
@@ -812,7 +806,7 @@ class Session:
         if hello_mac is None:
             why = f"a cookie for no HELLO {header.index:#010x}"
             return Received(ReceiveStatus.UNEXPECTED_HANDSHAKE, None, why)
-        cookie = open_cookie(data, hello_mac, self._jar_cipher())  # bad_auth unless PSK holder's
+        cookie = self._jar.open(data, hello_mac)  # bad_auth unless a PSK holder's
         del self._hello_macs[header.index]
         self._cookie = (cookie, now_ns)
         self.cookies_received += 1
@@ -823,11 +817,6 @@ class Session:
         return Received(
             ReceiveStatus.COOKIE, None, "the responder is under load: HELLOs now carry its cookie"
         )
-
-    def _jar_cipher(self) -> ChaCha20Poly1305:
-        if self._cookie_cipher is None:
-            self._cookie_cipher = ChaCha20Poly1305(cookie_key(self.psk))
-        return self._cookie_cipher
 
     def _response(self, data: bytes, header: Header, addr: Address | None, now_ns: int) -> Received:
         if self.role is Role.RESPONDER or self.state is State.REFUSED:

@@ -166,6 +166,44 @@ def test_a_handshake_read_close_to_the_wake_waits_for_the_next_tick_start(
         to.close()
 
 
+class _MovingService:
+    """A service whose kept handshake moves its session socket (closing the old one), as a new
+    session's RESPONSE does: all ``_ReceiveBudget`` asks of a service."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.peer_sock: socket.socket | None = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sockets_epoch = 0
+        self.has_deferred = True
+
+    def sockets(self) -> list[socket.socket]:
+        return [s for s in (self.peer_sock, self.sock) if s is not None]
+
+    def run_deferred(self, until_ns: int) -> tuple[int, int]:
+        assert self.peer_sock is not None
+        self.peer_sock.close()
+        self.peer_sock, self.has_deferred = None, False
+        self.sockets_epoch += 1
+        return 1, 1000
+
+
+def test_handshakes_kept_for_the_tick_start_may_move_a_socket_and_the_wait_never_sees_it() -> None:
+    """The netns roaming test once died of "file descriptor cannot be a negative integer": the
+    moved session socket's closed predecessor stayed in the wait's select."""
+    service = _MovingService()
+    try:
+        budget = _ReceiveBudget([service], budget_ns=10**12)  # type: ignore[list-item]
+        old = service.peer_sock
+        assert old in budget.open_sockets
+        budget.run_deferred(time.monotonic_ns() + 10**9)
+        assert budget.open_sockets == [service.sock] and all(
+            s.fileno() >= 0 for s in budget.open_sockets
+        )
+        assert budget.counts[service.sock] == 1
+    finally:
+        service.sock.close()
+
+
 def test_the_receive_budget_stops_at_its_time(monkeypatch: pytest.MonkeyPatch) -> None:
     a = _service()
     try:
