@@ -24,7 +24,11 @@ CODECS = (("raw", 1), ("ids", 10), ("eds", 10))
 
 
 def _rx(summary: dict[str, Any]) -> dict[str, Any]:
-    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+    for name in ("command", "reflection"):
+        path: dict[str, Any] = summary[name]
+        if path["direction"] == "rx":
+            return path
+    raise ValueError("no such path")
 
 
 def one(profile: str, codec: str, k: int, seconds: float, margin_ms: float) -> str:

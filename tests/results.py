@@ -32,3 +32,12 @@ def load_result(text: str) -> dict[str, Any]:
     data = json.loads(text)
     assert isinstance(data, dict)
     return check_result(data)
+
+
+def summary_path(summary: dict[str, Any], direction: str) -> dict[str, Any]:
+    """The path of a daemon's summary that goes ``direction`` (``rx`` or ``tx``) on its side."""
+    for name in ("command", "reflection"):
+        path: dict[str, Any] = summary[name]
+        if path["direction"] == direction:
+            return path
+    raise AssertionError(f"no {direction} path in {sorted(summary)}")

@@ -53,4 +53,4 @@ def wave_signals(draw: st.DrawFn, max_samples: int = 800, max_dof: int = 3) -> n
     kind = draw(st.sampled_from(FAMILIES))
     scale = draw(st.sampled_from(SCALES))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    return _family(kind, rng, n, dof) * scale
+    return np.asarray(_family(kind, rng, n, dof) * scale, dtype=np.float64)

@@ -62,8 +62,7 @@ def port_impedance(
     s = 1j * omega_rad_s
     z_c = params.velocity_gain_n_s_per_m + params.position_gain_n_per_m / s
     z_e = env.damping_n_s_per_m + env.stiffness_n_per_m / s
-    result: npt.NDArray[np.complex128] = z_e * z_c / (params.mass_kg * s + z_c + z_e)
-    return result
+    return np.asarray(z_e * z_c / (params.mass_kg * s + z_c + z_e), dtype=np.complex128)
 
 
 def port_passivity_margin(params: TeleoperatorParams, env: Environment) -> float:

@@ -26,7 +26,7 @@ from hapnet.record.reader import read_log
 from hapnet.wire import MessageType
 from tests.captures import captured_hellos
 from tests.procs import EXE, free_port, listening, wait_for_line
-from tests.results import load_result
+from tests.results import load_result, summary_path
 
 Addr = tuple[str, int]
 
@@ -48,11 +48,11 @@ def finish(proc: subprocess.Popen[str], rc: int = 0) -> tuple[dict[str, Any], st
 
 
 def rx(summary: dict[str, Any]) -> dict[str, Any]:
-    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+    return summary_path(summary, "rx")
 
 
 def tx(summary: dict[str, Any]) -> dict[str, Any]:
-    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+    return summary_path(summary, "tx")
 
 
 def assert_healthy(summary: dict[str, Any], sessions: int = 1) -> None:

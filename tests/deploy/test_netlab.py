@@ -13,7 +13,7 @@ import pytest
 from hapnet.netlab import PROFILES, Lab, PairRun, Profile, get_profile, run_pair, tc_commands
 from hapnet.record.reader import read_log
 from hapnet.record.report import run_report
-from tests.results import check_result, load_result
+from tests.results import check_result, load_result, summary_path
 
 DEPLOY = Path(__file__).parents[2] / "deploy"
 LINK = DEPLOY / "netem" / "hapnet-link"
@@ -81,11 +81,11 @@ def test_the_lab_tears_down_even_after_a_failure(namespaces: None) -> None:
 
 
 def _rx(summary: dict[str, Any]) -> dict[str, Any]:
-    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+    return summary_path(summary, "rx")
 
 
 def _tx(summary: dict[str, Any]) -> dict[str, Any]:
-    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+    return summary_path(summary, "tx")
 
 
 def _offsets(path: Path) -> set[int]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,16 +14,17 @@ from mcap.reader import make_reader
 from hapnet.wire import mm_budget
 from tests.cli.test_daemons import run_two_daemons
 from tests.procs import EXE
+from tests.results import summary_path
 
 pytestmark = pytest.mark.slow
 
 
-def _tx(summary: dict) -> dict:  # type: ignore[type-arg]
-    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
+def _tx(summary: dict[str, Any]) -> dict[str, Any]:
+    return summary_path(summary, "tx")
 
 
-def _rx(summary: dict) -> dict:  # type: ignore[type-arg]
-    return next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
+def _rx(summary: dict[str, Any]) -> dict[str, Any]:
+    return summary_path(summary, "rx")
 
 
 def test_two_daemons_link_by_model_within_the_byte_budget(key_file: Path) -> None:
