@@ -4,6 +4,11 @@ implicitly with the wave, DESIGN.md §5 trap 1) against the same plants behind t
 test.
 
 python bench/bench_devices.py [--seconds 10]
+python bench/bench_devices.py --signs [--seconds 4]  # docs/devices.md §Convention
+
+``--signs`` runs the same measured plants with the right signs and with one side's device
+module written the other way round (its force negated), and prints, per run, the tick of the
+first contact and of the sign check's trip (hapnet.devices.sign).
 """
 
 from __future__ import annotations
@@ -16,7 +21,10 @@ from typing import Any
 import numpy as np
 
 import hapnet.sim.loop as loop
+from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
 from hapnet.devices.port import OperatorPort, TeleoperatorPort
+from hapnet.devices.sign import CONTACT_FLOOR_N
+from hapnet.devices.sim import SimulatedHand, SimulatedRobot
 from hapnet.sim.loop import SimConfig, simulate
 from hapnet.sim.report import report
 
@@ -41,6 +49,8 @@ def _spy(cls: Any) -> Any:
 
 setattr(loop, "OperatorPort", _spy(OperatorPort))  # noqa: B010 (the simulator builds these)
 setattr(loop, "TeleoperatorPort", _spy(TeleoperatorPort))  # noqa: B010
+setattr(loop, "MmOperatorPort", _spy(MmOperatorPort))  # noqa: B010
+setattr(loop, "MmTeleoperatorPort", _spy(MmTeleoperatorPort))  # noqa: B010
 
 
 def _counts() -> str:
@@ -72,10 +82,75 @@ def row(config: SimConfig) -> str:
     )
 
 
+def _reversed(side: str) -> Any:
+    """Undo-able patches of the simulated device adapters that negate one side's force."""
+    if side == "operator":
+        actuate = SimulatedHand.actuate
+
+        def reversed_actuate(self: SimulatedHand, force_n: Any) -> None:
+            actuate(self, -np.asarray(force_n))
+
+        setattr(SimulatedHand, "actuate", reversed_actuate)  # noqa: B010
+        return lambda: setattr(SimulatedHand, "actuate", actuate)
+    if side == "teleoperator":
+        measure = SimulatedRobot.measure
+
+        def reversed_measure(self: SimulatedRobot) -> Any:
+            x, f = measure(self)
+            return x, -f
+
+        setattr(SimulatedRobot, "measure", reversed_measure)  # noqa: B010
+        return lambda: setattr(SimulatedRobot, "measure", measure)
+    return lambda: None
+
+
+def sign_row(config: SimConfig, side: str) -> str:
+    """One run with ``side``'s sign reversed (or none): first contact and the trip, in ticks."""
+    PORTS.clear()
+    undo = _reversed(side)
+    try:
+        run = simulate(config)
+    finally:
+        undo()
+    touched = np.abs(run.traces.to_force_n[:, 0]) >= CONTACT_FLOOR_N  # what the check sees
+    contact = int(np.argmax(touched)) if touched.any() else None
+    trips = []
+    for port, name in zip(PORTS, ("operator", "teleoperator"), strict=True):
+        if port.sign_fault is not None:  # type: ignore[attr-defined]
+            held = run.traces.hsi_force_n if name == "operator" else run.traces.to_command_m_per_s
+            zero_from = len(held) - int(np.argmax(held[::-1, 0] != 0.0))
+            after = "" if contact is None else f" ({zero_from - contact:+d} ms from contact)"
+            trips.append(f"{name} at {zero_from} ms{after}")
+    return (
+        f"| {side} | {config.env} | {config.codec} {config.k} | {config.delay_ms:g} | "
+        f"{'-' if contact is None else contact} | {'; '.join(trips) or '-'} |"
+    )
+
+
+def signs(seconds: float) -> None:
+    """The sign checks against the right and the reversed signs."""
+    print("| reversed | env | codec k | delay ms | first contact ms | sign trips |")
+    print("|---|---|---|---:|---:|---|")
+    for side in ("none", "operator", "teleoperator"):
+        for env in ENVIRONMENTS:
+            for codec, k in [*CASES, ("mm", 18), ("mm", 40)] if side == "none" else CASES:
+                for delay in DELAYS_MS:
+                    config = SimConfig(
+                        codec=codec, k=k, env=env, seconds=seconds, delay_ms=delay,
+                        device="sim-measured",
+                    )  # fmt: skip
+                    print(sign_row(config, side), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--seconds", type=float, default=None)
+    parser.add_argument("--signs", action="store_true", help="the sign checks (see above)")
     args = parser.parse_args()
+    if args.signs:
+        signs(args.seconds or 4.0)
+        return
+    args.seconds = args.seconds or 10.0
     print(
         f"# {platform.machine()}, Python {platform.python_version()}; {args.seconds:g} s, probe "
         "scenario, seed 0, b = 40 N·s/m; force limit 312 N (the rig's peak) on the measured ports"

@@ -192,6 +192,15 @@ def _common(command: F) -> F:
             metavar="N",
             help="Exit 1 if more than N frames arrived late (after their playout tick) on a side.",
         ),
+        click.option(
+            "--fail-on-fault",
+            type=click.IntRange(min=0),
+            default=None,
+            metavar="N",
+            help="Exit 1 if a measured device faulted more than N times on a side (every "
+            "faulted tick counts; docs/devices.md §Safety). A reversed sign of force always "
+            "fails the run.",
+        ),
     ]
     for option in reversed(options):
         command = option(command)
@@ -224,7 +233,7 @@ def _device(config: DaemonConfig) -> WavePort:
         side = MmOperatorPort if operator else MmTeleoperatorPort
         return side(device, config.dof, ts, config.port_limits(), time.monotonic_ns)
     port = OperatorPort if operator else TeleoperatorPort
-    return port(device, config.b, config.dof, config.port_limits(), time.monotonic_ns)
+    return port(device, config.b, config.dof, config.port_limits(), time.monotonic_ns, ts_s=ts)
 
 
 Addresses = tuple[tuple[str, int], tuple[str, int] | None]
@@ -319,6 +328,7 @@ def _daemon(
     overrides: dict[str, Any],
 ) -> None:
     fail_on_late = overrides.pop("fail_on_late", None)
+    fail_on_fault = overrides.pop("fail_on_fault", None)
     try:
         config = load_config(config_file, role, {**overrides, "key_file": key_file})
         if config.key_file is None:
@@ -385,7 +395,8 @@ def _daemon(
                 ticks.notifier.close()
         service.close()  # after an error at start (after a run it was closed already)
     click.echo(json.dumps(to_json(summary)) if as_json else format_summaries({role: summary}))
-    _exit_verdict({role: (service, summary)}, errors, fail_on_late, config.seconds is not None)
+    bounded = config.seconds is not None
+    _exit_verdict({role: (service, summary)}, errors, fail_on_late, bounded, fail_on_fault)
 
 
 def _exit_verdict(
@@ -393,10 +404,12 @@ def _exit_verdict(
     internal_errors: int,
     fail_on_late: int | None = None,
     bounded: bool = False,
+    fail_on_fault: int | None = None,
 ) -> None:
     """Headlines on stderr for what the user must know, and exit 1 if the run failed: a refused
-    handshake, a dead link under --exit-on-dead-link, late frames beyond --fail-on-late, and (a
-    run of --seconds) a link that never carried data both ways."""
+    handshake, a dead link under --exit-on-dead-link, late frames beyond --fail-on-late, device
+    faults beyond --fail-on-fault, a device with the other sign of force, and (a run of
+    --seconds) a link that never carried data both ways."""
     failed = internal_errors > 0
     if internal_errors:
         click.echo(f"hapnet: {internal_errors} internal error(s); see above", err=True)
@@ -407,6 +420,12 @@ def _exit_verdict(
         if fail_on_late is not None and verdict.late_frames > fail_on_late:
             click.echo(f"{role}: {verdict.late_frames} late frames > --fail-on-late {fail_on_late}",
                        err=True)  # fmt: skip
+            failed = True
+        if fail_on_fault is not None and verdict.device_faults > fail_on_fault:
+            click.echo(
+                f"{role}: {verdict.device_faults} device faults > --fail-on-fault {fail_on_fault}",
+                err=True,
+            )
             failed = True
         statuses = summary.rx.statuses
         if service.failure:
@@ -537,6 +556,7 @@ def loopback(
     "operator" and "teleoperator").
     """
     fail_on_late = overrides.pop("fail_on_late", None)
+    fail_on_fault = overrides.pop("fail_on_fault", None)
     if overrides.get("seconds") is None:
         overrides["seconds"] = 10.0
     try:
@@ -591,7 +611,7 @@ def loopback(
     both = {"operator": summaries.operator, "teleoperator": summaries.teleoperator}
     click.echo(json.dumps(to_json(summaries)) if as_json else format_summaries(both))
     sides = {s.endpoint.config.role: (s, both[s.endpoint.config.role]) for s in services}
-    _exit_verdict(sides, errors, fail_on_late, bounded=True)
+    _exit_verdict(sides, errors, fail_on_late, bounded=True, fail_on_fault=fail_on_fault)
 
 
 @click.command()

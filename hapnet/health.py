@@ -59,6 +59,8 @@ class Health:
     one_way_s: float = 0.0
     """Time the link carried data one way only."""
     device_faults: int = 0
+    device_fault_kinds: tuple[tuple[str, int], ...] = ()
+    """The faults by kind, those that happened."""
     clipped_ticks: int = 0
     ticks: int = 0
     stale_hellos: int = 0
@@ -141,13 +143,15 @@ class Health:
             share = self.clipped_ticks / self.ticks if self.ticks else 0.0
             lines.append(
                 f"{role}: the device's command was clipped to its limit on {self.clipped_ticks} "
-                f"tick(s) ({share:.0%}): check the sign convention and --max-force-n / "
-                "--max-velocity-m-per-s (docs/devices.md)"
+                f"tick(s) ({share:.0%}): the device's limit may be too low "
+                "(--max-force-n / --max-velocity-m-per-s) or the loop unstable (docs/devices.md)"
             )
         if self.device_faults:
+            kinds = ", ".join(f"{kind} {n}" for kind, n in self.device_fault_kinds)
             lines.append(
-                f"{role}: the device faulted {self.device_faults} time(s) and was held in its "
-                "safe state (the log's DeviceFaulted events say why)"
+                f"{role}: the device faulted {self.device_faults} time(s) ({kinds}) and was held "
+                "in its safe state (the log's DeviceFaulted events say why; docs/devices.md "
+                "§Safety)"
             )
         return lines
 
@@ -209,6 +213,9 @@ def health(summary: Mapping[str, Any]) -> Health:
         expected_trips=int(link.get("expected_watchdog_trips", 0)),
         one_way_s=float(seconds.get("one_way_in", 0.0)),
         device_faults=sum(int(v) for v in (device.get("faults") or {}).values()),
+        device_fault_kinds=tuple(
+            (str(kind), int(n)) for kind, n in (device.get("faults") or {}).items() if n
+        ),
         clipped_ticks=int(device.get("clipped_ticks", 0)),
         ticks=int(summary.get("ticks", 0)),
         stale_hellos=int((rx.get("statuses") or {}).get("stale_hello", 0)),

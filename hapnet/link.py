@@ -71,7 +71,8 @@ class Link:
             side = MmOperatorPort if c.role == "operator" else MmTeleoperatorPort
             return side(self.device, c.dof, 1.0 / c.fs_hz, c.port_limits(), time.monotonic_ns)
         port = OperatorPort if c.role == "operator" else TeleoperatorPort
-        return port(self.device, c.b, c.dof, c.port_limits(), time.monotonic_ns)
+        limits = c.port_limits()
+        return port(self.device, c.b, c.dof, limits, time.monotonic_ns, ts_s=1.0 / c.fs_hz)
 
     def open(self) -> tuple[str, int]:
         """Bind the socket (and open the log); the bound address."""

@@ -10,7 +10,9 @@ Run both daemons with them (from the repository root, so the module is importabl
         --device spring_devices:hand --seconds 5
 
 A real device module has the same shape: ``FACTORY(dof, period_s)`` returns an object with
-``measure()`` and ``actuate(...)`` (docs/devices.md). These model their physics in a few lines,
+``measure()`` and ``actuate(...)`` (docs/devices.md), with the protocol's signs: the hand's
+``actuate`` takes the force the device puts on the hand, the robot's ``measure`` gives the force
+the environment puts on the robot, both along +axis. These model their physics in a few lines,
 explicitly (a real device's is in the hardware); they are not the project's plants.
 """
 
@@ -38,8 +40,9 @@ class PressingHand:
         return self.x.copy(), self.v.copy()
 
     def actuate(self, force_n: np.ndarray) -> None:
+        """``force_n``: what the device's motor pushes the handle with, along +axis."""
         target = 0.025 * (1.0 - math.cos(2 * math.pi * 0.5 * self.t)) / 2
-        accel = (300.0 * (target - self.x) - 20.0 * self.v - force_n) / 1.5
+        accel = (300.0 * (target - self.x) - 20.0 * self.v + force_n) / 1.5
         self.v = self.v + self.dt * accel  # semi-implicit Euler: stable at 1 kHz
         self.x = self.x + self.dt * self.v
         self.t += self.dt
@@ -54,7 +57,8 @@ class SpringRobot:
         self.v = np.zeros(dof)
 
     def force(self) -> np.ndarray:
-        force: np.ndarray = np.where(self.x > WALL_M, WALL_N_PER_M * (self.x - WALL_M), 0.0)
+        """The wall's force on the robot, along +axis: it pushes back (negative) once pressed."""
+        force: np.ndarray = np.where(self.x > WALL_M, -WALL_N_PER_M * (self.x - WALL_M), 0.0)
         return force
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:

@@ -233,7 +233,8 @@ class Service:
     """Why the daemon stopped before its time (the operator's refused handshake, a dead link
     under ``dead_link_ns``), if it did."""
     say_link: bool = False
-    """Print a line on stderr when the link changes (the daemons; not the embedding API)."""
+    """Print a line on stderr when the link changes, and at a device's first fault of each
+    kind (the daemons; not the embedding API)."""
     dead_link_ns: int | None = None
     """Stop with a failure once the link has not carried data both ways this long
     (``--exit-on-dead-link``; None: never)."""
@@ -249,6 +250,7 @@ class Service:
     """The collections the tick thread ran between ticks: duration p50/p99/max."""
     _pending: list[Record] = field(default_factory=list)
     _log_failure_said: bool = False
+    _faults_said: set[str] = field(default_factory=set)
     _closed: bool = False
     _buffer: bytearray = field(default_factory=lambda: bytearray(MAX_DATAGRAM_BYTES))
     _shares_port: bool = False
@@ -495,6 +497,7 @@ class Service:
         self._send_all()
         self._drain_events(now)
         self._drain_device_faults(now)
+        self._check_sign()
         if self.recorder is not None and self.sink is not None:
             # Received datagrams and events since the last tick, then this tick: one batch.
             self._pending.extend(self.recorder.handshakes(now))
@@ -509,6 +512,14 @@ class Service:
             self.done = True
         self._check_dead_link(now)
         return result
+
+    def _check_sign(self) -> None:
+        """A device with the other sign of force (:mod:`hapnet.devices.sign`) ends the run
+        (exit 1): it is held safe for good, and a module that must be mended is no link."""
+        sign_fault = getattr(self.device, "sign_fault", None)
+        if sign_fault is not None and self.failure is None:
+            self.failure = f"the device's force has the other sign: {sign_fault}"
+            self.done = True
 
     def _check_dead_link(self, now_ns: int) -> None:
         """``--exit-on-dead-link``: the link down or one-way that long ends the run (exit 1)."""
@@ -542,6 +553,8 @@ class Service:
             return
         for fault in take():
             self.event_counts["DeviceFaulted"] += 1
+            if self.say_link and fault.kind not in self._faults_said:
+                self._say_fault(fault.kind, fault.detail)
             if self.recorder is not None:
                 event = events.DeviceFaulted(self.endpoint.ticks - 1, fault.kind, fault.detail)
                 if (record := self.recorder.event(event, now_ns)) is not None:
@@ -554,6 +567,15 @@ class Service:
                 self._pending.append(record)
             if isinstance(event, events.LinkChanged) and self.say_link:
                 self._say_link(event)
+
+    def _say_fault(self, kind: str, detail: str) -> None:
+        """A line on stderr the first time the device faults by each kind (the rest are counted
+        in the summary and logged as ``DeviceFaulted``): a flaky device is a few lines a run."""
+        self._faults_said.add(kind)
+        role = self.endpoint.config.role
+        with contextlib.suppress(OSError):
+            print(f"{role}: device fault {kind}, held in its safe state: {detail}",
+                  file=sys.stderr, flush=True)  # fmt: skip
 
     def _say_link(self, event: events.LinkChanged) -> None:
         """A line on stderr (the journal, under systemd) each time the link changes: a few a

@@ -8,6 +8,12 @@ plus Force Dimension's SDK and its drivers or udev rules).
 (each -1 on error, with ``dhd.errorGetLastStr()``), ``dhd.enableForce(...)`` and
 ``dhd.close(ID)``, as the binding's documentation shows them. hapnet's DoF 0, 1, 2 are the
 device's x, y, z in its own frame (metres, m/s, newtons); the others are left at zero force.
+
+**Sign.** The SDK's ``dhdSetForce`` sets "the force to be applied to the end-effector", in the
+device's frame: the force the device puts on the hand, which is the device protocol's
+``actuate(force_n)`` (docs/devices.md §Convention), so forces pass through unchanged; a stand-in
+with that physics pins it (``tests/devices/test_forcedimension.py``).
+
 Run it with ``hapnet operator --device forcedimension --max-force-n 12`` (set the limit to the
 device's rating: an omega.3 gives 12 N continuously).
 """
@@ -58,7 +64,8 @@ class ForceDimensionDevice:
         )
 
     def actuate(self, force_n: FloatArray) -> None:
-        """Apply ``force_n`` on the first ``dof`` axes (the rest zero)."""
+        """Apply ``force_n`` to the end effector (on the hand) on the first ``dof`` axes, the
+        rest zero."""
         self._force[: self.dof] = [float(v) for v in force_n]
         self._check(self.dhd.setForce(self._force, ID=self.device_id), "setForce")
 

@@ -51,8 +51,9 @@ class MmOperatorPort(OperatorPort):
         clock_ns: Callable[[], int],
         device_damping_n_s_per_m: float | None = None,
         added_compliance_m_per_n: float = 0.0,
+        check_sign: bool = True,
     ) -> None:
-        super().__init__(device, 1.0, dof, limits, clock_ns)  # b: no waves on this link
+        super().__init__(device, 1.0, dof, limits, clock_ns, ts_s=ts_s, check_sign=check_sign)
         render = RenderLimits(
             ts_s,
             max_force_n=limits.max_force_n,
@@ -92,14 +93,14 @@ class MmOperatorPort(OperatorPort):
         if np.any(np.abs(rendered.model_force_n) >= self.limits.max_force_n):
             self.clipped_ticks += 1
         self.force_n = rendered.force_n
-        self._actuate(self.force_n)
+        self._display(self.force_n)
         self._held = None
         return np.stack([self.position_m, self.velocity_m_per_s])
 
     def _hold(self) -> FloatArray:
         """No force; the robot is told to hold where the hand was when this side went safe."""
         self.force_n = np.zeros(self.dof)
-        self._actuate(self.force_n)
+        self._display(self.force_n)
         if self._held is None:
             self._held = self.position_m.copy()
         return np.stack([self._held, np.zeros(self.dof)])
@@ -116,8 +117,9 @@ class MmTeleoperatorPort(TeleoperatorPort):
         ts_s: float,
         limits: PortLimits,
         clock_ns: Callable[[], int],
+        check_sign: bool = True,
     ) -> None:
-        super().__init__(device, 1.0, dof, limits, clock_ns)  # b: no waves on this link
+        super().__init__(device, 1.0, dof, limits, clock_ns, ts_s=ts_s, check_sign=check_sign)
         self.ts_s = ts_s
         self.estimator = ContactEstimator((dof,))
         self._alpha = 1.0 - float(np.exp(-ts_s / SETPOINT_TAU_S))

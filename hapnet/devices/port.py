@@ -41,9 +41,26 @@ from hapnet.core.wave import (
     teleop_velocity,
     teleop_wave_out,
 )
+from hapnet.devices.sign import ContactWork, HandleResponse
 from hapnet.errors import ConfigError
 
-FAULT_KINDS = ("exception", "not_finite", "shape", "out_of_range", "late", "actuate_failed")
+
+def device_force(force_n: FloatArray) -> FloatArray:
+    """Between the channel's sign of force and the device protocol's, either way: the negative
+    (``+ 0.0`` turns ``−0`` into ``0``; every other value is negated exactly)."""
+    flipped: FloatArray = -force_n + 0.0
+    return flipped
+
+
+FAULT_KINDS = (
+    "exception",
+    "not_finite",
+    "shape",
+    "out_of_range",
+    "late",
+    "actuate_failed",
+    "sign",
+)
 """Why a port went to its safe state."""
 
 
@@ -98,12 +115,26 @@ class _Port:
         dof: int,
         limits: PortLimits,
         clock_ns: Callable[[], int],
+        *,
+        ts_s: float,
+        check_sign: bool = True,
     ) -> None:
         self.device = device
         self.b = check_impedance(b_n_s_per_m)
         self.dof = dof
         self.limits = limits
         self.clock_ns = clock_ns
+        self.handle = HandleResponse(dof, ts_s)
+        """The operator's sign check (Newton at the handle, :mod:`hapnet.devices.sign`)."""
+        self.contact = ContactWork(dof, ts_s)
+        """The teleoperator's sign check (a passive environment)."""
+        self.checks_sign = check_sign
+        """Whether the sign checks run (off only for batches of simulated plants, whose sign
+        is the protocol's by construction: ``tests/devices/test_sign.py``)."""
+        self.sign_fault: str | None = None
+        """Why this side's device keeps the other sign of force, once a check found it: the side
+        stays safe for the rest of the run (a module's convention does not mend itself)."""
+        self._observed = False
         self.position_m = np.zeros(dof)
         self.velocity_m_per_s = np.zeros(dof)
         self.force_n = np.zeros(dof)
@@ -130,6 +161,15 @@ class _Port:
         self._last_kind = kind
         self.faulted = True
         self._good = 0
+
+    def _reversed(self, dof: int, what: str) -> None:
+        """A sign check found the device's force reversed on ``dof``: fault, for good."""
+        self.sign_fault = (
+            f"DoF {dof}: {what} (docs/devices.md §Convention: actuate(force_n) is the force the "
+            "device puts on the hand, measure()'s force the environment's on the robot, both "
+            "along +axis)"
+        )
+        self._fault("sign", self.sign_fault)
 
     def _vector(self, value: Any, what: str) -> FloatArray | None:
         try:
@@ -176,17 +216,36 @@ class _Port:
         if measured is not None and np.any(np.abs(measured[1]) > limit):
             self._fault("out_of_range", f"velocity {measured[1].tolist()} m/s beyond ±{limit:g}")
             return None
+        if measured is not None and self.sign_fault is None and self.checks_sign:
+            self._observed = True
+            reversed_dof = self.handle.observe(measured[1].tolist())
+            if reversed_dof is not None:
+                self._reversed(
+                    reversed_dof, "the handle accelerated against the force the device was given"
+                )
         return measured
 
     def _measure_robot(self) -> tuple[FloatArray, FloatArray] | None:
-        """A robot's ``(position, contact force)``, or None (and a fault) if it is not good or
-        the force is beyond the contact force limit."""
+        """A robot's ``(position, f_t)``, or None (and a fault) if it is not good or the force
+        is beyond the contact force limit. The device gives the force the environment puts on
+        the robot; ``f_t``, the channel's sign, is the force the robot puts on the environment,
+        its negative."""
         measured = self._measure()
         limit = self.limits.max_contact_force_n
         if measured is not None and np.any(np.abs(measured[1]) > limit):
             self._fault("out_of_range", f"force {measured[1].tolist()} N beyond ±{limit:g}")
             return None
-        return measured
+        if measured is None:
+            return None
+        position, force = measured[0], device_force(measured[1])
+        if self.sign_fault is None and self.checks_sign:
+            reversed_dof = self.contact.observe(position.tolist(), force.tolist())
+            if reversed_dof is not None:
+                self._reversed(
+                    reversed_dof,
+                    "the robot did negative work on what it touched (an active environment)",
+                )
+        return position, force
 
     def _actuate(self, command: FloatArray) -> None:
         try:
@@ -196,7 +255,7 @@ class _Port:
 
     def _coupled(self, measured: tuple[FloatArray, FloatArray] | None) -> bool:
         """Whether this tick couples: measured well, and not within a fault's recovery."""
-        if measured is None:
+        if measured is None or self.sign_fault is not None:
             return False
         if self.faulted:
             self._good += 1
@@ -238,7 +297,7 @@ class OperatorPort(_Port):
         wanted = operator_force(v, h_l, self.b)
         force = self._clip(wanted, self.limits.max_force_n)
         self.force_n = force
-        self._actuate(force)
+        self._display(force)
         g_l = operator_wave_out(v, h_l, self.b)
         if np.any(force != wanted):
             # The channel must not be credited with more than the hand put in, v·f_clip: with
@@ -255,9 +314,20 @@ class OperatorPort(_Port):
             self.position_m, self.velocity_m_per_s = measured
         return self._hold()
 
+    def _display(self, force_c: FloatArray) -> None:
+        """Display ``f_c``, the force the hand puts on the port (the channel's sign), as the
+        device protocol's force: the device on the hand along +axis, ``−f_c``."""
+        on_hand = device_force(force_c)
+        self._actuate(on_hand)
+        if self._observed:
+            self.handle.applied(on_hand.tolist())
+        elif self.checks_sign:  # a tick whose velocity was not observed: the check starts again
+            self.handle = HandleResponse(self.dof, self.handle.ts_s)
+        self._observed = False
+
     def _hold(self) -> FloatArray:
         self.force_n = np.zeros(self.dof)
-        self._actuate(self.force_n)
+        self._display(self.force_n)
         return np.zeros(self.dof)
 
 
@@ -293,7 +363,7 @@ class TeleoperatorPort(_Port):
         """The watchdog's safe state: measure (for the log), command zero velocity (hold)."""
         measured = self._measure()
         if measured is not None:
-            self.position_m, self.force_n = measured
+            self.position_m, self.force_n = measured[0], device_force(measured[1])
         return self._hold()
 
     def _hold(self) -> FloatArray:

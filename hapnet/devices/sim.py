@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from hapnet.core.energy import FloatArray
+from hapnet.devices.port import device_force
 from hapnet.plant.device import HsiArm, Teleoperator
 from hapnet.plant.environment import Environment
 from hapnet.plant.operator import Intent
@@ -36,8 +37,9 @@ class SimulatedHand:
         return self.plant.position_m.copy(), self.plant.velocity_m_per_s.copy()
 
     def actuate(self, force_n: FloatArray) -> None:
-        """Display ``force_n`` for one tick (the plant advances)."""
-        self.plant.push(np.asarray(force_n, dtype=np.float64))
+        """Push the hand with ``force_n`` (along +axis) for one tick (the plant advances; its
+        ``push`` takes the force against the hand, the negative)."""
+        self.plant.push(device_force(np.asarray(force_n, dtype=np.float64)))
 
 
 class SimulatedRobot:
@@ -55,8 +57,9 @@ class SimulatedRobot:
         return robot
 
     def measure(self) -> tuple[FloatArray, FloatArray]:
-        """Position now, and the contact force of the last tick."""
-        return self.plant.position_m.copy(), self.plant.force_n.copy()
+        """Position now, and the force the environment put on the robot during the last tick
+        (the plant's ``force_n`` is the robot's on the environment, the negative)."""
+        return self.plant.position_m.copy(), device_force(self.plant.force_n)
 
     def actuate(self, velocity_m_per_s: FloatArray) -> None:
         """Track ``velocity_m_per_s`` for one tick (the plant advances)."""

@@ -97,7 +97,9 @@ def _run(config: SimConfig, batch: Explorations, seed: int) -> Cues:
     hsi: Any = HsiArm(config.b_n_s_per_m, config.ts_s, batch.intent, batch.arm)
     to: Any = Teleoperator(config.b_n_s_per_m, config.ts_s, config.environment, channels)
     if get_codec(config.codec).model_mediated:
-        hsi, to = mm_ports(config, hsi, to, batch.channels)
+        # The plants keep the protocol's sign by construction (tests/devices/test_sign.py);
+        # a check per trial channel in Python would cost more than the trials.
+        hsi, to = mm_ports(config, hsi, to, batch.channels, check_sign=False)
     # Each channel is one trial: an event codec runs one codec per trial (a bank), and mm one
     # byte bucket per trial.
     command = SimPath(config, seed=2 * seed + 1, channels=channels, sized=False, independent=True)

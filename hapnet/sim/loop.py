@@ -466,8 +466,9 @@ def simulate(config: SimConfig) -> SimRun:
         hand, robot = SimulatedHand(b, ts, intent), SimulatedRobot(b, ts, env, config.dof)
         hand.plant, robot.plant = hsi, to  # the configured arm and servo
         no_clock = _virtual_clock  # a simulated measure() is never late
-        hsi = OperatorPort(hand, b, config.dof, PortLimits(max_force_n=PEAK_FORCE_N), no_clock)
-        to = TeleoperatorPort(robot, b, config.dof, PortLimits(max_force_n=PEAK_FORCE_N), no_clock)
+        limits = PortLimits(max_force_n=PEAK_FORCE_N)
+        hsi = OperatorPort(hand, b, config.dof, limits, no_clock, ts_s=ts)
+        to = TeleoperatorPort(robot, b, config.dof, limits, no_clock, ts_s=ts)
     command = SimPath(config, seed=config.seed * 2 + 1)
     reflection = SimPath(config, seed=config.seed * 2 + 2, path="reflection")
     traces = run_loop(config, hsi, to, command, reflection)
@@ -480,18 +481,27 @@ def simulate(config: SimConfig) -> SimRun:
 
 
 def mm_ports(
-    config: SimConfig, hsi: HsiArm, to: Teleoperator, dof: int
+    config: SimConfig, hsi: HsiArm, to: Teleoperator, dof: int, check_sign: bool = True
 ) -> tuple[MmOperatorPort, MmTeleoperatorPort]:
     """The simulated plants ``hsi`` and ``to`` (any channel count ``dof``) as the model-mediated
-    link's two sides: measured, then actuated, through the device protocol's adapters."""
+    link's two sides: measured, then actuated, through the device protocol's adapters
+    (``check_sign``: their sign checks, :mod:`hapnet.devices.sign`)."""
     limits = PortLimits(max_force_n=PEAK_FORCE_N)
     added = config.mm_added_compliance_mm_per_n * 1e-3
     hand = SimulatedHand.of(hsi)
     return (
         MmOperatorPort(
-            hand, dof, config.ts_s, limits, _virtual_clock, added_compliance_m_per_n=added
+            hand,
+            dof,
+            config.ts_s,
+            limits,
+            _virtual_clock,
+            added_compliance_m_per_n=added,
+            check_sign=check_sign,
         ),
-        MmTeleoperatorPort(SimulatedRobot.of(to), dof, config.ts_s, limits, _virtual_clock),
+        MmTeleoperatorPort(
+            SimulatedRobot.of(to), dof, config.ts_s, limits, _virtual_clock, check_sign=check_sign
+        ),
     )
 
 

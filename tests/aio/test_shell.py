@@ -96,7 +96,7 @@ def test_a_device_fault_is_an_event_a_log_record_and_a_summary_count() -> None:
             pass
 
     pair = make_pair("eds", 10)
-    port = OperatorPort(Unplugged(), 40.0, 1, PortLimits(), lambda: 0)
+    port = OperatorPort(Unplugged(), 40.0, 1, PortLimits(), lambda: 0, ts_s=1e-3)
     service = Service(pair.op, port, ("127.0.0.1", 0))
     service.recorder = Recorder(pair.op)
     for n in range(5):

@@ -22,6 +22,7 @@ from hapnet.devices.registry import load_factory, open_device
 from hapnet.errors import ConfigError
 from hapnet.keys import LOOPBACK_KEY, generate_key_file
 from hapnet.record.reader import read_log
+from tests.procs import free_port, run_pair
 from tests.results import load_result
 
 pytestmark = pytest.mark.slow
@@ -39,7 +40,7 @@ DEVICES = dedent(
             return self.x.copy(), self.v.copy()
         def actuate(self, force):
             target = 0.02 * (1 - math.cos(math.pi * self.t))
-            self.v = self.v + self.dt * (300 * (target - self.x) - 20 * self.v - force) / 1.5
+            self.v = self.v + self.dt * (300 * (target - self.x) - 20 * self.v + force) / 1.5
             self.x = self.x + self.dt * self.v
             self.t += self.dt
 
@@ -47,13 +48,33 @@ DEVICES = dedent(
         def __init__(self, dof, dt):
             self.dt, self.x, self.v = dt, np.zeros(dof), np.zeros(dof)
         def measure(self):
-            return self.x.copy(), np.where(self.x > 0.01, 300 * (self.x - 0.01), 0.0)
+            return self.x.copy(), np.where(self.x > 0.01, -300 * (self.x - 0.01), 0.0)
         def actuate(self, velocity):
             self.v = self.v + (self.dt / 0.005) * (velocity - self.v)
             self.x = self.x + self.dt * self.v
 
+    class ReversedHand(Hand):
+        """A module that took actuate()'s force as the hand's on the device (the other sign)."""
+        def actuate(self, force):
+            super().actuate(-force)
+
     def hand(dof, period_s):
         return Hand(dof, period_s)
+
+    def reversed_hand(dof, period_s):
+        return ReversedHand(dof, period_s)
+
+    class FlakyHand(Hand):
+        """A hand whose measure() fails once every 200 calls (a USB hiccup)."""
+        calls = 0
+        def measure(self):
+            self.calls += 1
+            if self.calls % 200 == 0:
+                raise OSError("USB hiccup")
+            return super().measure()
+
+    def flaky_hand(dof, period_s):
+        return FlakyHand(dof, period_s)
 
     def robot(dof, period_s):
         return Robot(dof, period_s)
@@ -139,6 +160,58 @@ def test_a_device_module_drives_both_daemons_over_udp(devices: Path) -> None:
     assert felt.max() > 1.0, "the hand felt it"
 
 
+def test_a_device_with_the_other_sign_of_force_ends_the_run_saying_why(
+    devices: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The operator's module pushes the hand the wrong way: its side is held safe with the
+    ``sign`` fault once the handle moved against its force, and the daemon exits 1 at once
+    naming the convention (its --seconds is only a bound; the test waits for the exit)."""
+    monkeypatch.setenv("PYTHONPATH", f"{devices}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    key = devices / "link.key"
+    generate_key_file(key)
+    port = free_port()
+    common = ["--key-file", str(key), "--json", "--realtime", "off"]
+    op, _ = run_pair(
+        ["--listen", f"127.0.0.1:{port}", "--device", "testdevices:robot", *common],
+        ["--peer", f"127.0.0.1:{port}", "--device", "testdevices:reversed_hand",
+         "--seconds", "60", *common],
+    )  # fmt: skip
+    assert op.returncode == 1, op.stderr
+    assert "device fault sign, held in its safe state" in op.stderr
+    assert "the device's force has the other sign: DoF 0" in op.stderr
+    assert "docs/devices.md §Convention" in op.stderr
+    summary = load_result(op.stdout)
+    assert summary["device"]["faults"]["sign"] == 1
+    assert summary["ticks"] < 30_000, "ended by the fault, not by --seconds"
+
+
+@pytest.mark.parametrize("limit", [None, 0])
+def test_fail_on_fault_turns_device_faults_into_an_exit_status(
+    devices: Path, monkeypatch: pytest.MonkeyPatch, limit: int | None
+) -> None:
+    """A flaky device is said on stderr at its first fault and counted by kind at the exit; it
+    fails the run only past --fail-on-fault N."""
+    monkeypatch.setenv("PYTHONPATH", f"{devices}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    key = devices / "link.key"
+    generate_key_file(key)
+    port = free_port()
+    common = ["--key-file", str(key), "--json", "--realtime", "off"]
+    bound = [] if limit is None else ["--fail-on-fault", str(limit)]
+    op, _ = run_pair(
+        ["--listen", f"127.0.0.1:{port}", "--device", "testdevices:robot", *common],
+        ["--peer", f"127.0.0.1:{port}", "--device", "testdevices:flaky_hand", "--seconds", "1",
+         *bound, *common],
+    )  # fmt: skip
+    faults = load_result(op.stdout)["device"]["faults"]["exception"]
+    assert faults >= 1, op.stderr
+    assert op.stderr.count("device fault exception, held in its safe state: measure()") == 1
+    assert f"the device faulted {faults} time(s) (exception {faults})" in op.stderr
+    if limit is None:
+        assert op.returncode == 0, op.stderr
+    else:
+        assert op.returncode == 1 and f"device faults > --fail-on-fault {limit}" in op.stderr
+
+
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
@@ -202,7 +275,8 @@ def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path) -> None:
     actuate = hand.actuate
 
     def noting_actuate(force_n: np.ndarray) -> None:
-        displayed_n[0] = max(displayed_n[0], float(np.max(force_n)))
+        # The device pushes the pressing hand back, along -x (docs/devices.md §Convention).
+        displayed_n[0] = max(displayed_n[0], float(np.max(-np.asarray(force_n))))
         actuate(force_n)
 
     hand.actuate = noting_actuate

@@ -78,7 +78,8 @@ def test_measure_and_actuate_map_dof_to_the_device_axes(dhd: StandInDhd) -> None
 
 
 def test_behind_the_port_a_binding_error_is_a_fault_and_zero_force(dhd: StandInDhd) -> None:
-    port = OperatorPort(open_device("forcedimension", 1, 1e-3), 40.0, 1, PortLimits(), lambda: 0)
+    device = open_device("forcedimension", 1, 1e-3)
+    port = OperatorPort(device, 40.0, 1, PortLimits(), lambda: 0, ts_s=1e-3)
     port.step(np.array([0.0]))
     dhd.fail_next = "position"
     assert np.array_equal(port.step(np.array([0.5])), [0.0])
@@ -98,3 +99,58 @@ def test_no_device_or_no_bindings_is_a_config_error(monkeypatch: pytest.MonkeyPa
         open_device("forcedimension", 1, 1e-3)
     with pytest.raises(ConfigError, match="1 to 3"):
         ForceDimensionDevice(StandInDhd(), 4)
+
+
+class PhysicalDhd(StandInDhd):
+    """The SDK as its documentation describes the physics: ``dhdSetForce`` sets "the force to
+    be applied to the end-effector", so the handle (0.2 kg, held by a hand of 200 N/m and
+    5 N·s/m about 0) accelerates along it; ``dhdGetLinearVelocity`` is the SDK's windowed
+    estimate (the position's change over the last 20 ms, its default window). ``reverse``: a
+    device wired the other way round."""
+
+    def __init__(self, reverse: bool = False) -> None:
+        super().__init__()
+        self.reverse = reverse
+        self.x, self.v, self.force = 0.002, 0.0, 0.0
+        self.history = [self.x] * 21
+
+    def getPosition(self, out: list[float], ID: int = -1) -> int:  # noqa: N802, N803
+        out[:] = [self.x, 0.0, 0.0]
+        return 0
+
+    def getLinearVelocity(self, out: list[float], ID: int = -1) -> int:  # noqa: N802, N803
+        out[:] = [(self.history[-1] - self.history[0]) / 0.020, 0.0, 0.0]
+        return 0
+
+    def setForce(self, f: list[float], ID: int = -1) -> int:  # noqa: N802, N803
+        super().setForce(f)
+        applied = -f[0] if self.reverse else f[0]
+        self.v += 1e-3 * (applied - 200.0 * self.x - 5.0 * self.v) / 0.2
+        self.x += 1e-3 * self.v
+        self.history = [*self.history[1:], self.x]
+        return 0
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_the_adapter_keeps_the_sdks_sign_of_force(
+    monkeypatch: pytest.MonkeyPatch, reverse: bool
+) -> None:
+    """Behind the port with nothing received, the link is the damper b on the hand: a handle
+    released 2 mm from rest settles with the adapter's sign (dhdSetForce's force is on the
+    end-effector, the protocol's), and the sign check never trips; a device wired the other
+    way round is a negative damper, caught and held safe before it runs away."""
+    physical = PhysicalDhd(reverse)
+    package = types.ModuleType("forcedimension_core")
+    package.dhd = physical  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "forcedimension_core", package)
+    device = open_device("forcedimension", 1, 1e-3)
+    port = OperatorPort(device, 40.0, 1, PortLimits(), lambda: 0, ts_s=1e-3)
+    for _ in range(1000):
+        port.step(np.array([0.0]))
+    if not reverse:
+        assert port.sign_fault is None and abs(physical.x) < 1e-4, "settled"
+        # The hand's spring pulls the handle back toward 0 (along -x): the damper resists that.
+        assert physical.forces[5][0] > 0.0, "the damper's force opposed the handle's motion"
+    else:
+        assert port.faults["sign"] == 1 and port.sign_fault is not None
+        assert abs(physical.x) < 0.31 and physical.forces[-1] == [0.0, 0.0, 0.0], "held safe"

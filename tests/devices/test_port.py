@@ -48,11 +48,11 @@ class Clock:
 def operator(
     device: Scripted, limits: PortLimits | None = None, clock: Clock | None = None
 ) -> OperatorPort:
-    return OperatorPort(device, B, 1, limits or PortLimits(), clock or Clock())
+    return OperatorPort(device, B, 1, limits or PortLimits(), clock or Clock(), ts_s=1e-3)
 
 
 def teleoperator(device: Scripted, limits: PortLimits | None = None) -> TeleoperatorPort:
-    return TeleoperatorPort(device, B, 1, limits or PortLimits(), Clock())
+    return TeleoperatorPort(device, B, 1, limits or PortLimits(), Clock(), ts_s=1e-3)
 
 
 @settings(max_examples=200)
@@ -61,7 +61,8 @@ def test_operator_scattering_is_exact_when_not_clipped(v: float, h_l: float) -> 
     device = Scripted((0.01,), (v,))
     port = operator(device, PortLimits(max_force_n=1e6))
     g_l = port.step(np.array([h_l]))
-    f_c = device.commands[-1][0]
+    on_hand = device.commands[-1][0]  # the device protocol: the force the device puts on the hand
+    f_c = -on_hand  # the hand's on the port: what the channel is credited with, times v
     assert f_c == pytest.approx(B * v - math.sqrt(2 * B) * h_l)
     assert v * f_c == pytest.approx(0.5 * (g_l[0] ** 2 - h_l**2), abs=1e-9)
 
@@ -73,9 +74,9 @@ def test_a_clipped_operator_force_never_credits_the_channel_with_more_than_the_h
 ) -> None:
     device = Scripted((0.01,), (v,))
     g_l = operator(device, PortLimits(max_force_n=limit)).step(np.array([h_l]))
-    f = device.commands[-1][0]
-    assert abs(f) <= limit
-    assert 0.5 * (g_l[0] ** 2 - h_l**2) <= v * f + 1e-9
+    on_hand = device.commands[-1][0]
+    assert abs(on_hand) <= limit
+    assert 0.5 * (g_l[0] ** 2 - h_l**2) <= v * -on_hand + 1e-9
 
 
 @settings(max_examples=300)
@@ -83,7 +84,7 @@ def test_a_clipped_operator_force_never_credits_the_channel_with_more_than_the_h
 def test_a_clipped_velocity_command_never_returns_more_than_the_robot_absorbed(
     force: float, g_r: float, limit: float
 ) -> None:
-    device = Scripted((0.01,), (force,))
+    device = Scripted((0.01,), (-force,))  # the environment's on the robot: -force
     h_r = teleoperator(device, PortLimits(max_velocity_m_per_s=limit)).step(np.array([g_r]))
     v = device.commands[-1][0]
     assert abs(v) <= limit
@@ -92,11 +93,24 @@ def test_a_clipped_velocity_command_never_returns_more_than_the_robot_absorbed(
 
 
 def test_teleoperator_scattering_is_exact_when_not_clipped() -> None:
-    device = Scripted((0.02,), (3.0,))
+    device = Scripted((0.02,), (-3.0,))  # the environment pushes the robot back along -x
     h_r = teleoperator(device).step(np.array([1.2]))
     v_c = device.commands[-1][0]
     assert v_c == pytest.approx((math.sqrt(2 * B) * 1.2 - 3.0) / B)
     assert h_r[0] == pytest.approx(1.2 - math.sqrt(2 / B) * 3.0)
+
+
+def test_the_convention_a_port_damper_resists_the_motion_and_a_wall_slows_the_robot() -> None:
+    """The device protocol's signs, physically (docs/devices.md §Convention): with nothing
+    received the operator's port is the damper ``b``, so a hand moving along +x is pushed back
+    along -x; a robot that the environment pushes along -x (a wall ahead) is commanded slower."""
+    hand = Scripted((0.01,), (0.1,))
+    operator(hand).step(np.array([0.0]))
+    assert hand.commands[-1][0] == pytest.approx(-B * 0.1)
+    free, pressed = Scripted((0.01,), (0.0,)), Scripted((0.01,), (-2.0,))
+    teleoperator(free).step(np.array([1.0]))
+    teleoperator(pressed).step(np.array([1.0]))
+    assert pressed.commands[-1][0] == pytest.approx(free.commands[-1][0] - 2.0 / B)
 
 
 def _faults(port: Any) -> list[str]:
@@ -159,7 +173,7 @@ def test_clips_are_counted_and_the_safe_step_displays_nothing() -> None:
     device = Scripted((0.0,), (1.0,))
     port = operator(device, PortLimits(max_force_n=1.0))
     port.step(np.array([0.0]))
-    assert device.commands[-1][0] == 1.0 and port.clipped_ticks == 1
+    assert device.commands[-1][0] == -1.0 and port.clipped_ticks == 1
     assert np.array_equal(port.safe_step(), [0.0]) and np.array_equal(device.commands[-1], [0.0])
 
 
