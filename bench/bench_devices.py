@@ -1,7 +1,8 @@
 """What measuring a device costs the loop: the simulated plants as wave ports (the HSI solved
 implicitly with the wave, DESIGN.md §5 trap 1) against the same plants behind the device protocol
-(measured, then actuated: the explicit scattering of hapnet.devices.port). Prints a table; not a
-test.
+(measured, then actuated: the explicit scattering of hapnet.devices.port), and behind the
+impedance port (the robot commanded by a position set-point its servo holds). Prints a table;
+not a test.
 
 python bench/bench_devices.py [--seconds 10]
 python bench/bench_devices.py --signs [--seconds 4]  # docs/devices.md §Convention
@@ -22,7 +23,7 @@ import numpy as np
 
 import hapnet.sim.loop as loop
 from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
-from hapnet.devices.port import OperatorPort, TeleoperatorPort
+from hapnet.devices.port import ImpedancePort, OperatorPort, TeleoperatorPort
 from hapnet.devices.sign import CONTACT_FLOOR_N
 from hapnet.devices.sim import SimulatedHand, SimulatedRobot
 from hapnet.sim.loop import SimConfig, simulate
@@ -49,6 +50,7 @@ def _spy(cls: Any) -> Any:
 
 setattr(loop, "OperatorPort", _spy(OperatorPort))  # noqa: B010 (the simulator builds these)
 setattr(loop, "TeleoperatorPort", _spy(TeleoperatorPort))  # noqa: B010
+setattr(loop, "ImpedancePort", _spy(ImpedancePort))  # noqa: B010
 setattr(loop, "MmOperatorPort", _spy(MmOperatorPort))  # noqa: B010
 setattr(loop, "MmTeleoperatorPort", _spy(MmTeleoperatorPort))  # noqa: B010
 
@@ -161,7 +163,7 @@ def main() -> None:
     for env in ENVIRONMENTS:
         for codec, k in CASES:
             for delay in DELAYS_MS:
-                for device in ("sim", "sim-measured"):
+                for device in ("sim", "sim-measured", "sim-impedance"):
                     config = SimConfig(
                         codec=codec, k=k, env=env, seconds=args.seconds, delay_ms=delay,
                         device=device,

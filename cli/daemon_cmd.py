@@ -29,10 +29,9 @@ from hapnet.aio.service import (
 from hapnet.aio.tickloop import TickLoop
 from hapnet.config import DaemonConfig, load_config, parse_address
 from hapnet.core.codecs import codec_names, get_codec
-from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
-from hapnet.devices.port import OperatorPort, TeleoperatorPort
 from hapnet.devices.registry import open_device
-from hapnet.devices.sim import SimulatedHand, SimulatedRobot
+from hapnet.devices.sides import measured_side
+from hapnet.devices.sim import SimulatedHand, SimulatedImpedanceRobot, SimulatedRobot
 from hapnet.endpoint import Endpoint, WavePort
 from hapnet.errors import HapnetError
 from hapnet.health import health
@@ -128,7 +127,8 @@ def _common(command: F) -> F:
             default=None,
             metavar="NAME|MODULE:FACTORY",
             help="The device: sim (the simulated plant), sim-measured (the same, measured then "
-            "actuated like hardware), an installed device's name, or MODULE:FACTORY "
+            "actuated like hardware), sim-impedance (the same robot commanded by a position "
+            "set-point its own servo holds), an installed device's name, or MODULE:FACTORY "
             "(docs/devices.md) [sim].",
         ),
         click.option(
@@ -207,6 +207,10 @@ def _common(command: F) -> F:
     return command
 
 
+SIMULATED = ("sim", "sim-measured", "sim-impedance")
+"""The built-in devices: the simulated plants (``sim`` as wave ports; the others measured)."""
+
+
 def _device(config: DaemonConfig) -> WavePort:
     """The side's device: the simulated plant, or a measured device behind its port adapter
     (for mm, behind that link's sides, DESIGN.md §10: ``sim`` and ``sim-measured`` are the same
@@ -221,19 +225,25 @@ def _device(config: DaemonConfig) -> WavePort:
             return HsiArm(config.b, ts, intent)
         return Teleoperator(config.b, ts, env, (config.dof,))
     device: Any
-    if config.device in ("sim", "sim-measured"):
+    if config.device in SIMULATED:
+        robot = SimulatedImpedanceRobot if config.device == "sim-impedance" and not mm else None
         device = (
             SimulatedHand(config.b, ts, intent)
             if operator
-            else SimulatedRobot(config.b, ts, env, config.dof)
+            else (robot or SimulatedRobot)(config.b, ts, env, config.dof)
         )
     else:
         device = open_device(config.device, config.dof, ts)
-    if mm:
-        side = MmOperatorPort if operator else MmTeleoperatorPort
-        return side(device, config.dof, ts, config.port_limits(), time.monotonic_ns)
-    port = OperatorPort if operator else TeleoperatorPort
-    return port(device, config.b, config.dof, config.port_limits(), time.monotonic_ns, ts_s=ts)
+    return measured_side(
+        device,
+        role=config.role,
+        model_mediated=mm,
+        b_n_s_per_m=config.b,
+        dof=config.dof,
+        limits=config.port_limits(),
+        clock_ns=time.monotonic_ns,
+        ts_s=ts,
+    )
 
 
 Addresses = tuple[tuple[str, int], tuple[str, int] | None]
@@ -475,7 +485,8 @@ def _daemon_command(role: str, extra: list[Callable[[F], F]]) -> click.Command:
     Both sides must agree on --codec, --k, --dof, --b and the rate: a peer that differs is refused
     by name ("peer has k = 20; this side k = 10"). Exit status: 0 ok; 1 a runtime failure (a
     refused handshake: the operator exits at once, the teleoperator at the end of its run; with
-    --seconds, a link that never carried data both ways; --exit-on-dead-link; an internal
+    --seconds, a link that never carried data both ways; --exit-on-dead-link; --fail-on-late
+    or --fail-on-fault exceeded; a device with the other sign of force, at once; an internal
     error); 2 a usage error (a bad flag, a --peer written as an address that is none).
     """
     )

@@ -158,11 +158,13 @@ def _plot(run: SimRun, path: Path) -> None:
 )
 @click.option(
     "--device",
-    type=click.Choice(["sim", "sim-measured"]),
+    type=click.Choice(["sim", "sim-measured", "sim-impedance"]),
     default="sim",
     show_default=True,
     help="sim: the plants as wave ports (the HSI solved implicitly); sim-measured: the same "
-    "plants behind the device protocol, measured then actuated like hardware (docs/devices.md).",
+    "plants behind the device protocol, measured then actuated like hardware; sim-impedance: "
+    "sim-measured with the robot commanded by a position set-point its servo holds "
+    "(docs/devices.md).",
 )
 @mm_added_compliance_option()
 @click.option(

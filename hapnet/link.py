@@ -31,8 +31,7 @@ from hapnet.aio.service import CLOCK_OFFSET_NS, Service, attach_log
 from hapnet.aio.tickloop import RECEIVE_BUDGET, RECEIVE_BUDGET_FRACTION
 from hapnet.config import DaemonConfig, parse_address
 from hapnet.core.codecs import get_codec
-from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
-from hapnet.devices.port import OperatorPort, TeleoperatorPort
+from hapnet.devices.sides import measured_side
 from hapnet.endpoint import Endpoint, TickResult, WavePort
 from hapnet.record.sink import unique_paths
 from hapnet.summary import DaemonSummary
@@ -67,12 +66,16 @@ class Link:
         if callable(getattr(self.device, "step", None)):
             return self.device  # type: ignore[no-any-return]
         c = self.config
-        if get_codec(c.codec).model_mediated:  # mm's sides over the same device protocol
-            side = MmOperatorPort if c.role == "operator" else MmTeleoperatorPort
-            return side(self.device, c.dof, 1.0 / c.fs_hz, c.port_limits(), time.monotonic_ns)
-        port = OperatorPort if c.role == "operator" else TeleoperatorPort
-        limits = c.port_limits()
-        return port(self.device, c.b, c.dof, limits, time.monotonic_ns, ts_s=1.0 / c.fs_hz)
+        return measured_side(
+            self.device,
+            role=c.role,
+            model_mediated=get_codec(c.codec).model_mediated,
+            b_n_s_per_m=c.b,
+            dof=c.dof,
+            limits=c.port_limits(),
+            clock_ns=time.monotonic_ns,
+            ts_s=1.0 / c.fs_hz,
+        )
 
     def open(self) -> tuple[str, int]:
         """Bind the socket (and open the log); the bound address."""
@@ -117,7 +120,7 @@ class Link:
         slow work first: with two links stepped one after the other and the first step's
         handshake taking 9 ms, the second link's timeline started 9 ms late, every frame read
         as early, and 279 of 299 arrived "late" (measured). None once the link has failed (a
-        refused handshake: :attr:`failure`)."""
+        refused handshake, a device with the other sign of force: :attr:`failure`)."""
         service = self.service
         assert service is not None, "open() first"
         # Taken before the socket is read: a slow read must not move the timeline.

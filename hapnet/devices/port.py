@@ -21,6 +21,11 @@ counts the fault by kind and reports it (:meth:`take_faults`, logged as ``Device
 stays safe until measurements have been good for ``recover_ticks`` in a row. The force (operator)
 or velocity (teleoperator) command is clipped to its limit before ``actuate``, always, and every
 clip is counted. The clock is passed in (``clock_ns``), so all of this is testable without one.
+
+**Sign.** The device protocol's forces are the device's on the hand and the environment's on the
+robot, along +axis (docs/devices.md §Convention); the port works in eq. 6's ``f_c`` and ``f_t``,
+their negatives (:func:`device_force`). Its sign checks (:mod:`hapnet.devices.sign`) fault a
+device that has either the other way round (``sign``), for the rest of the run.
 """
 
 from __future__ import annotations
@@ -271,11 +276,18 @@ class _Port:
         return clipped
 
     def close(self) -> None:
-        """Actuate zero, then close the device if it can be (the daemon's exit)."""
-        self._actuate(np.zeros(self.dof))
+        """Actuate the safe command, then close the device if it can be (the daemon's exit)."""
+        command = self._safe_command()
+        if command is not None:
+            self._actuate(command)
         close = getattr(self.device, "close", None)
         if callable(close):
             close()
+
+    def _safe_command(self) -> FloatArray | None:
+        """What ``actuate`` gets to do nothing: zero force, zero velocity (None: nothing is
+        safe to send)."""
+        return np.zeros(self.dof)
 
     def summary(self) -> dict[str, int]:
         """Faults by kind and clipped ticks, for the exit summary."""
@@ -370,3 +382,140 @@ class TeleoperatorPort(_Port):
         self.velocity_m_per_s = np.zeros(self.dof)
         self._actuate(self.velocity_m_per_s)
         return np.zeros(self.dof)
+
+
+class ImpedancePort(TeleoperatorPort):
+    """A robot that holds contact with its own impedance loop, as the teleoperator's wave port.
+
+    Its device declares ``impedance = (stiffness_n_per_m, damping_n_s_per_m)`` and takes, in
+    ``actuate``, a position set-point ``x_d`` that its own loop (faster than the tick) tracks
+    with ``F = K_d·(x_d − x) + B_d·(ẋ_d − ẋ)``, the set-point moving at ``v_c`` over the tick.
+    The port terminates the wave on that virtual coupling, solved implicitly with the command
+    (as the simulated HSI is, DESIGN.md §5 trap 1): with ``x`` measured and ``v`` its change
+    over the last tick, the coupling's force at the end of this tick,
+    ``f = K_d·(x_d + Ts·v_c − x) + B_d·(v_c − v)``, and ``v_c = (√(2b)·g_r − f)/b`` give
+
+        ``v_c = (√(2b)·g_r − K_d·(x_d − x) + B_d·v) / (b + K_d·Ts + B_d)``
+
+    and ``h_r = g_r − √(2/b)·f``, so ``v_c·f = ½(g_r² − h_r²)`` exactly, as in velocity mode.
+    The loop closed through the network no longer uses a force measured a tick earlier against a
+    stiff contact (loop gain ``K_e·Ts/b``): its gain is the coupling's, and the contact is the
+    robot's own loop's to hold (DESIGN.md §5; docs/devices.md §Stiff contact). The measured
+    contact force is still read, limited, logged and sign-checked.
+    """
+
+    def __init__(
+        self,
+        device: Any,
+        b_n_s_per_m: float,
+        dof: int,
+        limits: PortLimits,
+        clock_ns: Callable[[], int],
+        *,
+        ts_s: float,
+        check_sign: bool = True,
+    ) -> None:
+        super().__init__(
+            device, b_n_s_per_m, dof, limits, clock_ns, ts_s=ts_s, check_sign=check_sign
+        )
+        self.stiffness_n_per_m, self.damping_n_s_per_m = declared_impedance(device)
+        self.ts_s = ts_s
+        self.setpoint_m: FloatArray | None = None
+        """The position set-point last sent (None before the first measurement)."""
+        self.coupling_force_n = np.zeros(dof)
+        """The coupling's force of the last tick, the channel's ``f_t`` (the robot's on the
+        set-point: what the operator feels)."""
+        self._previous: FloatArray | None = None
+
+    def step(self, g_r: FloatArray) -> FloatArray:
+        """One tick with the received wave ``g_r``: measure, move the set-point at ``v_c``,
+        send ``h_r`` from the coupling's force."""
+        measured = self._measure_robot()
+        if not self._coupled(measured):
+            return self._hold()
+        assert measured is not None
+        x, self.force_n = measured
+        self.position_m = x
+        v = self._velocity(x)
+        setpoint = x.copy() if self.setpoint_m is None else self.setpoint_m
+        k, c, b, ts = self.stiffness_n_per_m, self.damping_n_s_per_m, self.b, self.ts_s
+        root = math.sqrt(2.0 * b)
+        command = (root * g_r - k * (setpoint - x) + c * v) / (b + k * ts + c)
+        coupling = root * g_r - b * command  # = k·(x_d + Ts·v_c − x) + c·(v_c − v)
+        velocity = self._clip(command, self.limits.max_velocity_m_per_s)
+        self.velocity_m_per_s = velocity
+        self.coupling_force_n = coupling
+        self.setpoint_m = setpoint + ts * velocity
+        self._actuate(self.setpoint_m)
+        # A clipped set-point's speed: the same scaling of the force as in velocity mode.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(command != velocity, velocity / command, 1.0)
+        return teleop_wave_out(g_r, coupling * ratio, self.b)
+
+    def safe_step(self) -> FloatArray:
+        """The watchdog's safe state: measure (for the log), hold the set-point."""
+        measured = self._measure()
+        if measured is not None:
+            self.position_m, self.force_n = measured[0], device_force(measured[1])
+            if self.setpoint_m is None:
+                self.setpoint_m = self.position_m.copy()
+        return self._hold()
+
+    def _velocity(self, x: FloatArray) -> FloatArray:
+        previous = x if self._previous is None else self._previous
+        self._previous = x
+        velocity: FloatArray = (x - previous) / self.ts_s
+        return velocity
+
+    def _hold(self) -> FloatArray:
+        """Safe: the set-point stays where it is (the robot's loop holds there)."""
+        self.velocity_m_per_s = np.zeros(self.dof)
+        self.coupling_force_n = np.zeros(self.dof)
+        command = self._safe_command()
+        if command is not None:
+            self._actuate(command)
+        return np.zeros(self.dof)
+
+    def _safe_command(self) -> FloatArray | None:
+        """The set-point where it is, or, before any, where the robot is measured to be; None
+        if it cannot be measured (no set-point is safe then: zero is a place, not a stop)."""
+        if self.setpoint_m is None:
+            measured = self._measure()
+            if measured is None:
+                return None
+            self.position_m = measured[0]
+            self.setpoint_m = self.position_m.copy()
+        return self.setpoint_m
+
+
+def declared_impedance(device: Any) -> tuple[float, float]:
+    """A device's ``impedance = (stiffness_n_per_m, damping_n_s_per_m)``, checked."""
+    try:
+        stiffness, damping = (float(v) for v in device.impedance)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            "device", getattr(device, "impedance", None), "impedance = (stiffness, damping)"
+        ) from exc
+    if not (math.isfinite(stiffness) and math.isfinite(damping)) or stiffness < 0 or damping < 0:
+        raise ConfigError(
+            "device", (stiffness, damping), "impedance with stiffness >= 0 N/m, damping >= 0 N·s/m"
+        )
+    if stiffness + damping <= 0:
+        raise ConfigError("device", (stiffness, damping), "an impedance that is not zero")
+    return stiffness, damping
+
+
+def teleoperator_port(
+    device: Any,
+    b_n_s_per_m: float,
+    dof: int,
+    limits: PortLimits,
+    clock_ns: Callable[[], int],
+    *,
+    ts_s: float,
+    check_sign: bool = True,
+) -> TeleoperatorPort:
+    """The teleoperator's port for ``device``: :class:`ImpedancePort` if it declares an
+    ``impedance``, else the velocity-commanded :class:`TeleoperatorPort`."""
+    kind = ImpedancePort if getattr(device, "impedance", None) is not None else TeleoperatorPort
+    return kind(device, b_n_s_per_m, dof, limits, clock_ns, ts_s=ts_s, check_sign=check_sign)

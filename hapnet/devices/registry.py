@@ -30,7 +30,7 @@ def entry_points(group: str) -> EntryPoints:
 
 
 GROUP = "hapnet.devices"
-BUILTIN = ("sim", "sim-measured")
+BUILTIN = ("sim", "sim-measured", "sim-impedance")
 
 Factory = Callable[[int, float], Any]
 

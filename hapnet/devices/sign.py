@@ -82,28 +82,28 @@ class HandleResponse:
         f1, f2 = self._force
         reversed_dof = None
         d = self._decay
-        for i in range(self.dof):
-            v = float(velocity_m_per_s[i])
+        for i, v in enumerate(velocity_m_per_s):
             # dF of the last tick against the change of the velocity step it caused.
             x, y = f1[i] - f2[i], (v - v1[i]) - (v1[i] - v2[i])
-            if math.isnan(x + y):
-                continue  # the first ticks: not yet three velocities and two forces
-            s = self._sums[i]
-            for j, term in enumerate((1.0, x, y, x * y, x * x, y * y)):
-                s[j] = d * s[j] + term
-            correlation, spread = _centred(s)
-            if (
-                spread >= HANDLE_EXCITATION_N
-                and correlation < HANDLE_TRIP_CORRELATION
-                and reversed_dof is None
-            ):
-                reversed_dof = i
-        self._velocity = [[float(v) for v in velocity_m_per_s], v1]
+            if x != x or y != y:
+                continue  # NaN: the first ticks, not yet three velocities and two forces
+            s = self._sums[i]  # the same six sums, unrolled (this runs every tick)
+            s[0] = d * s[0] + 1.0
+            s[1] = d * s[1] + x
+            s[2] = d * s[2] + y
+            s[3] = d * s[3] + x * y
+            s[4] = d * s[4] + x * x
+            s[5] = d * s[5] + y * y
+            if reversed_dof is None:
+                correlation, spread = _centred(s)
+                if spread >= HANDLE_EXCITATION_N and correlation < HANDLE_TRIP_CORRELATION:
+                    reversed_dof = i
+        self._velocity = [list(velocity_m_per_s), v1]
         return reversed_dof
 
     def applied(self, force_on_hand_n: Sequence[float]) -> None:
         """The force the device was told to put on the hand this tick (after :meth:`observe`)."""
-        self._force = [[float(f) for f in force_on_hand_n], self._force[0]]
+        self._force = [list(force_on_hand_n), self._force[0]]
 
     def correlation(self, dof: int = 0) -> float:
         """The window's correlation of force steps with the handle's response (NaN: none yet)."""

@@ -64,3 +64,34 @@ class SimulatedRobot:
     def actuate(self, velocity_m_per_s: FloatArray) -> None:
         """Track ``velocity_m_per_s`` for one tick (the plant advances)."""
         self.plant.follow(np.asarray(velocity_m_per_s, dtype=np.float64))
+
+
+class SimulatedImpedanceRobot(SimulatedRobot):
+    """``sim-impedance``: the same robot, commanded by a position set-point that its own servo
+    tracks (``actuate(setpoint_m)``). The servo's gains are its declared impedance: the PI
+    velocity servo on the integrated command, ``F = K_v·(v_c − v) + K_p·(x_c − x)``, is that
+    coupling, ``K_d = K_p`` and ``B_d = K_v``, stepped at the plant's sub-steps."""
+
+    def __init__(self, b_n_s_per_m: float, period_s: float, env: Environment, dof: int) -> None:
+        super().__init__(b_n_s_per_m, period_s, env, dof)
+        self._setpoint = np.zeros(dof)
+
+    @classmethod
+    def of(cls, plant: Teleoperator) -> SimulatedImpedanceRobot:
+        robot = cls.__new__(cls)
+        robot.plant = plant
+        robot._setpoint = plant.command_position_m.copy()
+        return robot
+
+    @property
+    def impedance(self) -> tuple[float, float]:
+        """``(K_d, B_d)``: the servo's position and velocity gains."""
+        params = self.plant.params
+        return params.position_gain_n_per_m, params.velocity_gain_n_s_per_m
+
+    def actuate(self, setpoint_m: FloatArray) -> None:
+        """Track ``setpoint_m``, reached from the last one at constant speed over the tick."""
+        setpoint = np.asarray(setpoint_m, dtype=np.float64)
+        velocity = (setpoint - self._setpoint) / self.plant.ts_s
+        self._setpoint = setpoint.copy()
+        self.plant.follow(velocity)

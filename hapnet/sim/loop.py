@@ -43,8 +43,8 @@ from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
 from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
-from hapnet.devices.port import OperatorPort, PortLimits, TeleoperatorPort
-from hapnet.devices.sim import SimulatedHand, SimulatedRobot
+from hapnet.devices.port import ImpedancePort, OperatorPort, PortLimits, TeleoperatorPort
+from hapnet.devices.sim import SimulatedHand, SimulatedImpedanceRobot, SimulatedRobot
 from hapnet.errors import ConfigError
 from hapnet.plant.device import HsiArm, Teleoperator, TeleoperatorParams
 from hapnet.plant.environment import Environment, environment
@@ -90,7 +90,8 @@ class SimConfig:
     device: str = "sim"
     """``sim``: the plants as wave ports, the HSI solved implicitly with the wave; ``sim-measured``:
     the same plants behind the device protocol's adapters, measured then actuated as real
-    hardware is (:mod:`hapnet.devices`)."""
+    hardware is (:mod:`hapnet.devices`); ``sim-impedance``: the same, the robot commanded by a
+    position set-point its servo holds (:class:`~hapnet.devices.port.ImpedancePort`)."""
     mm_added_compliance_mm_per_n: float = 0.0
     """mm only: a compliance the operator renders in series with the model, to match the raw
     standard's displayed compliance when the user asks for it (:class:`RenderLimits`); 0: none."""
@@ -112,8 +113,8 @@ class SimConfig:
         limits.DOF.check("dof", self.dof)
         limits.WATCHDOG_MS.check("watchdog_ms", self.watchdog_ms)
         WaveFilter(self.wave_filter_hz, self.ts_s, (1,))  # validates the cut-off
-        if self.device not in ("sim", "sim-measured"):
-            raise ConfigError("device", self.device, "one of sim, sim-measured")
+        if self.device not in ("sim", "sim-measured", "sim-impedance"):
+            raise ConfigError("device", self.device, "one of sim, sim-measured, sim-impedance")
         added = self.mm_added_compliance_mm_per_n
         if not (math.isfinite(added) and 0.0 <= added <= 100.0):
             raise ConfigError("mm_added_compliance_mm_per_n", added, "0 to 100 mm/N")
@@ -462,13 +463,15 @@ def simulate(config: SimConfig) -> SimRun:
     spec = get_codec(config.codec)
     if spec.model_mediated:
         hsi, to = mm_ports(config, hsi, to, config.dof)
-    elif config.device == "sim-measured":
-        hand, robot = SimulatedHand(b, ts, intent), SimulatedRobot(b, ts, env, config.dof)
-        hand.plant, robot.plant = hsi, to  # the configured arm and servo
+    elif config.device in ("sim-measured", "sim-impedance"):
+        hand = SimulatedHand.of(hsi)  # the configured arm and servo
+        impedance = config.device == "sim-impedance"
+        robot = (SimulatedImpedanceRobot if impedance else SimulatedRobot).of(to)
         no_clock = _virtual_clock  # a simulated measure() is never late
         limits = PortLimits(max_force_n=PEAK_FORCE_N)
         hsi = OperatorPort(hand, b, config.dof, limits, no_clock, ts_s=ts)
-        to = TeleoperatorPort(robot, b, config.dof, limits, no_clock, ts_s=ts)
+        port = ImpedancePort if impedance else TeleoperatorPort
+        to = port(robot, b, config.dof, limits, no_clock, ts_s=ts)
     command = SimPath(config, seed=config.seed * 2 + 1)
     reflection = SimPath(config, seed=config.seed * 2 + 2, path="reflection")
     traces = run_loop(config, hsi, to, command, reflection)
