@@ -128,8 +128,10 @@ def _common(command: F) -> F:
             metavar="NAME|MODULE:FACTORY",
             help="The device: sim (the simulated plant), sim-measured (the same, measured then "
             "actuated like hardware), sim-impedance (the same robot commanded by a position "
-            "set-point its own servo holds), an installed device's name, or MODULE:FACTORY "
-            "(docs/devices.md) [sim].",
+            "set-point its own servo holds), mujoco:SCENE or mujoco-impedance:SCENE (the "
+            "teleoperator's robot and environment in MuJoCo: rigid, medium, soft, table or an "
+            "XML file; pip install 'hapnet[mujoco]'), an installed device's name, or "
+            "MODULE:FACTORY (docs/devices.md) [sim].",
         ),
         click.option(
             "--max-force-n",

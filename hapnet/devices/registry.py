@@ -68,8 +68,16 @@ def load_factory(spec: str) -> Factory:
     return factory  # type: ignore[no-any-return]
 
 
+MUJOCO = ("mujoco:", "mujoco-impedance:")
+"""``mujoco:SCENE``: a MuJoCo scene as the teleoperator's robot (:mod:`hapnet.devices.mujoco`)."""
+
+
 def open_device(spec: str, dof: int, period_s: float) -> Any:
     """Call the factory and check the device has ``measure`` and ``actuate``."""
+    if spec.startswith(MUJOCO):
+        from hapnet.devices.mujoco import open_scene  # the engine only when asked for
+
+        return open_scene(spec, dof, period_s)
     factory = load_factory(spec)
     try:
         device = factory(dof, period_s)

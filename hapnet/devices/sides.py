@@ -24,7 +24,11 @@ def measured_side(
 ) -> WavePort:
     """``device`` behind the port of ``role``: mm's sides for a model-mediated link, else the
     wave ports (the teleoperator's in impedance mode if the device declares an ``impedance``).
-    mm's teleoperator commands a velocity, so an impedance device there is a ConfigError."""
+    mm's teleoperator commands a velocity, so an impedance device there is a ConfigError, as is
+    a device that declares itself for the other side (``side = "teleoperator"``)."""
+    side = getattr(device, "side", role)
+    if side != role:
+        raise ConfigError("device", f"a device for the {side}", f"a device for the {role}")
     if model_mediated:
         if role == "operator":
             return MmOperatorPort(device, dof, ts_s, limits, clock_ns)
