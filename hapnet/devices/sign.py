@@ -13,8 +13,8 @@ with what the port claims, stays passive. Each side checks the physics it can se
   and a factor ``B·Ts/m`` ≈ 0.01 smaller). The check correlates each tick's force step with the
   next tick's change of velocity increment over an exponential window; a clearly negative
   correlation, once the force has moved enough to tell, is a reversed sign.
-* **Teleoperator, a passive environment** (:class:`ContactWork`): from the start of a contact
-  (the measured force above the sensor's noise) the work the robot has done on what it touches,
+* **Teleoperator, a passive environment** (:class:`ContactWork`): in contact (the measured force
+  above the sensor's noise), the work the robot has done on what it touches since the start,
   ``W = Σ f_t·Δx``, is the energy stored plus the energy dissipated, never below zero. A
   reversed force reads every press as negative work: ``W ≈ −Σ|f_t·Δx|``. The check trips when
   ``W`` is below half of minus the gross work for a sustained time; a stiff plate's rebound,
@@ -44,8 +44,8 @@ HANDLE_TRIP_CORRELATION = -0.5
 simulated plants (uncentred, while choosing this) was +0.58; with the wrong one, −0.998."""
 
 CONTACT_FLOOR_N = 0.2
-"""Below this contact force the environment stores no energy: the work's sum starts again. Above a
-force sensor's noise (a few 0.01 N for a 6-axis F/T sensor at 1 kHz), below any press felt."""
+"""Below this force the probe is out of contact and its motion adds no work. Above a force
+sensor's noise (a few 0.01 N for a 6-axis F/T sensor at 1 kHz), below any press felt."""
 CONTACT_MIN_WORK_J = 1e-4
 """The gross work a contact must have seen (0.1 mJ, a 1.6 mm press into the soft 77 N/m spring)
 before its sign is judged."""
@@ -125,15 +125,24 @@ def _centred(sums: list[float]) -> tuple[float, float]:
 
 class ContactWork:
     """A passive environment, per DoF: :meth:`observe` each tick's measured position and the
-    force the robot puts on the environment (``f_t``, the channel's sign)."""
+    force the robot puts on the environment (``f_t``, the channel's sign).
+
+    The work is summed over the whole run, in contact only (|f| at or above the floor: a
+    sensor's bias out of contact adds nothing). It is never started again at a contact's end: an
+    environment with mass can leave the probe while its spring is still pressed (a bounce, a
+    robot that stops hard when it goes safe) and give that energy back at the next touch, which
+    counted from there alone would read as negative work (MuJoCo's sprung plate did, under
+    injected device faults).
+    """
 
     def __init__(self, dof: int, ts_s: float) -> None:
         self.dof = dof
         self.trip_ticks = max(1, math.ceil(CONTACT_TRIP_S / ts_s - 1e-9))
         self._position: list[float] | None = None
         self.work_j = [0.0] * dof
-        """Work done on the environment since this contact began (0 out of contact)."""
+        """Work done on the environment in contact, since the start."""
         self.gross_j = [0.0] * dof
+        """``Σ|f_t·Δx|`` over the same ticks."""
         self._negative_ticks = [0] * dof
 
     def observe(self, position_m: Sequence[float], force_n: Sequence[float]) -> int | None:
@@ -144,7 +153,6 @@ class ContactWork:
         for i in range(self.dof):
             f = float(force_n[i])
             if previous is None or abs(f) < CONTACT_FLOOR_N:
-                self.work_j[i] = self.gross_j[i] = 0.0
                 self._negative_ticks[i] = 0
                 continue
             work = f * (self._position[i] - previous[i])  # the tick's force over its motion

@@ -14,7 +14,7 @@ import pytest
 
 import hapnet.sim.loop as loop
 from hapnet.devices.mujoco import SCENES, MujocoImpedanceRobot, MujocoRobot, scene_path
-from hapnet.devices.port import PortLimits
+from hapnet.devices.port import PortLimits, TeleoperatorPort
 from hapnet.devices.registry import open_device
 from hapnet.devices.sides import measured_side
 from hapnet.errors import ConfigError
@@ -132,3 +132,44 @@ def test_a_teleoperator_daemon_touches_a_mujoco_scene(tmp_path: Path) -> None:
     summary = load_result(to.stdout)
     assert summary["device"]["faults"]["sign"] == 0 and summary["session"]["sessions"] == 1
     assert load_result(op.stdout)["device"]["faults"]["sign"] == 0
+
+
+class _FlakyScene(_Scene):
+    """The scene behind a robot whose measure() fails once every 137 calls (the port goes safe
+    for 100 ticks and the robot stops hard, as a loaded machine's late measurements did in CI)."""
+
+    def of(self, plant: Any) -> MujocoRobot:
+        robot = super().of(plant)
+        measure, calls = robot.measure, [0]
+
+        def flaky() -> Any:
+            calls[0] += 1
+            if calls[0] % 137 == 0:
+                raise OSError("hiccup")
+            return measure()
+
+        robot.measure = flaky  # type: ignore[method-assign]
+        return robot
+
+
+@pytest.mark.parametrize("env", ["medium", "soft"])
+def test_a_sprung_plate_that_gives_its_energy_back_after_a_bounce_is_no_reversed_sign(
+    monkeypatch: pytest.MonkeyPatch, env: str
+) -> None:
+    """The scene's plate has mass: when the robot stops hard (its port safe after a fault) the
+    plate leaves it still pressed, and gives that energy back at the next touch. Counted from
+    that touch alone it read as an active environment (CI: a ``sign`` fault with the right
+    sign); counted over the run, as the check does, it is what the plate stored."""
+    monkeypatch.setattr(loop, "SimulatedRobot", _FlakyScene(env))
+    faults: list[str] = []
+    reversed_ = TeleoperatorPort._reversed
+
+    def spy(port: Any, dof: int, what: str) -> None:
+        faults.append(what)
+        reversed_(port, dof, what)
+
+    monkeypatch.setattr(TeleoperatorPort, "_reversed", spy)
+    simulate(
+        SimConfig(codec="raw", k=1, env=env, delay_ms=20.0, seconds=6.0, device="sim-measured")
+    )
+    assert faults == []
