@@ -2,9 +2,9 @@
 (the simulated hand behind the operator's port, the link, the teleoperator's port), the robot and
 what it touches either hapnet's plant (``sim-measured``) or a MuJoCo scene (hapnet.devices.mujoco,
 the packaged scenes of the same environments). Prints, per environment, codec and delay: the
-hand's peak force, force and position error against raw on the same robot, the displayed
-stiffness and its difference from hapnet's plant, passivity, and the engine's cost per tick
-(thread CPU of actuate(), labelled), with the load average. Not a test.
+hand's peak force, its force and position against the robot's (RMS), the displayed stiffness
+(against raw on the same robot) and its difference from hapnet's plant, passivity, and the
+engine's cost per tick (thread CPU of actuate(), labelled), with the load average. Not a test.
 
 python bench/bench_mujoco.py [--seconds 10] [--impedance]
 """

@@ -228,11 +228,11 @@ def _device(config: DaemonConfig) -> WavePort:
         return Teleoperator(config.b, ts, env, (config.dof,))
     device: Any
     if config.device in SIMULATED:
-        robot = SimulatedImpedanceRobot if config.device == "sim-impedance" and not mm else None
+        robot = SimulatedImpedanceRobot if config.device == "sim-impedance" else SimulatedRobot
         device = (
             SimulatedHand(config.b, ts, intent)
             if operator
-            else (robot or SimulatedRobot)(config.b, ts, env, config.dof)
+            else robot(config.b, ts, env, config.dof)
         )
     else:
         device = open_device(config.device, config.dof, ts)

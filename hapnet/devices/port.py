@@ -457,6 +457,7 @@ class ImpedancePort(TeleoperatorPort):
         measured = self._measure()
         if measured is not None:
             self.position_m, self.force_n = measured[0], device_force(measured[1])
+            self._previous = self.position_m  # the next coupled tick's velocity: from here
             if self.setpoint_m is None:
                 self.setpoint_m = self.position_m.copy()
         return self._hold()

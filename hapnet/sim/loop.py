@@ -115,6 +115,12 @@ class SimConfig:
         WaveFilter(self.wave_filter_hz, self.ts_s, (1,))  # validates the cut-off
         if self.device not in ("sim", "sim-measured", "sim-impedance"):
             raise ConfigError("device", self.device, "one of sim, sim-measured, sim-impedance")
+        if self.device == "sim-impedance" and get_codec(self.codec).model_mediated:
+            raise ConfigError(
+                "device",
+                self.device,
+                "sim or sim-measured for codec mm (a velocity-commanded robot)",
+            )
         added = self.mm_added_compliance_mm_per_n
         if not (math.isfinite(added) and 0.0 <= added <= 100.0):
             raise ConfigError("mm_added_compliance_mm_per_n", added, "0 to 100 mm/N")

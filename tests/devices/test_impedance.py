@@ -129,6 +129,8 @@ def test_a_declared_impedance_is_checked_and_mm_refuses_one() -> None:
     assert type(teleoperator_port(plain, B, 1, PortLimits(), lambda: 0, ts_s=TS)) is (
         TeleoperatorPort
     )
+    with pytest.raises(ConfigError, match="sim or sim-measured for codec mm"):
+        SimConfig(codec="mm", k=18, device="sim-impedance")
     with pytest.raises(ConfigError, match="velocity-commanded robot for codec mm"):
         measured_side(
             Robot([0.0]), role="teleoperator", model_mediated=True, b_n_s_per_m=B, dof=1,
