@@ -33,8 +33,8 @@ import math
 from collections.abc import Sequence
 
 HANDLE_WINDOW_S = 0.02
-"""The correlation's exponential window: a few cycles of the limit cycle a reversed sign starts
-(bench: 50-500 Hz), short enough to decide within tens of ms."""
+"""The correlation's exponential window: 20 ticks at 1 kHz, enough steps to judge, short enough
+to decide within tens of ms."""
 HANDLE_EXCITATION_N = 0.02
 """The force steps must vary by at least this much (their standard deviation over the window, N
 per tick) before the sign is judged: below it the velocity's response to them is lost in the
@@ -47,14 +47,14 @@ CONTACT_FLOOR_N = 0.2
 """Below this force the probe is out of contact and its motion adds no work. Above a force
 sensor's noise (a few 0.01 N for a 6-axis F/T sensor at 1 kHz), below any press felt."""
 CONTACT_MIN_WORK_J = 1e-4
-"""The gross work a contact must have seen (0.1 mJ, a 1.6 mm press into the soft 77 N/m spring)
-before its sign is judged."""
+"""The gross work in contact before the sign is judged (0.1 mJ: a 1.6 mm press into the soft
+77 N/m spring)."""
 CONTACT_TRIP_FRACTION = 0.5
 """``W < −fraction · Σ|f_t·Δx|``: a passive environment never shows a negative ``W``; sampling
 a stiff contact's rebound can, briefly."""
 CONTACT_TRIP_S = 0.025
-"""How long the negative work must last: longer than a stiff plate's rebound (14 ms at most in
-the bench's runs), short enough to trip within the 50 ms a reversed contact takes to grow."""
+"""How long the negative work must last: longer than a stiff plate's rebound (14 ticks at most on
+the simulated plate, measured while choosing this), short enough to trip within 50 ms."""
 
 
 class HandleResponse:
