@@ -202,14 +202,18 @@ def test_fail_on_fault_turns_device_faults_into_an_exit_status(
         ["--peer", f"127.0.0.1:{port}", "--device", "testdevices:flaky_hand", "--seconds", "1",
          *bound, *common],
     )  # fmt: skip
-    faults = load_result(op.stdout)["device"]["faults"]["exception"]
+    by_kind = load_result(op.stdout)["device"]["faults"]
+    faults, total = by_kind["exception"], sum(by_kind.values())
     assert faults >= 1, op.stderr
     assert op.stderr.count("device fault exception, held in its safe state: measure()") == 1
-    assert f"the device faulted {faults} time(s) (exception {faults})" in op.stderr
+    # A busy machine may add late measurements (their own kind, in the same headline).
+    assert f"the device faulted {total} time(s) (exception {faults}" in op.stderr
     if limit is None:
         assert op.returncode == 0, op.stderr
     else:
-        assert op.returncode == 1 and f"device faults > --fail-on-fault {limit}" in op.stderr
+        assert op.returncode == 1 and f"{total} device faults > --fail-on-fault {limit}" in (
+            op.stderr
+        )
 
 
 @pytest.mark.parametrize(
