@@ -12,7 +12,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import hapnet.sim.loop as loop
 from hapnet.devices.port import (
     ImpedancePort,
     OperatorPort,
@@ -23,6 +22,7 @@ from hapnet.devices.port import (
 from hapnet.devices.sides import measured_side
 from hapnet.errors import ConfigError
 from hapnet.sim.loop import SimConfig, simulate
+from tests.devices.spies import spy_ports
 
 B, TS = 40.0, 1e-3
 
@@ -145,18 +145,7 @@ def test_the_stiff_plate_behind_raw_is_held_by_the_robots_own_loop(
     """The 10⁵ N/m plate behind raw at 0 and 5 ms, measured devices: in velocity mode the loop
     runs to the force limit (docs/devices.md); with the robot holding the contact in its own
     loop the hand's peak force is within 1.5× the implicit simulation's and nothing clips."""
-    ports: list[Any] = []
-
-    def spying(cls: Any) -> Any:
-        class Spied(cls):  # type: ignore[misc]
-            def __init__(self, *args: Any, **kwargs: Any) -> None:
-                super().__init__(*args, **kwargs)
-                ports.append(self)
-
-        return Spied
-
-    monkeypatch.setattr(loop, "OperatorPort", spying(OperatorPort))
-    monkeypatch.setattr(loop, "ImpedancePort", spying(ImpedancePort))
+    ports = spy_ports(monkeypatch, OperatorPort, ImpedancePort)
     config = SimConfig(codec="raw", k=1, env="rigid", delay_ms=delay_ms, seconds=4.0)
     implicit = simulate(config)
     held = simulate(dataclasses.replace(config, device="sim-impedance"))

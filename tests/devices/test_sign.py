@@ -10,13 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import hapnet.sim.loop as loop
 from hapnet.devices.port import OperatorPort, TeleoperatorPort
 from hapnet.devices.sign import CONTACT_FLOOR_N, ContactWork, HandleResponse
 from hapnet.devices.sim import SimulatedHand, SimulatedRobot
 from hapnet.plant.device import HsiArm
 from hapnet.plant.operator import make_intent
 from hapnet.sim.loop import SimConfig, simulate
+from tests.devices.spies import spy_ports
 
 TS = 1e-3
 
@@ -99,18 +99,7 @@ def test_a_reversed_device_is_held_safe_with_a_named_fault_within_50_ms_of_conta
     """The closed loop of the simulated plants behind the adapters (``sim-measured``), with one
     side's device module written with the other sign: that side goes safe for the rest of the run
     with the ``sign`` fault, within 50 ms of the first contact; the right signs never trip."""
-    ports: list[Any] = []
-
-    def spying(cls: Any) -> Any:
-        class Spied(cls):  # type: ignore[misc]
-            def __init__(self, *args: Any, **kwargs: Any) -> None:
-                super().__init__(*args, **kwargs)
-                ports.append(self)
-
-        return Spied
-
-    monkeypatch.setattr(loop, "OperatorPort", spying(OperatorPort))
-    monkeypatch.setattr(loop, "TeleoperatorPort", spying(TeleoperatorPort))
+    ports = spy_ports(monkeypatch, OperatorPort, TeleoperatorPort)
     if side == "operator":
         actuate = SimulatedHand.actuate
         monkeypatch.setattr(SimulatedHand, "actuate", lambda s, f: actuate(s, -np.asarray(f)))
