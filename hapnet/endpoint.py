@@ -41,13 +41,22 @@ import numpy as np
 from hapnet import limits
 from hapnet.core import events
 from hapnet.core.codecs import Frame, HoldPolicy, ReceiveOutcome, get_codec
-from hapnet.core.codecs.base import Decoder, DecoderStats, Encoder, check_ratio
+from hapnet.core.codecs.base import DecoderStats, check_ratio
 from hapnet.core.energy import FloatArray
 from hapnet.core.histogram import LogHistogram
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
 from hapnet.core.linkstate import Link, LinkMonitor
-from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
-from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
+from hapnet.core.mm.codec import MmDecoder, make_encoder, mm_width
+from hapnet.core.receive import WAVE_FILTER_HZ, TickWaveFilter, Watchdog, filter_alpha
+from hapnet.core.tick import (
+    ArrayDecoder,
+    ArrayEncoder,
+    HoldDecoder,
+    TickEncoder,
+    TickPlay,
+    tick_decoder,
+    tick_encoder,
+)
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.errors import ConfigError
 from hapnet.results import Percentiles
@@ -72,6 +81,9 @@ from hapnet.summary import (
 from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkFlags, LinkParams, mm_budget
 
 ROLES = ("operator", "teleoperator")
+
+_CLOSING = int(LinkFlags.CLOSING)
+"""As a plain int: ``int & IntFlag`` goes through enum's operators, per datagram."""
 
 
 RESUME_MAX_EXCESS_NS = 50_000_000
@@ -179,7 +191,7 @@ class EndpointConfig:
         limits.TIME_MS.check("margin_ms", self.margin_ms)
         limits.WATCHDOG_MS.check("watchdog_ms", self.watchdog_ms)
         limits.TIME_MS.check("warmup_ms", self.warmup_ms)
-        WaveFilter(self.wave_filter_hz, 1.0 / self.fs_hz, (1,))  # validates the cut-off
+        filter_alpha(self.wave_filter_hz, 1.0 / self.fs_hz)  # validates the cut-off
         limits.REPLAY_WINDOW.check("replay_window", self.replay_window)
 
     @property
@@ -218,6 +230,7 @@ class Endpoint:
     ) -> None:
         self.config = config
         self.spec = get_codec(config.codec)
+        self._frame_k = self.spec.frame_k(config.k)
         operator = config.role == "operator"
         self.session = Session(
             config.role,
@@ -231,7 +244,6 @@ class Endpoint:
             replay_window=config.replay_window,
             accept_resent=config.accept_resent,
         )
-        channels = (config.dof,)
         self.ts_s = 1.0 / config.fs_hz
         self.ticks = 0
         self.t0_ns: int | None = None
@@ -276,8 +288,8 @@ class Endpoint:
         """Frames of skipped ticks not sent after a stall longer than the watchdog (``skip``)."""
         self.socket_errors: Counter[str] = Counter()
         """Send and receive errors the shell met, by errno name (the shell reports them)."""
-        self.tx_min_margin_j = np.zeros(channels)
-        self.rx_min_margin_j = np.full(channels, math.inf)
+        self.tx_min_margin_j = [0.0] * config.dof
+        self.rx_min_margin_j = [math.inf] * config.dof
         self._outbox: list[tuple[bytes, Address]] = []
         self._handshakes_sent: list[tuple[bytes, Address]] = []
         self._events: deque[events.Event] = deque()
@@ -354,33 +366,35 @@ class Endpoint:
         """A fresh encoder: the outgoing path of a new session starts at E_in = 0, so each
         session's channel is passive on its own (its peer's decoder starts afresh with it)."""
         c = self.config
-        self.encoder: Encoder | MmEncoder
+        self.encoder: TickEncoder
         if self.spec.model_mediated:
             path = self.tx_path
             budget = mm_budget(mm_width(path), c.dof, c.k)
-            self.encoder = make_encoder(path, budget, (c.dof,), self.ts_s)
+            self.encoder = ArrayEncoder(make_encoder(path, budget, (c.dof,), self.ts_s))
         else:
-            self.encoder = self.spec.make_encoder(c.k, (c.dof,), self.ts_s)
+            self.encoder = tick_encoder(self.spec, c.k, c.dof, self.ts_s)
 
     def _new_receive_state(self) -> None:
         """Fresh jitter buffer, decoder and ledger: no claim of one session is credited to
         another (called when the first DATA of a new session arrives)."""
         c = self.config
-        decoder: Decoder | MmDecoder
+        self.decoder: HoldDecoder | ArrayDecoder
         if self.spec.model_mediated:
             path = self.rx_path
-            decoder = MmDecoder(mm_width(path), (c.dof,), self.ts_s, command=path == "command")
+            self.decoder = ArrayDecoder(
+                MmDecoder(mm_width(path), (c.dof,), self.ts_s, command=path == "command")
+            )
         else:
-            decoder = self.spec.make_decoder(c.k, (c.dof,), self.ts_s, c.policy)
-        self.jitter = JitterBuffer(
-            decoder,  # type: ignore[arg-type]  # an MmDecoder has the interface it drives
-            c.tick_ns,
-            round(c.margin_ms * 1e6),
-            warmup_ns=round(c.warmup_ms * 1e6),
+            self.decoder = tick_decoder(self.spec, c.k, c.dof, self.ts_s, c.policy)
+        self.jitter: JitterBuffer[TickPlay] = JitterBuffer(
+            self.decoder, c.tick_ns, round(c.margin_ms * 1e6), warmup_ns=round(c.warmup_ms * 1e6)
         )
         # The wave filter is for waves: an mm path carries positions and models.
         cutoff = 0.0 if self.spec.model_mediated else c.wave_filter_hz
-        self.wave_filter = WaveFilter(cutoff, self.ts_s, (c.dof,))
+        self.wave_filter = TickWaveFilter(cutoff, self.ts_s, c.dof)
+        self._silence: list[float] | FloatArray = (
+            np.zeros(self.rx_shape) if self.spec.model_mediated else [0.0] * c.dof
+        )
         if self.t0_ns is not None:
             self.jitter.start_clock(self.t0_ns)
         self._seq_low: int | None = None
@@ -457,10 +471,12 @@ class Endpoint:
 
     def _take_session_output(self) -> None:
         """Handshake messages to send, and what the session layer reports."""
-        self._outbox.extend(self.session.outbox)
-        self._handshakes_sent.extend(self.session.outbox)
-        self.session.outbox.clear()
-        self._take_news()
+        if self.session.outbox:
+            self._outbox.extend(self.session.outbox)
+            self._handshakes_sent.extend(self.session.outbox)
+            self.session.outbox.clear()
+        if self.session.news:
+            self._take_news()
 
     def take_handshakes_sent(self) -> Sequence[tuple[bytes, Address]]:
         """Handshake messages produced since the last call (for the log's ``/hapnet/handshake``)."""
@@ -512,7 +528,7 @@ class Endpoint:
         if rtt >= 0:
             self.rtt.add(rtt)
         self._start_clock(now_ns)
-        if datagram.flags & LinkFlags.CLOSING:
+        if datagram.flags & _CLOSING:
             # The peer's goodbye: its last frame once more, already had (or lost: its samples
             # are past). Authentic and counted; nothing in it plays.
             self.statuses[ReceiveStatus.OK] += 1
@@ -571,10 +587,10 @@ class Endpoint:
         A late frame still plays the samples whose ticks have not passed (the decoder keeps it).
         """
         offset = self.jitter.offset_ticks
-        next_sample = self.jitter.decoder.next_sample
+        next_sample = self.decoder.next_sample
         if offset is None or outcome not in (ReceiveOutcome.STORED, ReceiveOutcome.LATE):
             return -1
-        if frame.first_sample + self.spec.frame_k(self.config.k) <= next_sample:
+        if frame.first_sample + self._frame_k <= next_sample:
             return -1
         return max(frame.first_sample, next_sample) + offset
 
@@ -594,8 +610,8 @@ class Endpoint:
         self._watchdog(now_ns)
         self._check_link(now_ns)
         before = self.jitter.offset_ticks
-        played, result = incoming_wave(self.jitter, self.ticks, self.rx_shape)
-        wave_in = self.wave_filter(played)
+        result = self.jitter.play(self.ticks)
+        wave_in = np.array(self.wave_filter(self._silence if result is None else result.values))
         if before is None and self.jitter.offset_ticks is not None:
             self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
         for step in self.jitter.take_slips():
@@ -604,20 +620,20 @@ class Endpoint:
                 events.ClockSlipped(self.ticks, step, self.jitter.offset_ticks or 0)
             )
         if result is not None:
-            if result.enforced.any():
+            if result.enforced:
                 self.enforced_samples += 1
-                self._events.append(
-                    events.PassivityEnforced(self.ticks, int(result.enforced.sum()))
-                )
-            ledger = self.jitter.decoder.ledger
-            np.minimum(self.rx_min_margin_j, ledger.available_j, out=self.rx_min_margin_j)
+                self._events.append(events.PassivityEnforced(self.ticks, result.enforced))
+            available = zip(self.rx_min_margin_j, self.decoder.ledger.available_j, strict=True)
+            self.rx_min_margin_j = [min(low, now) for low, now in available]
         wave_out = device.safe_step() if self.safe else device.step(wave_in)
         self.device_safe = bool(getattr(device, "faulted", False))
         self._last_out = wave_out
-        for emission in self.encoder.push(np.asarray(wave_out)[np.newaxis]):
-            self._send(emission.frame, now_ns)
-        margin = self.encoder.energy_in_j - self.encoder.energy_out_j
-        np.minimum(self.tx_min_margin_j, margin, out=self.tx_min_margin_j)
+        frame = self.encoder.step(wave_out)
+        if frame is not None:
+            self._send(frame, now_ns)
+        encoder = self.encoder
+        margins = zip(self.tx_min_margin_j, encoder.energy_in_j, encoder.energy_out_j, strict=True)
+        self.tx_min_margin_j = [min(low, e_in - e_out) for low, e_in, e_out in margins]
         self.ticks += 1
         sent: Sequence[tuple[Datagram, bytes]] = ()  # most ticks send nothing: no new list
         if self._sent:  # a skip's frames first, then this tick's
@@ -646,7 +662,7 @@ class Endpoint:
             if self.tx_path == "command":
                 last = np.stack([last[0], np.zeros(self.config.dof)])
             held = np.broadcast_to(last, (ticks, *last.shape)).copy()
-        frames = [emission.frame for emission in self.encoder.push(held)]
+        frames = self.encoder.run(held)
         if ticks * self.config.tick_ns > self.watchdog.limit_ns and frames:
             # A stall longer than the watchdog: the peer's playout of all but the newest is past
             # (and on a capped link a burst of them would take seconds to drain). The encoder
@@ -697,12 +713,12 @@ class Endpoint:
     @property
     def tx_energy_in_j(self) -> FloatArray:
         """``E_in`` of the outgoing path: the energy the device put into the encoder."""
-        return self.encoder.energy_in_j
+        return np.array(self.encoder.energy_in_j)
 
     @property
     def tx_energy_out_j(self) -> FloatArray:
         """The encoder's mirror of the peer decoder's output energy."""
-        return self.encoder.energy_out_j
+        return np.array(self.encoder.energy_out_j)
 
     @property
     def tx_samples(self) -> int:
@@ -712,22 +728,22 @@ class Endpoint:
     @property
     def rx_energy_out_j(self) -> FloatArray:
         """``E_out`` of the incoming path: what the ledger let the decoder play (its debit)."""
-        return self.jitter.decoder.ledger.debit_j
+        return np.array(self.decoder.ledger.debit_j)
 
     @property
     def rx_credit_j(self) -> FloatArray:
         """The peer's energy claims the ledger has accepted (never above its true ``E_in``)."""
-        return self.jitter.decoder.ledger.credit_j
+        return np.array(self.decoder.ledger.credit_j)
 
     @property
     def rx_decoder_stats(self) -> DecoderStats:
         """The incoming path's decoder counters (held, enforced, late frames)."""
-        return self.jitter.decoder.stats
+        return self.decoder.stats
 
     @property
     def rx_frames_buffered(self) -> int:
         """Frames the jitter buffer holds."""
-        return self.jitter.decoder.frames_buffered
+        return self.decoder.frames_buffered
 
     @property
     def playout_offset_ticks(self) -> int | None:

@@ -41,9 +41,11 @@ Frames that miss their playout tick are late; the decoder's ledger decides what 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Generic, Protocol, TypeVar
 
-from hapnet.core.codecs import Decoder, Frame, PlayResult, ReceiveOutcome
+from hapnet.core.codecs import Frame, ReceiveOutcome
 
 DRIFT_SMOOTHING = 0.25
 """Weight of each new window's lowest transit in the smoothed drift estimate."""
@@ -57,11 +59,43 @@ and 200 at raw's 1 kHz (under the decoder's 256 frames ahead), enough to see a l
 transit under jitter of a few ms, and short against a session."""
 
 
+Played = TypeVar("Played", covariant=True)
+
+
+class PlayoutDecoder(Protocol[Played]):
+    """What a jitter buffer drives: :class:`~hapnet.core.codecs.Decoder` and the others with its
+    interface (the tick kernel's :class:`~hapnet.core.tick.HoldDecoder`, mm's, a bank's)."""
+
+    @property
+    def next_sample(self) -> int:
+        """The sender sample the next :meth:`play` outputs."""
+        ...
+
+    def receive(self, frame: Frame) -> ReceiveOutcome:
+        """Take a frame from the network."""
+        ...
+
+    def seek(self, sample: int) -> None:
+        """Continue from sender sample ``sample``."""
+        ...
+
+    def repeat(self) -> Played:
+        """The held value once more, without advancing."""
+        ...
+
+    def play(self) -> Played:
+        """The next sample."""
+        ...
+
+
+R = TypeVar("R")
+
+
 @dataclass(slots=True)
-class JitterBuffer:
+class JitterBuffer(Generic[R]):
     """Playout scheduling in front of one decoder; times are integer ns on the local clock."""
 
-    decoder: Decoder
+    decoder: PlayoutDecoder[R]
     tick_ns: int
     margin_ns: int
     drift_window_ticks: int = 2000
@@ -162,12 +196,14 @@ class JitterBuffer:
             return None
         return round(self.offset_ticks * self.tick_ns - base)
 
-    def take_slips(self) -> list[int]:
+    def take_slips(self) -> Sequence[int]:
         """Slips made since the last call (+1 repeat, −1 skip)."""
+        if not self._pending_slips:  # every tick asks: no new list
+            return ()
         slips, self._pending_slips = self._pending_slips, []
         return slips
 
-    def play(self, tick: int) -> PlayResult | None:
+    def play(self, tick: int) -> R | None:
         """The wave for local ``tick``; None before playout has started."""
         if self.offset_ticks is None:
             if self._first_arrival_ns is None or self._t0_ns is None:
@@ -184,4 +220,4 @@ class JitterBuffer:
             return self.decoder.repeat()
         if sample > self.decoder.next_sample:
             self.decoder.seek(sample)
-        return self.decoder.play(1)
+        return self.decoder.play()

@@ -56,6 +56,10 @@ class LinkChange:
     reason: str
 
 
+# The flags as plain ints: an int & IntFlag goes through enum's operators, ~2 µs each per tick.
+_DEAF, _SAFE, _CLOSING = int(LinkFlags.DEAF), int(LinkFlags.SAFE), int(LinkFlags.CLOSING)
+
+
 @dataclass(slots=True)
 class LinkMonitor:
     """The link state of one side, from its own receive times and the peer's flags."""
@@ -74,7 +78,7 @@ class LinkMonitor:
     """Ticks spent in each state."""
     _last_data_ns: int | None = field(init=False, default=None)
     _session_start_ns: int | None = field(init=False, default=None)
-    _peer_flags: int = field(init=False, default=int(LinkFlags.DEAF))
+    _peer_flags: int = field(init=False, default=_DEAF)
     _not_both_since_ns: int | None = field(init=False, default=None)
 
     def heard(self, now_ns: int, flags: int | None) -> None:
@@ -83,7 +87,7 @@ class LinkMonitor:
         self._last_data_ns = now_ns
         if flags is not None:
             self._peer_flags = flags
-            self.peer_closed = bool(flags & LinkFlags.CLOSING)
+            self.peer_closed = bool(flags & _CLOSING)
 
     def new_session(self, now_ns: int) -> None:
         """This side started sending under a new session at ``now_ns``: the peer has the
@@ -104,9 +108,9 @@ class LinkMonitor:
         if last is None or (start is not None and start > last):
             last = start
         deaf = last is None or now_ns - last > self.limit_ns
-        flags = int(LinkFlags.DEAF) if deaf else 0
+        flags = _DEAF if deaf else 0
         if device_safe:
-            flags |= LinkFlags.SAFE
+            flags |= _SAFE
         return flags
 
     @property
@@ -119,14 +123,14 @@ class LinkMonitor:
         """The state at ``now_ns`` (once per tick); the change, if there was one."""
         hears = self.hears_peer(now_ns)
         flags = self._peer_flags
-        peer_hears = not flags & LinkFlags.DEAF
+        peer_hears = not flags & _DEAF
         if self.peer_closed:  # its word: down from its goodbye on, not at the watchdog's trip
             state = Link.DOWN
         elif hears:
             state = Link.BOTH_WAYS if peer_hears else Link.ONE_WAY_IN
         else:
             state = Link.ONE_WAY_OUT if peer_hears else Link.DOWN
-        peer_safe = hears and bool(flags & LinkFlags.SAFE)
+        peer_safe = hears and bool(flags & _SAFE)
         self.ticks[state] += 1
         if state is Link.BOTH_WAYS:
             self.both_ways_seen = True

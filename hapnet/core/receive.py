@@ -64,6 +64,14 @@ class Watchdog:
         return None
 
 
+def filter_alpha(cutoff_hz: float, ts_s: float) -> float:
+    """The wave filter's ``a = 1 − exp(−2π·f_c·Ts)`` (1: off), or ConfigError for a cut-off
+    outside 0 to the Nyquist frequency."""
+    if not (math.isfinite(cutoff_hz) and 0.0 <= cutoff_hz <= 0.5 / ts_s):
+        raise ConfigError("wave_filter_hz", cutoff_hz, f"0 (off) to {0.5 / ts_s:g} Hz")
+    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * ts_s) if cutoff_hz else 1.0
+
+
 class WaveFilter:
     """A passive first-order low-pass on a received wave (Niemeyer & Slotine, IJRR 2004: wave
     filtering keeps the wave channel passive), ``y[n] = y[n−1] + a·(x[n] − y[n−1])`` with
@@ -79,10 +87,8 @@ class WaveFilter:
     """
 
     def __init__(self, cutoff_hz: float, ts_s: float, channels: tuple[int, ...]) -> None:
-        if not (math.isfinite(cutoff_hz) and 0.0 <= cutoff_hz <= 0.5 / ts_s):
-            raise ConfigError("wave_filter_hz", cutoff_hz, f"0 (off) to {0.5 / ts_s:g} Hz")
         self.cutoff_hz = cutoff_hz
-        self.alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * ts_s) if cutoff_hz else 1.0
+        self.alpha = filter_alpha(cutoff_hz, ts_s)
         self._state = np.zeros(channels)
         self._step = np.zeros(channels)
 
@@ -99,8 +105,27 @@ class WaveFilter:
         return out
 
 
+class TickWaveFilter:
+    """:class:`WaveFilter` on a tick's floats (the daemons' path, :mod:`hapnet.core.tick`):
+    ``y = y + (x − y)·a`` per channel, the array filter's operations in its order, so the two
+    agree to the bit. With ``cutoff_hz = 0`` the output is the input itself, of any shape."""
+
+    def __init__(self, cutoff_hz: float, ts_s: float, dof: int) -> None:
+        self.alpha = filter_alpha(cutoff_hz, ts_s)
+        self.off = cutoff_hz == 0.0
+        self._state = [0.0] * dof
+
+    def __call__(self, wave: list[float] | FloatArray) -> list[float] | FloatArray:
+        """The filtered wave of this tick (a new list; the input itself when off)."""
+        if self.off:
+            return wave
+        a = self.alpha
+        self._state = [s + (x - s) * a for s, x in zip(self._state, wave, strict=True)]
+        return self._state
+
+
 def incoming_wave(
-    jitter: JitterBuffer, tick: int, channels: tuple[int, ...]
+    jitter: JitterBuffer[PlayResult], tick: int, channels: tuple[int, ...]
 ) -> tuple[FloatArray, PlayResult | None]:
     """The wave local ``tick`` plays, and the decoder's result (None, and a zero wave of shape
     ``channels``, before playout has started)."""

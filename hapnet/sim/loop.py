@@ -210,7 +210,7 @@ class SimPath:
         transport = dataclasses.replace(link, delay_ns=link.delay_ns + tick_ns)
         self.link: Link[Frame] = Link(transport, seed=seed)
         self.jitter = JitterBuffer(
-            self.decoder,  # type: ignore[arg-type]  # a BankDecoder has the Decoder's interface
+            self.decoder,
             tick_ns,
             round(config.playout_margin_ms * 1e6),
             warmup_ns=config.warmup_ns,

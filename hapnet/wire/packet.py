@@ -518,7 +518,7 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
         raise WireError(f"codec {codec_id} unknown")
     k = _int(fields[2], "k", 1, 1_000_000)
     dof = _int(fields[3], "dof", 1, MAX_DOF)
-    if first_sample % spec.frame_k(k):
+    if first_sample % (1 if spec.event else k):  # spec.frame_k(k), k checked above
         raise WireError(f"first_sample {first_sample} not aligned to k = {k}")
     values = _floats(fields[4], "values", spec.frame_widths or (spec.values_per_frame,), dof)
     energy = _floats(fields[5], "energy_in_j", (1,), dof)

@@ -206,9 +206,9 @@ def test_restarted_peer_is_recognised_and_its_old_session_is_refused() -> None:
     assert "PeerRestarted" in kinds
     assert pair.op.sessions == 2 and pair.to.sessions == 1
     assert captured is not None and not old
-    credit = pair.op.jitter.decoder.ledger.credit_j.copy()
+    credit = pair.op.rx_credit_j.copy()
     assert pair.op.receive_datagram(captured, 2600 * MS, TO_ADDR).status == "wrong_session"
-    assert np.array_equal(pair.op.jitter.decoder.ledger.credit_j, credit), "no stale credit"
+    assert np.array_equal(pair.op.rx_credit_j, credit), "no stale credit"
     # Passivity is per session: each session's encoder and ledger start at zero, so the new
     # session's output is paid from the new session's credit. The pair's margin mixes the new
     # teleoperator's encoder with the operator's old-session decoder until the operator receives
@@ -284,8 +284,8 @@ def test_clock_drift_is_corrected_by_single_sample_slips() -> None:
     op_steps, to_steps = steps(pair.op), steps(pair.to)
     assert 2 <= len(op_steps) <= 5 and set(op_steps) == {-1}, "fast peer: skip samples"
     assert 2 <= len(to_steps) <= 5 and set(to_steps) == {+1}, "slow peer: repeat samples"
-    assert np.all(pair.op.jitter.decoder.ledger.available_j >= 0)
-    assert np.all(pair.to.jitter.decoder.ledger.available_j >= 0)
+    assert np.all(pair.op.rx_credit_j - pair.op.rx_energy_out_j >= 0)
+    assert np.all(pair.to.rx_credit_j - pair.to.rx_energy_out_j >= 0)
 
 
 @pytest.mark.parametrize("distribution", ["uniform", "normal"])
@@ -428,10 +428,10 @@ def _stall_operator(pair: Pair, start: int, ticks: int, skip: bool) -> None:
         pair.op.receive_datagram(data, now, TO_ADDR)
     if skip:
         pair.op.overrun(ticks * MS, 0, ticks)
-        energy_before = pair.op.encoder.energy_in_j.copy()
+        energy_before = pair.op.tx_energy_in_j.copy()
         pair.op.skip(ticks, now)
         # A zero wave: the skip claims no input energy the device did not supply.
-        np.testing.assert_array_equal(pair.op.encoder.energy_in_j, energy_before)
+        np.testing.assert_array_equal(pair.op.tx_energy_in_j, energy_before)
         assert pair.op.ticks == start + ticks
         for data, _ in pair.op.datagrams_to_send():
             pair.to_link.send(now, data, len(data) + 28)
@@ -470,7 +470,7 @@ def test_skipped_ticks_keep_the_sample_timeline(skip: bool) -> None:
         # every later frame is late (until the drift tracker slowly slipped, a tick per 4 s).
         assert pair.op.ticks == 2600 and late > 150
     assert min(min(m) for m in pair.command_margin) >= 0
-    assert pair.to.jitter.decoder.ledger.available_j.min() >= 0
+    assert (pair.to.rx_credit_j - pair.to.rx_energy_out_j).min() >= 0
 
 
 def test_a_new_session_of_a_known_peer_clock_plays_without_a_second_warm_up() -> None:

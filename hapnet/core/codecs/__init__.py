@@ -43,6 +43,7 @@ __all__ = [
 ]
 
 _REGISTRY: dict[str, CodecSpec] = {}
+_BY_WIRE_ID: dict[int, CodecSpec] = {}
 
 
 def register_codec(spec: CodecSpec) -> CodecSpec:
@@ -52,6 +53,8 @@ def register_codec(spec: CodecSpec) -> CodecSpec:
     if spec.wire_id >= 0 and any(s.wire_id == spec.wire_id for s in _REGISTRY.values()):
         raise ValueError(f"wire id {spec.wire_id} is already taken")
     _REGISTRY[spec.name] = spec
+    if spec.wire_id >= 0:
+        _BY_WIRE_ID[spec.wire_id] = spec
     return spec
 
 
@@ -64,8 +67,8 @@ def get_codec(name: str) -> CodecSpec:
 
 
 def codec_by_wire_id(wire_id: int) -> CodecSpec | None:
-    """The codec with this wire number, or None."""
-    return next((s for s in _REGISTRY.values() if s.wire_id == wire_id and wire_id >= 0), None)
+    """The codec with this wire number, or None (a dict lookup: once per datagram)."""
+    return _BY_WIRE_ID.get(wire_id)
 
 
 def codec_names() -> list[str]:
