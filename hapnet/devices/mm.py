@@ -86,16 +86,16 @@ class MmOperatorPort(OperatorPort):
         """One tick with the received ``model``: measure, render, send ``(x, v)``."""
         measured = self._measure_hand()
         if not self._coupled(measured):
-            self.renderer.release(None if measured is None else measured[0])
+            self.renderer.release(None if measured is None else np.array(measured[0]))
             return self._hold()
         assert measured is not None
-        self.position_m, self.velocity_m_per_s = measured
+        self.position_m, self.velocity_m_per_s = np.array(measured[0]), np.array(measured[1])
         self.model = model
         rendered = self.renderer.step(model, self.position_m, self.velocity_m_per_s)
         if np.any(np.abs(rendered.model_force_n) >= self.limits.max_force_n):
             self.clipped_ticks += 1
         self.force_n = rendered.force_n
-        self._display(self.force_n)
+        self._display(self.force_n.tolist())
         self._held = None
         return np.stack([self.position_m, self.velocity_m_per_s])
 
@@ -104,14 +104,14 @@ class MmOperatorPort(OperatorPort):
         robot to hold."""
         measured = self._measure()
         if measured is not None:
-            self.position_m, self.velocity_m_per_s = measured
-        self.renderer.release(None if measured is None else measured[0])
+            self.position_m, self.velocity_m_per_s = np.array(measured[0]), np.array(measured[1])
+        self.renderer.release(None if measured is None else np.array(measured[0]))
         return self._hold()
 
     def _hold(self) -> FloatArray:
         """No force; the robot is told to hold where the hand was when this side went safe."""
         self.force_n = np.zeros(self.dof)
-        self._display(self.force_n)
+        self._display([0.0] * self.dof)
         if self._held is None:
             self._held = self.position_m.copy()
         return np.stack([self._held, np.zeros(self.dof)])
@@ -150,7 +150,7 @@ class MmTeleoperatorPort(TeleoperatorPort):
         measured = self._measure_robot()
         if measured is None:
             return None
-        x, f = measured
+        x, f = np.array(measured[0]), np.array(measured[1])
         previous = x if self._previous is None else self._previous
         self.measured_velocity_m_per_s = (x - previous) / self.ts_s
         self._previous = x
@@ -159,7 +159,7 @@ class MmTeleoperatorPort(TeleoperatorPort):
         if self._setpoint is None:
             self._setpoint = x.copy()
         self.estimator.step(x, self.measured_velocity_m_per_s, f)
-        return measured
+        return x, f
 
     def step(self, command: FloatArray) -> FloatArray:
         """One tick with the received ``command`` ``(x, v)``: measure, estimate, track."""
@@ -169,7 +169,7 @@ class MmTeleoperatorPort(TeleoperatorPort):
         assert self._setpoint is not None
         target = self._setpoint + self._alpha * (command[0] - self._setpoint)
         wanted = (target - self._setpoint) / self.ts_s
-        velocity = self._clip(wanted, self.limits.max_velocity_m_per_s)
+        velocity = np.array(self._clip(wanted.tolist(), self.limits.max_velocity_m_per_s))
         self._setpoint = self._setpoint + velocity * self.ts_s
         self.velocity_m_per_s = velocity
         self._actuate(velocity)

@@ -49,12 +49,32 @@ from hapnet.core.wave import (
 from hapnet.devices.sign import ContactWork, HandleResponse
 from hapnet.errors import ConfigError
 
+Floats = list[float]
+"""One value per DoF: the port's tick runs on floats (numpy only at the device's edge and in
+the attributes the log reads), as the endpoint's does (:mod:`hapnet.core.tick`)."""
+
 
 def device_force(force_n: FloatArray) -> FloatArray:
     """Between the channel's sign of force and the device protocol's, either way: the negative
     (``+ 0.0`` turns ``−0`` into ``0``; every other value is negated exactly)."""
     flipped: FloatArray = -force_n + 0.0
     return flipped
+
+
+def _negated(values: Floats) -> Floats:
+    """:func:`device_force` on a tick's floats."""
+    return [-v + 0.0 for v in values]
+
+
+def _sign(value: float) -> float:
+    """``np.sign`` of one float (0 for 0)."""
+    return (value > 0.0) - (value < 0.0)
+
+
+def _scaled(command: Floats, clipped: Floats, force: Floats) -> Floats:
+    """A clipped velocity's force in the wave: ``f·v_clip/v_c`` where the command was clipped
+    (the robot absorbs ``f·v_clip``; the wave must not claim it returned more), else ``f``."""
+    return [f * (v / c) if c != v else f for c, v, f in zip(command, clipped, force, strict=True)]
 
 
 FAULT_KINDS = (
@@ -176,7 +196,7 @@ class _Port:
         )
         self._fault("sign", self.sign_fault)
 
-    def _vector(self, value: Any, what: str) -> FloatArray | None:
+    def _vector(self, value: Any, what: str) -> Floats | None:
         try:
             array = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError) as exc:  # not numbers at all
@@ -185,12 +205,13 @@ class _Port:
         if array.shape != (self.dof,):
             self._fault("shape", f"{what} has shape {array.shape}, not ({self.dof},)")
             return None
-        if not np.all(np.isfinite(array)):
-            self._fault("not_finite", f"{what} = {array.tolist()}")
+        values: Floats = array.tolist()
+        if not all(map(math.isfinite, values)):
+            self._fault("not_finite", f"{what} = {values}")
             return None
-        return array
+        return values
 
-    def _measure(self) -> tuple[FloatArray, FloatArray] | None:
+    def _measure(self) -> tuple[Floats, Floats] | None:
         """Call ``measure()``; None (and a fault) unless it gave two good vectors in time."""
         start = self.clock_ns()
         try:
@@ -206,45 +227,43 @@ class _Port:
         b = None if a is None else self._vector(second, "measure()[1]")
         if a is None or b is None:  # one fault per tick, the first found
             return None
-        if np.any(np.abs(a) > self.limits.workspace_m):
-            self._fault(
-                "out_of_range", f"position {a.tolist()} m beyond ±{self.limits.workspace_m}"
-            )
+        if any(abs(x) > self.limits.workspace_m for x in a):
+            self._fault("out_of_range", f"position {a} m beyond ±{self.limits.workspace_m}")
             return None
         return a, b
 
-    def _measure_hand(self) -> tuple[FloatArray, FloatArray] | None:
+    def _measure_hand(self) -> tuple[Floats, Floats] | None:
         """A haptic interface's ``(position, velocity)``, or None (and a fault) if it is not
         good or the hand moves faster than the velocity limit."""
         measured = self._measure()
         limit = self.limits.max_velocity_m_per_s
-        if measured is not None and np.any(np.abs(measured[1]) > limit):
-            self._fault("out_of_range", f"velocity {measured[1].tolist()} m/s beyond ±{limit:g}")
+        if measured is not None and any(abs(v) > limit for v in measured[1]):
+            self._fault("out_of_range", f"velocity {measured[1]} m/s beyond ±{limit:g}")
             return None
         if measured is not None and self.sign_fault is None and self.checks_sign:
             self._observed = True
-            reversed_dof = self.handle.observe(measured[1].tolist())
+            reversed_dof = self.handle.observe(measured[1])
             if reversed_dof is not None:
                 self._reversed(
                     reversed_dof, "the handle accelerated against the force the device was given"
                 )
         return measured
 
-    def _measure_robot(self) -> tuple[FloatArray, FloatArray] | None:
+    def _measure_robot(self) -> tuple[Floats, Floats] | None:
         """A robot's ``(position, f_t)``, or None (and a fault) if it is not good or the force
         is beyond the contact force limit. The device gives the force the environment puts on
         the robot; ``f_t``, the channel's sign, is the force the robot puts on the environment,
         its negative."""
         measured = self._measure()
         limit = self.limits.max_contact_force_n
-        if measured is not None and np.any(np.abs(measured[1]) > limit):
-            self._fault("out_of_range", f"force {measured[1].tolist()} N beyond ±{limit:g}")
+        if measured is not None and any(abs(f) > limit for f in measured[1]):
+            self._fault("out_of_range", f"force {measured[1]} N beyond ±{limit:g}")
             return None
         if measured is None:
             return None
-        position, force = measured[0], device_force(measured[1])
+        position, force = measured[0], _negated(measured[1])
         if self.sign_fault is None and self.checks_sign:
-            reversed_dof = self.contact.observe(position.tolist(), force.tolist())
+            reversed_dof = self.contact.observe(position, force)
             if reversed_dof is not None:
                 self._reversed(
                     reversed_dof,
@@ -252,13 +271,14 @@ class _Port:
                 )
         return position, force
 
-    def _actuate(self, command: FloatArray) -> None:
+    def _actuate(self, command: FloatArray | Floats) -> None:
+        """``actuate`` with the command as an array (the device protocol's type)."""
         try:
-            self.device.actuate(command)
+            self.device.actuate(np.array(command, dtype=np.float64))
         except Exception as exc:
             self._fault("actuate_failed", f"actuate(): {type(exc).__name__}: {exc}")
 
-    def _coupled(self, measured: tuple[FloatArray, FloatArray] | None) -> bool:
+    def _coupled(self, measured: object | None) -> bool:
         """Whether this tick couples: measured well, and not within a fault's recovery."""
         if measured is None or self.sign_fault is not None:
             return False
@@ -269,9 +289,9 @@ class _Port:
             self.faulted = False
         return True
 
-    def _clip(self, command: FloatArray, limit: float) -> FloatArray:
-        clipped: FloatArray = np.clip(command, -limit, limit)
-        if np.any(clipped != command):
+    def _clip(self, command: Floats, limit: float) -> Floats:
+        clipped = [min(max(c, -limit), limit) for c in command]
+        if clipped != command:
             self.clipped_ticks += 1
         return clipped
 
@@ -284,7 +304,7 @@ class _Port:
         if callable(close):
             close()
 
-    def _safe_command(self) -> FloatArray | None:
+    def _safe_command(self) -> FloatArray | Floats | None:
         """What ``actuate`` gets to do nothing: zero force, zero velocity (None: nothing is
         safe to send)."""
         return np.zeros(self.dof)
@@ -304,42 +324,45 @@ class OperatorPort(_Port):
         if not self._coupled(measured):
             return self._hold()
         assert measured is not None
-        self.position_m, v = measured
-        self.velocity_m_per_s = v
-        wanted = operator_force(v, h_l, self.b)
+        position, v = measured
+        self.position_m, self.velocity_m_per_s = np.array(position), np.array(v)
+        h, b = h_l.tolist(), self.b
+        wanted = [operator_force(vi, hi, b) for vi, hi in zip(v, h, strict=True)]
         force = self._clip(wanted, self.limits.max_force_n)
-        self.force_n = force
+        self.force_n = np.array(force)
         self._display(force)
-        g_l = operator_wave_out(v, h_l, self.b)
-        if np.any(force != wanted):
+        g_l = [operator_wave_out(vi, hi, b) for vi, hi in zip(v, h, strict=True)]
+        if force != wanted:
             # The channel must not be credited with more than the hand put in, v·f_clip: with
             # g_l unchanged it would get v·f_c. Shrink |g_l| to ½(g_l² − h_l²) = min(v·f_c,
             # v·f_clip); feasible, since v·f_clip ≥ −h_l²/2 (docs/devices.md).
-            target = np.minimum(v * wanted, v * force)
-            g_l = np.sign(g_l) * np.sqrt(np.maximum(0.0, h_l * h_l + 2.0 * target))
-        return g_l
+            g_l = [
+                _sign(g) * math.sqrt(max(0.0, hi * hi + 2.0 * min(vi * fw, vi * fc)))
+                for g, hi, vi, fw, fc in zip(g_l, h, v, wanted, force, strict=True)
+            ]
+        return np.array(g_l)
 
     def safe_step(self) -> FloatArray:
         """The watchdog's safe state: measure (for the log), display no force, send nothing."""
         measured = self._measure()
         if measured is not None:
-            self.position_m, self.velocity_m_per_s = measured
+            self.position_m, self.velocity_m_per_s = np.array(measured[0]), np.array(measured[1])
         return self._hold()
 
-    def _display(self, force_c: FloatArray) -> None:
+    def _display(self, force_c: Floats) -> None:
         """Display ``f_c``, the force the hand puts on the port (the channel's sign), as the
         device protocol's force: the device on the hand along +axis, ``−f_c``."""
-        on_hand = device_force(force_c)
+        on_hand = _negated(force_c)
         self._actuate(on_hand)
         if self._observed:
-            self.handle.applied(on_hand.tolist())
+            self.handle.applied(on_hand)
         elif self.checks_sign:  # a tick whose velocity was not observed: the check starts again
             self.handle = HandleResponse(self.dof, self.handle.ts_s)
         self._observed = False
 
     def _hold(self) -> FloatArray:
         self.force_n = np.zeros(self.dof)
-        self._display(self.force_n)
+        self._display([0.0] * self.dof)
         return np.zeros(self.dof)
 
 
@@ -358,24 +381,24 @@ class TeleoperatorPort(_Port):
         if not self._coupled(measured):
             return self._hold()
         assert measured is not None
-        self.position_m, force = measured
-        self.force_n = force
-        command = teleop_velocity(g_r, force, self.b)
+        position, force = measured
+        self.position_m, self.force_n = np.array(position), np.array(force)
+        g, b = g_r.tolist(), self.b
+        command = [teleop_velocity(gi, fi, b) for gi, fi in zip(g, force, strict=True)]
         velocity = self._clip(command, self.limits.max_velocity_m_per_s)
-        self.velocity_m_per_s = velocity
+        self.velocity_m_per_s = np.array(velocity)
         self._actuate(velocity)
         # A clipped command: the robot absorbs f·v_clip, and the wave must not claim it returned
         # more. Scaling the force in h_r by r = v_clip/v_c ∈ (0, 1] gives the port
         # ½(g_r² − h_r²) = f·v_clip + r(1 − r)·f²/b ≥ f·v_clip (docs/devices.md); r = 1 unclipped.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(command != velocity, velocity / command, 1.0)
-        return teleop_wave_out(g_r, force * ratio, self.b)
+        scaled = _scaled(command, velocity, force)
+        return np.array([teleop_wave_out(gi, fi, b) for gi, fi in zip(g, scaled, strict=True)])
 
     def safe_step(self) -> FloatArray:
         """The watchdog's safe state: measure (for the log), command zero velocity (hold)."""
         measured = self._measure()
         if measured is not None:
-            self.position_m, self.force_n = measured[0], device_force(measured[1])
+            self.position_m, self.force_n = np.array(measured[0]), np.array(_negated(measured[1]))
         return self._hold()
 
     def _hold(self) -> FloatArray:
@@ -420,12 +443,20 @@ class ImpedancePort(TeleoperatorPort):
         )
         self.stiffness_n_per_m, self.damping_n_s_per_m = declared_impedance(device)
         self.ts_s = ts_s
-        self.setpoint_m: FloatArray | None = None
-        """The position set-point last sent (None before the first measurement)."""
+        self._setpoint: Floats | None = None
         self.coupling_force_n = np.zeros(dof)
         """The coupling's force of the last tick, the channel's ``f_t`` (the robot's on the
         set-point: what the operator feels)."""
-        self._previous: FloatArray | None = None
+        self._previous: Floats | None = None
+
+    @property
+    def setpoint_m(self) -> FloatArray | None:
+        """The position set-point last sent (None before the first measurement)."""
+        return None if self._setpoint is None else np.array(self._setpoint)
+
+    @setpoint_m.setter
+    def setpoint_m(self, value: FloatArray | None) -> None:
+        self._setpoint = None if value is None else np.asarray(value, dtype=np.float64).tolist()
 
     def step(self, g_r: FloatArray) -> FloatArray:
         """One tick with the received wave ``g_r``: measure, move the set-point at ``v_c``,
@@ -434,39 +465,43 @@ class ImpedancePort(TeleoperatorPort):
         if not self._coupled(measured):
             return self._hold()
         assert measured is not None
-        x, self.force_n = measured
-        self.position_m = x
+        x, force = measured
+        self.position_m, self.force_n = np.array(x), np.array(force)
         v = self._velocity(x)
-        setpoint = x.copy() if self.setpoint_m is None else self.setpoint_m
+        setpoint = x if self._setpoint is None else self._setpoint
         k, c, b, ts = self.stiffness_n_per_m, self.damping_n_s_per_m, self.b, self.ts_s
         root = math.sqrt(2.0 * b)
-        command = (root * g_r - k * (setpoint - x) + c * v) / (b + k * ts + c)
-        coupling = root * g_r - b * command  # = k·(x_d + Ts·v_c − x) + c·(v_c − v)
+        g = g_r.tolist()
+        command = [
+            (root * gi - k * (si - xi) + c * vi) / (b + k * ts + c)
+            for gi, si, xi, vi in zip(g, setpoint, x, v, strict=True)
+        ]
+        # = k·(x_d + Ts·v_c − x) + c·(v_c − v)
+        coupling = [root * gi - b * ci for gi, ci in zip(g, command, strict=True)]
         velocity = self._clip(command, self.limits.max_velocity_m_per_s)
-        self.velocity_m_per_s = velocity
-        self.coupling_force_n = coupling
-        self.setpoint_m = setpoint + ts * velocity
-        self._actuate(self.setpoint_m)
+        self.velocity_m_per_s = np.array(velocity)
+        self.coupling_force_n = np.array(coupling)
+        self._setpoint = [si + ts * vi for si, vi in zip(setpoint, velocity, strict=True)]
+        self._actuate(self._setpoint)
         # A clipped set-point's speed: the same scaling of the force as in velocity mode.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(command != velocity, velocity / command, 1.0)
-        return teleop_wave_out(g_r, coupling * ratio, self.b)
+        scaled = _scaled(command, velocity, coupling)
+        return np.array([teleop_wave_out(gi, fi, b) for gi, fi in zip(g, scaled, strict=True)])
 
     def safe_step(self) -> FloatArray:
         """The watchdog's safe state: measure (for the log), hold the set-point."""
         measured = self._measure()
         if measured is not None:
-            self.position_m, self.force_n = measured[0], device_force(measured[1])
-            self._previous = self.position_m  # the next coupled tick's velocity: from here
-            if self.setpoint_m is None:
-                self.setpoint_m = self.position_m.copy()
+            x = measured[0]
+            self.position_m, self.force_n = np.array(x), np.array(_negated(measured[1]))
+            self._previous = x  # the next coupled tick's velocity: from here
+            if self._setpoint is None:
+                self._setpoint = list(x)
         return self._hold()
 
-    def _velocity(self, x: FloatArray) -> FloatArray:
+    def _velocity(self, x: Floats) -> Floats:
         previous = x if self._previous is None else self._previous
         self._previous = x
-        velocity: FloatArray = (x - previous) / self.ts_s
-        return velocity
+        return [(xi - pi) / self.ts_s for xi, pi in zip(x, previous, strict=True)]
 
     def _hold(self) -> FloatArray:
         """Safe: the set-point stays where it is (the robot's loop holds there)."""
@@ -477,16 +512,16 @@ class ImpedancePort(TeleoperatorPort):
             self._actuate(command)
         return np.zeros(self.dof)
 
-    def _safe_command(self) -> FloatArray | None:
+    def _safe_command(self) -> FloatArray | Floats | None:
         """The set-point where it is, or, before any, where the robot is measured to be; None
         if it cannot be measured (no set-point is safe then: zero is a place, not a stop)."""
-        if self.setpoint_m is None:
+        if self._setpoint is None:
             measured = self._measure()
             if measured is None:
                 return None
-            self.position_m = measured[0]
-            self.setpoint_m = self.position_m.copy()
-        return self.setpoint_m
+            self.position_m = np.array(measured[0])
+            self._setpoint = list(measured[0])
+        return self._setpoint
 
 
 def declared_impedance(device: Any) -> tuple[float, float]:
