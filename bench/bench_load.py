@@ -7,7 +7,8 @@ teleoperator as two processes) and each condition (idle; beside two CPU-bound pr
 20,000/s flood of 60-byte garbage from a foreign port, at the operator's port, or split over both
 of loopback's sockets), it runs the daemons and prints, per side: late frames, tick lateness
 p50/p99/max, overruns (wake-ups more than a period late) and the ticks they skipped, datagrams
-the kernel dropped on a full socket buffer, the CPU time per daemon process, and for processes
+the kernel dropped on a full socket buffer, the CPU time per daemon process and its tick thread's
+CPU time per tick (waits, wakes, receives and ticks: the daemon's own figure), and for processes
 how long the teleoperator took to exit after SIGTERM (it runs until signalled), and beside each
 run's lateness a bare C SCHED_FIFO loop's in the same seconds (``bench/cref.py``; built with
 ``cc``) with the ratio of the two, since this VM's wake-up noise moves every absolute figure,
@@ -174,7 +175,7 @@ def run_processes(args: argparse.Namespace, condition: str, key: Path) -> list[R
 HEADER = (
     "| setup | condition | side | late | lost | kernel drops | received | tick lateness µs "
     "p50 / p99 / max | C loop µs p50 / p99 / max | ratio p50 / p99 | overruns (skipped) | "
-    "process CPU | rejected | SIGTERM → exit | load |"
+    "process CPU | tick thread CPU µs per tick | rejected | SIGTERM → exit | load |"
 )
 
 
@@ -184,6 +185,8 @@ def print_row(setup: str, condition: str, row: Row, c: dict[str, Any] | None) ->
     rx = next(p for p in (s["command"], s["reflection"]) if p["direction"] == "rx")
     lat, over = s["tick_lateness_us"], s["overruns"]
     stop = "-" if stopped_s is None else f"{stopped_s * 1e3:.0f} ms"
+    thread = s.get("tick_thread_cpu_us")
+    thread_cpu = "-" if thread is None else f"{thread:.0f}"
     ref = "-" if c is None else f"{c['p50_us']:.0f} / {c['p99_us']:.0f} / {c['max_us']:.0f}"
     ratios = (
         "-" if c is None
@@ -193,7 +196,7 @@ def print_row(setup: str, condition: str, row: Row, c: dict[str, Any] | None) ->
           f"{s['socket']['kernel_drops']} | {rx['received']} | "
           f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {ref} | {ratios} | "
           f"{over['count']} ({over['skipped_ticks']}) | {100 * cpu / s['seconds']:.0f} % | "
-          f"{rx['rejected']} | {stop} | {os.getloadavg()[0]:.2f} |")  # fmt: skip
+          f"{thread_cpu} | {rx['rejected']} | {stop} | {os.getloadavg()[0]:.2f} |")  # fmt: skip
 
 
 class TimedDevice:
@@ -274,7 +277,7 @@ def main() -> None:
           f"{args.codec} k={args.k}, {args.seconds:g} s per run, --realtime {args.realtime} "
           f"--spin-us {args.spin_us}, load before: {os.getloadavg()[0]:.2f}")  # fmt: skip
     print(HEADER)
-    print("|---|---|---|---:|---:|---:|---:|---|---|---|---:|---:|---:|---:|---:|")
+    print("|---|---|---|---:|---:|---:|---:|---|---|---|---:|---:|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as tmp:
         key = Path(tmp) / "bench.key"
         generate_key_file(key)

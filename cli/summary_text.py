@@ -63,6 +63,12 @@ def _log_counts(side: SideBase) -> str:
     return f"{log.written}/{log.dropped}" + (" (failed)" if log.failure else "")
 
 
+def _tick_cpu(side: SideBase) -> str:
+    """The tick thread's CPU per tick (a daemon's summary; a replay has none)."""
+    cpu = getattr(side, "tick_thread_cpu_us", None)
+    return "-" if cpu is None else f"{cpu:.0f}"
+
+
 ROWS: list[tuple[str, Callable[[SideBase], object]]] = [
     ("tx path", lambda s: s.names[0]),
     ("  sent", lambda s: s.tx.sent),
@@ -80,6 +86,7 @@ ROWS: list[tuple[str, Callable[[SideBase], object]]] = [
     ("  slips", lambda s: s.rx.slips),
     ("RTT ms p50/p99/max", lambda s: _triple(s.rtt_ms, ".3f")),
     ("tick lateness µs p50/p99/max", lambda s: _triple(s.tick_lateness_us, ".0f")),
+    ("tick thread CPU µs per tick", _tick_cpu),
     ("link (at the end)", _link),
     ("watchdog trips", lambda s: s.watchdog_trips),
     ("sessions (hellos sent/answered)", _sessions),

@@ -204,6 +204,11 @@ class DaemonSummary(SideBase):
     log: Annotated[LogSummary | None, "null: no --log"]
     device: Annotated[DeviceSummary | None, "null: the simulated plant (--device sim)"] = None
     link: Annotated[LinkSummary | None, "null: a summary without an endpoint"] = None
+    tick_thread_cpu_us: Annotated[
+        float | None,
+        "the tick thread's CPU time per tick, µs: waits, wakes, receives and ticks (null: no "
+        "tick thread)",
+    ] = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -134,6 +134,7 @@ async def serve(runs: list[tuple[TickLoop, list[Service]]]) -> int:
                 service.done = True
                 service.realtime = state
                 service.gc_pause_us = gc_pause
+                service.tick_thread_cpu_us = ticker.cpu_per_tick_us()
                 service.close()
         for sig in _STOP_SIGNALS:
             with contextlib.suppress(NotImplementedError, RuntimeError):

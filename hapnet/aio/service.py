@@ -248,6 +248,8 @@ class Service:
     """What the tick thread got (:class:`~hapnet.aio.realtime.RealtimeState`), for the summary."""
     gc_pause_us: dict[str, float | None] = field(default_factory=dict)
     """The collections the tick thread ran between ticks: duration p50/p99/max."""
+    tick_thread_cpu_us: float | None = None
+    """The tick thread's CPU time per tick (:meth:`TickLoop.cpu_per_tick_us`)."""
     _pending: list[Record] = field(default_factory=list)
     _log_failure_said: bool = False
     _faults_said: set[str] = field(default_factory=set)
@@ -633,6 +635,7 @@ class Service:
             ),
             realtime=RealtimeSummary(**self.realtime) if self.realtime else None,  # type: ignore[arg-type]
             gc_pause_us=Percentiles.of(gc) if gc else None,
+            tick_thread_cpu_us=self.tick_thread_cpu_us,
             log=None if self.sink is None else self.sink.summary(),
             device=_device_summary(self.device),
         )

@@ -190,6 +190,11 @@ class TickLoop:
         self.state: realtime.RealtimeState | None = None
         self.gc_pause = LogHistogram()
         """Duration of each collection run off the tick path."""
+        self.thread_cpu_ns = 0
+        """The thread's CPU time while ticking: waits, wakes, receives, ticks, the log's
+        hand-off (what the machine pays for the loop, not only for the tick)."""
+        self.ticks_run = 0
+        """Loop iterations' ticks run (caught-up ones included, skipped ones not)."""
         self.error: BaseException | None = None
         """An unexpected exception that ended the thread (the supervisor reports it)."""
         self.notifier: Notifier | None = None
@@ -266,6 +271,17 @@ class TickLoop:
         for service in services:
             service.endpoint.start_clock(t0)
         budget = _ReceiveBudget(services, round(period * RECEIVE_BUDGET_FRACTION))
+        cpu_start_ns = time.thread_time_ns()
+        try:
+            self._loop(services, pacer, budget)
+        finally:
+            self.thread_cpu_ns = time.thread_time_ns() - cpu_start_ns
+
+    def cpu_per_tick_us(self) -> float | None:
+        """The thread's CPU time per tick run, µs (None before a tick)."""
+        return self.thread_cpu_ns / self.ticks_run / 1e3 if self.ticks_run else None
+
+    def _loop(self, services: Sequence[Service], pacer: Pacer, budget: _ReceiveBudget) -> None:
         finished = False
         while not self._stop.is_set():
             deadline = pacer.next_deadline_ns
@@ -281,6 +297,7 @@ class TickLoop:
                     plan.first_tick + plan.skip, plan.first_tick + plan.skip + plan.run
                 ):
                     service.tick(pacer.deadline_ns(tick))
+            self.ticks_run += plan.run
             budget.account()  # after the tick: bookkeeping is off the critical path
             budget.refresh()  # a tick may have opened a session socket
             budget.reset()

@@ -68,6 +68,8 @@ def test_operator_and_teleoperator_as_separate_processes(
         key_file, "rigid", 3.0, "--codec", codec, "--k", str(k)
     )
     assert op_summary["ticks"] == 3000 and to_summary["ticks"] > 0
+    # What the loop costs the machine, reported (bench/bench_load.py compares it).
+    assert op_summary["tick_thread_cpu_us"] > 0 and to_summary["tick_thread_cpu_us"] > 0
     check_side(op_summary, k, peer=to_summary)
     check_side(to_summary, k, peer=op_summary)
 
@@ -103,6 +105,7 @@ def test_loopback_json_has_both_sides() -> None:
     both = load_result(result.stdout)
     for side in ("operator", "teleoperator"):
         assert both[side]["ticks"] == 2000
+        assert both[side]["tick_thread_cpu_us"] > 0, "each side's own tick thread"
         check_side(both[side], 10)
 
 
