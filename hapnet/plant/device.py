@@ -52,7 +52,7 @@ from hapnet.core.energy import FloatArray
 from hapnet.core.wave import check_impedance
 from hapnet.errors import ConfigError
 from hapnet.plant.environment import TO_MASS_KG, Environment
-from hapnet.plant.operator import ArmParams, Intent
+from hapnet.plant.operator import ArmParams, Intent, intent_at
 
 
 def port_impedance(
@@ -160,6 +160,10 @@ class HsiArm:
     time_s: float = field(init=False, default=0.0)
     _arm_floats: list[tuple[float, float, float]] = field(init=False, default_factory=list)
     """Per channel (mass, stiffness, damping) of the arm as floats, for the scalar path."""
+    _intent_floats: list[tuple[float, float, float, float]] = field(
+        init=False, default_factory=list
+    )
+    """Per channel, the intent's parameters as floats (:meth:`Intent.channels`)."""
 
     def __post_init__(self) -> None:
         self.b_n_s_per_m = check_impedance(self.b_n_s_per_m)
@@ -221,7 +225,9 @@ class HsiArm:
         b = self.b_n_s_per_m if coupled else 0.0
         root = math.sqrt(2.0 * self.b_n_s_per_m)
         ts, hsi = self.ts_s, self.hsi
-        x_i, v_i = self.intent.at(self.time_s)
+        if not self._intent_floats:
+            self._intent_floats = self.intent.channels()
+        x_i, v_i = intent_at(self._intent_floats, self.time_s)
         if not self._arm_floats:
             channels = self.position_m.shape
             arm = [
@@ -239,8 +245,8 @@ class HsiArm:
                 self.position_m.tolist(),
                 self.velocity_m_per_s.tolist(),
                 h_l.tolist(),
-                x_i.tolist(),
-                v_i.tolist(),
+                x_i,
+                v_i,
                 strict=True,
             ),
             self._arm_floats,

@@ -71,6 +71,27 @@ class Intent:
         velocity = half * 2.0 * np.pi * self.rate_hz * np.sin(angle)
         return position, velocity
 
+    def channels(self) -> list[tuple[float, float, float, float]]:
+        """Per channel ``(low, rate, phase, half)`` as floats, for :func:`intent_at`."""
+        half = 0.5 * (self.high_m - self.low_m)
+        columns = (self.low_m, self.rate_hz, self.phase, half)
+        flat = [np.broadcast_to(a, half.shape).ravel().tolist() for a in columns]
+        return list(zip(*flat, strict=True))
+
+
+def intent_at(
+    channels: list[tuple[float, float, float, float]], t_s: float
+) -> tuple[list[float], list[float]]:
+    """:meth:`Intent.at` on :meth:`Intent.channels`' floats (a daemon's tick): the same
+    operations in the same order, so the same values to the bit (``math``'s cos and sin are
+    numpy's here: ``tests/plant/test_plant.py`` holds the two HSI steps equal)."""
+    positions, velocities = [], []
+    for low, rate, phase, half in channels:
+        angle = 2.0 * math.pi * rate * t_s + phase
+        positions.append(low + half * (1.0 - math.cos(angle)))
+        velocities.append(half * 2.0 * math.pi * rate * math.sin(angle))
+    return positions, velocities
+
 
 def make_intent(scenario: str, wall_m: float, dof: int, seed: int) -> Intent:
     """The intent for ``scenario`` against a wall at ``wall_m`` (in free space: 20 mm)."""
