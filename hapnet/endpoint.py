@@ -406,7 +406,6 @@ class Endpoint:
         self._min_transit_ns = None
         self._session_received = 0
         self._peer_echo_ns = 0
-        self.peer_energy_j = np.zeros((c.dof,))
 
     @property
     def tx_shape(self) -> tuple[int, ...]:
@@ -540,7 +539,6 @@ class Endpoint:
         if before is None and self.jitter.offset_ticks is not None:
             self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
         playout_tick = self._playout_tick(datagram.frame, outcome)
-        self.peer_energy_j = np.maximum(self.peer_energy_j, datagram.frame.energy_in_j)
         if outcome is ReceiveOutcome.LATE:
             status = ReceiveStatus.LATE
             self._events.append(events.FrameLate(self.ticks, datagram.frame.first_sample))
