@@ -41,22 +41,14 @@ import numpy as np
 from hapnet import limits
 from hapnet.core import events
 from hapnet.core.codecs import Frame, HoldPolicy, ReceiveOutcome, get_codec
-from hapnet.core.codecs.base import DecoderStats, check_ratio
+from hapnet.core.codecs.base import DecoderStats
 from hapnet.core.energy import FloatArray
 from hapnet.core.histogram import LogHistogram
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
 from hapnet.core.linkstate import Link, LinkMonitor
-from hapnet.core.mm.codec import MmDecoder, make_encoder, mm_width
+from hapnet.core.paths import codec_path
 from hapnet.core.receive import WAVE_FILTER_HZ, TickWaveFilter, Watchdog, filter_alpha
-from hapnet.core.tick import (
-    ArrayDecoder,
-    ArrayEncoder,
-    HoldDecoder,
-    TickEncoder,
-    TickPlay,
-    tick_decoder,
-    tick_encoder,
-)
+from hapnet.core.tick import ArrayDecoder, HoldDecoder, TickEncoder, TickPlay
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.errors import ConfigError
 from hapnet.results import Percentiles
@@ -78,7 +70,7 @@ from hapnet.summary import (
     SessionSummary,
     TxPath,
 )
-from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkFlags, LinkParams, mm_budget
+from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkFlags, LinkParams
 
 ROLES = ("operator", "teleoperator")
 
@@ -181,11 +173,7 @@ class EndpointConfig:
         if self.role not in ROLES:
             raise ConfigError("role", self.role, "operator or teleoperator")
         limits.DOF.check("dof", self.dof)
-        # Building an encoder validates k for this codec (raw needs k = 1).
-        if get_codec(self.codec).model_mediated:
-            check_ratio(self.k)
-        else:
-            get_codec(self.codec).make_encoder(self.k, (self.dof,), 1e-3)
+        codec_path(get_codec(self.codec), "command", self.k, self.dof, 1e-3)  # validates k
         check_impedance(self.b_n_s_per_m)
         limits.FS_HZ.check("fs_hz", self.fs_hz)
         limits.TIME_MS.check("margin_ms", self.margin_ms)
@@ -232,6 +220,13 @@ class Endpoint:
         self.spec = get_codec(config.codec)
         self._frame_k = self.spec.frame_k(config.k)
         operator = config.role == "operator"
+        ts_s = 1.0 / config.fs_hz
+        self.tx_codec = codec_path(self.spec, self.tx_path, config.k, config.dof, ts_s)
+        """The path this side sends (the operator's ``command``)."""
+        self.rx_codec = codec_path(
+            self.spec, self.rx_path, config.k, config.dof, ts_s, config.policy
+        )
+        """The path it receives."""
         self.session = Session(
             config.role,
             config.link_params(),
@@ -365,36 +360,21 @@ class Endpoint:
     def _new_send_state(self) -> None:
         """A fresh encoder: the outgoing path of a new session starts at E_in = 0, so each
         session's channel is passive on its own (its peer's decoder starts afresh with it)."""
-        c = self.config
-        self.encoder: TickEncoder
-        if self.spec.model_mediated:
-            path = self.tx_path
-            budget = mm_budget(mm_width(path), c.dof, c.k)
-            self.encoder = ArrayEncoder(make_encoder(path, budget, (c.dof,), self.ts_s))
-        else:
-            self.encoder = tick_encoder(self.spec, c.k, c.dof, self.ts_s)
+        self.encoder: TickEncoder = self.tx_codec.encoder()
 
     def _new_receive_state(self) -> None:
         """Fresh jitter buffer, decoder and ledger: no claim of one session is credited to
         another (called when the first DATA of a new session arrives)."""
         c = self.config
-        self.decoder: HoldDecoder | ArrayDecoder
-        if self.spec.model_mediated:
-            path = self.rx_path
-            self.decoder = ArrayDecoder(
-                MmDecoder(mm_width(path), (c.dof,), self.ts_s, command=path == "command")
-            )
-        else:
-            self.decoder = tick_decoder(self.spec, c.k, c.dof, self.ts_s, c.policy)
+        self.decoder: HoldDecoder | ArrayDecoder = self.rx_codec.decoder()
         self.jitter: JitterBuffer[TickPlay] = JitterBuffer(
             self.decoder, c.tick_ns, round(c.margin_ms * 1e6), warmup_ns=round(c.warmup_ms * 1e6)
         )
-        # The wave filter is for waves: an mm path carries positions and models.
-        cutoff = 0.0 if self.spec.model_mediated else c.wave_filter_hz
+        cutoff = c.wave_filter_hz if self.rx_codec.wave_filter else 0.0
         self.wave_filter = TickWaveFilter(cutoff, self.ts_s, c.dof)
-        self._silence: list[float] | FloatArray = (
-            np.zeros(self.rx_shape) if self.spec.model_mediated else [0.0] * c.dof
-        )
+        # What plays before playout: a zero sample (floats where the filter runs on them).
+        zero = np.zeros(self.rx_shape)
+        self._silence: list[float] | FloatArray = zero.tolist() if zero.ndim == 1 else zero
         if self.t0_ns is not None:
             self.jitter.start_clock(self.t0_ns)
         self._seq_low: int | None = None
@@ -410,8 +390,7 @@ class Endpoint:
     @property
     def tx_shape(self) -> tuple[int, ...]:
         """One sent sample: ``(dof,)`` waves, or ``(width, dof)`` on an mm path."""
-        dof = self.config.dof
-        return (mm_width(self.tx_path), dof) if self.spec.model_mediated else (dof,)
+        return self.tx_codec.sample_shape
 
     @property
     def tx_path(self) -> str:
@@ -426,8 +405,7 @@ class Endpoint:
     @property
     def rx_shape(self) -> tuple[int, ...]:
         """One received sample: ``(dof,)`` waves, or ``(width, dof)`` on an mm path."""
-        dof = self.config.dof
-        return (mm_width(self.rx_path), dof) if self.spec.model_mediated else (dof,)
+        return self.rx_codec.sample_shape
 
     def refuse_unread(self, status: ReceiveStatus) -> None:
         """The shell refused a datagram without reading it (a HELLO over budget,
@@ -461,11 +439,9 @@ class Endpoint:
         if shape != (self.spec.wire_id, c.k, c.dof):  # the handshake agreed: a peer's bug
             detail = f"frame of codec {datagram.codec} k {datagram.k}"
             return self._reject(ReceiveStatus.MALFORMED, detail)
-        width = datagram.frame.values.shape[0]
-        if self.spec.model_mediated and width != self.rx_shape[0]:
-            # An mm frame of the other path's width (a reflected command, or a peer's bug).
-            detail = f"mm frame of {width} values per DoF on the {self.rx_path} path"
-            return self._reject(ReceiveStatus.MALFORMED, detail)
+        misfit = self.rx_codec.refusal(datagram.frame)
+        if misfit is not None:
+            return self._reject(ReceiveStatus.MALFORMED, misfit)
         return self._accept(datagram, len(data), now_ns)
 
     def _take_session_output(self) -> None:
@@ -642,25 +618,20 @@ class Endpoint:
         """Skip ``ticks`` ticks the loop had no time for (the overload policy,
         :mod:`hapnet.core.pacing`), keeping the sample timeline on both paths.
 
-        Outgoing: a zero wave is encoded for the skipped samples, so the peer's frames stay on
-        their sample times and its jitter buffer sees no drift. Zero, not the last wave held:
-        the device produced nothing for these samples, and a held wave would claim
-        ``n·Ts·u²`` of input energy that no port supplied (the first version did); a zero wave
-        carries none, so the channel stays passive against what the device really put in. The
-        frames this completes are sent now. Incoming: the next tick plays its own sample; the
-        decoder seeks past the skipped ones. The device does not step (its time pauses).
+        Outgoing: what the path sends for a skipped tick is encoded for the skipped samples
+        (:meth:`~hapnet.core.paths.CodecPath.skipped`), so the peer's frames stay on their
+        sample times and its jitter buffer sees no drift. On a wave path that is a zero wave,
+        not the last wave held: the device produced nothing for these samples, and a held wave
+        would claim ``n·Ts·u²`` of input energy that no port supplied (the first version did);
+        a zero wave carries none, so the channel stays passive against what the device really
+        put in. The frames this completes are sent now. Incoming: the next tick plays its own
+        sample; the decoder seeks past the skipped ones. The device does not step (its time
+        pauses).
         """
         if ticks <= 0:
             return
         self._start_clock(now_ns)
-        held = np.zeros((ticks, self.config.dof))
-        if self.spec.model_mediated:
-            # Information, not energy: the last position (the robot holds there) or model.
-            last = np.asarray(self._last_out, dtype=np.float64)
-            if self.tx_path == "command":
-                last = np.stack([last[0], np.zeros(self.config.dof)])
-            held = np.broadcast_to(last, (ticks, *last.shape)).copy()
-        frames = self.encoder.run(held)
+        frames = self.encoder.run(self.tx_codec.skipped(self._last_out, ticks))
         if ticks * self.config.tick_ns > self.watchdog.limit_ns and frames:
             # A stall longer than the watchdog: the peer's playout of all but the newest is past
             # (and on a capped link a burst of them would take seconds to drain). The encoder

@@ -156,6 +156,6 @@ register_codec(
         wire_id=6,
         event=True,
         frame_widths=(2, 3),
-        model_mediated=True,
+        path="mm",
     )
 )

@@ -426,9 +426,16 @@ class CodecSpec:
     frame_widths: tuple[int, ...] = ()
     """Values per channel a frame may carry, when more than one (``mm``: 2 on the command
     path, 3 on the reflection path); empty: ``values_per_frame`` only."""
-    model_mediated: bool = False
-    """The paths carry a model and a position, not wave variables (:mod:`hapnet.core.mm`):
-    built per path by ``hapnet.core.mm.codec.make_path``, not by ``make_encoder``."""
+    path: str = "wave"
+    """What its paths carry, the kind :func:`hapnet.core.paths.codec_path` builds: ``wave``
+    (wave variables through a ledger-checked decoder) or ``mm`` (a model and a position,
+    :mod:`hapnet.core.mm`, whose encoders ``hapnet.core.mm.codec.make_encoder`` builds per
+    path under a byte budget, not ``make_encoder``)."""
+
+    @property
+    def model_mediated(self) -> bool:
+        """Whether the paths carry a model and a position, not wave variables."""
+        return self.path == "mm"
 
     def compression_ratio(self, k: int) -> float:
         """The CR the codec guarantees: eq. (12)/(16), ``CR = k / dim(p)`` (for the event codecs

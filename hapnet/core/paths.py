@@ -1,0 +1,176 @@
+"""A codec's path as one side runs it: the tick's encoder or decoder and what the path carries.
+
+An endpoint sends one path and receives the other (the operator sends ``command``, the
+teleoperator ``reflection``). What differs between codecs is asked of the path object, never of
+the codec's name (issue 26: no ``if model_mediated`` in the endpoint):
+
+* :attr:`CodecPath.sample_shape`: one tick's sample, ``(dof,)`` waves or mm's ``(width, dof)``;
+* :meth:`CodecPath.encoder` and :meth:`CodecPath.decoder`: the tick kernel's
+  (:mod:`hapnet.core.tick`);
+* :meth:`CodecPath.skipped`: what ticks the loop had no time for send (a zero wave carries no
+  energy; mm's position and model are information, so their last value is held);
+* :attr:`CodecPath.wave_filter`: whether the passive wave filter applies (it is for waves);
+* :meth:`CodecPath.refusal`: why a frame that decoded does not fit the path.
+
+The registry chooses the path (:attr:`~hapnet.core.codecs.CodecSpec.path`): :class:`WavePath`
+for every wave codec, :class:`MmPath` for ``mm``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from hapnet.core.codecs.base import CodecSpec, Frame, HoldPolicy, check_ratio
+from hapnet.core.energy import FloatArray
+from hapnet.core.mm.codec import MmDecoder, make_encoder, mm_width
+from hapnet.core.tick import ArrayDecoder, ArrayEncoder, HoldDecoder, TickEncoder
+from hapnet.core.tick import tick_decoder as _wave_decoder
+from hapnet.core.tick import tick_encoder as _wave_encoder
+
+DIRECTIONS = ("command", "reflection")
+"""The operator sends ``command`` and the teleoperator ``reflection``."""
+
+
+class CodecPath(Protocol):
+    """One direction of a codec at one side (see the module docstring)."""
+
+    @property
+    def direction(self) -> str:
+        """``command`` or ``reflection``."""
+        ...
+
+    @property
+    def sample_shape(self) -> tuple[int, ...]:
+        """One tick's sample on this path."""
+        ...
+
+    @property
+    def wave_filter(self) -> bool:
+        """Whether the passive wave filter applies to what this path plays."""
+        ...
+
+    def encoder(self) -> TickEncoder:
+        """A fresh encoder (a new session's)."""
+        ...
+
+    def decoder(self) -> HoldDecoder | ArrayDecoder:
+        """A fresh decoder (a new session's)."""
+        ...
+
+    def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
+        """The samples ``ticks`` skipped ticks send, shape ``(ticks, *sample_shape)``, given
+        the last sample the device produced."""
+        ...
+
+    def refusal(self, frame: Frame) -> str | None:
+        """Why ``frame`` (authentic, decoded, of this codec) does not fit the path, or None."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class WavePath:
+    """A wave codec's path: raw, iDS, eDS, the deadband and the event codecs."""
+
+    spec: CodecSpec
+    direction: str
+    k: int
+    dof: int
+    ts_s: float
+    policy: HoldPolicy = HoldPolicy.HOLD
+
+    def __post_init__(self) -> None:
+        self.spec.make_encoder(self.k, (self.dof,), self.ts_s)  # validates k (raw needs 1)
+
+    @property
+    def sample_shape(self) -> tuple[int, ...]:
+        return (self.dof,)
+
+    @property
+    def wave_filter(self) -> bool:
+        return True
+
+    def encoder(self) -> TickEncoder:
+        return _wave_encoder(self.spec, self.k, self.dof, self.ts_s)
+
+    def decoder(self) -> HoldDecoder | ArrayDecoder:
+        return _wave_decoder(self.spec, self.k, self.dof, self.ts_s, self.policy)
+
+    def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
+        """A zero wave: the device produced nothing for these samples, and a held wave would
+        claim ``n·Ts·u²`` of input energy no port supplied (``Endpoint.skip``)."""
+        return np.zeros((ticks, self.dof))
+
+    def refusal(self, frame: Frame) -> str | None:
+        return None
+
+
+@dataclass(frozen=True, slots=True)
+class MmPath:
+    """A path of the model-mediated link (:mod:`hapnet.core.mm.codec`): ``command`` carries
+    ``(x, v)`` per DoF, ``reflection`` ``(x̂_w, K̂, B̂)``, within a byte budget of raw's
+    datagrams divided by ``k``."""
+
+    spec: CodecSpec
+    direction: str
+    k: int
+    dof: int
+    ts_s: float
+    policy: HoldPolicy = HoldPolicy.HOLD
+
+    def __post_init__(self) -> None:
+        check_ratio(self.k)
+        mm_width(self.direction)  # a known path
+
+    @property
+    def sample_shape(self) -> tuple[int, ...]:
+        return (mm_width(self.direction), self.dof)
+
+    @property
+    def wave_filter(self) -> bool:
+        return False  # positions and models, not waves
+
+    def encoder(self) -> TickEncoder:
+        from hapnet.wire import mm_budget  # the wire sizes the budget; it imports the codecs
+
+        budget = mm_budget(mm_width(self.direction), self.dof, self.k)
+        return ArrayEncoder(make_encoder(self.direction, budget, (self.dof,), self.ts_s))
+
+    def decoder(self) -> HoldDecoder | ArrayDecoder:
+        command = self.direction == "command"
+        return ArrayDecoder(MmDecoder(mm_width(self.direction), (self.dof,), self.ts_s, command))
+
+    def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
+        """Information, not energy: the last model, or the last position at rest (the robot
+        holds there)."""
+        sample = np.asarray(last, dtype=np.float64)
+        if self.direction == "command":
+            sample = np.stack([sample[0], np.zeros(self.dof)])
+        return np.broadcast_to(sample, (ticks, *sample.shape)).copy()
+
+    def refusal(self, frame: Frame) -> str | None:
+        width = frame.values.shape[0]
+        if width == mm_width(self.direction):
+            return None
+        # The other path's width: a reflected command, or a peer's bug.
+        return f"mm frame of {width} values per DoF on the {self.direction} path"
+
+
+PATH_KINDS: dict[str, type[WavePath] | type[MmPath]] = {"wave": WavePath, "mm": MmPath}
+"""The path object of each kind a codec registers (``CodecSpec.path``)."""
+
+
+def codec_path(
+    spec: CodecSpec,
+    direction: str,
+    k: int,
+    dof: int,
+    ts_s: float,
+    policy: HoldPolicy = HoldPolicy.HOLD,
+) -> CodecPath:
+    """The path object of ``spec``'s ``direction`` (the registry's choice, ``spec.path``)."""
+    if direction not in DIRECTIONS:
+        raise ValueError(f"path {direction!r}: one of {', '.join(DIRECTIONS)}")
+    return PATH_KINDS[spec.path](spec, direction, k, dof, ts_s, policy)
