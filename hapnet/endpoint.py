@@ -48,10 +48,11 @@ from hapnet.core.jitter import WARMUP_NS, JitterBuffer
 from hapnet.core.linkstate import Link, LinkMonitor
 from hapnet.core.paths import codec_path
 from hapnet.core.receive import WAVE_FILTER_HZ, TickWaveFilter, Watchdog, filter_alpha
+from hapnet.core.rxsession import SessionReceipts
 from hapnet.core.tick import ArrayDecoder, HoldDecoder, TickEncoder, TickPlay
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
+from hapnet.endpoint_summary import summarize, summarize_link
 from hapnet.errors import ConfigError
-from hapnet.results import Percentiles
 from hapnet.session import (
     Address,
     Established,
@@ -61,14 +62,10 @@ from hapnet.session import (
     Session,
     State,
 )
-from hapnet.status import RECEIVE_STATUSES, ReceiveStatus
+from hapnet.status import ReceiveStatus
 from hapnet.summary import (
     DaemonSummary,
     LinkSummary,
-    Overruns,
-    RxPath,
-    SessionSummary,
-    TxPath,
 )
 from hapnet.wire import UDP_IP_HEADER_BYTES, VERSION, Datagram, LinkFlags, LinkParams
 
@@ -293,18 +290,16 @@ class Endpoint:
         self._now_ns = 0
         """The time of the last tick or datagram (for news that carries no time of its own)."""
         self._last_frame: Frame | None = None
-        self._min_lead_ns: int | None = None
-        """This session's lowest ``send_ns`` against its sample timeline (the peer's clock)."""
-        self._min_transit_ns: int | None = None
-        """This session's lowest ``now − send_ns`` (the two clocks' offset plus the fastest
-        transit)."""
-        self._resume_transit_ns: int | None = None
         """The last frame sent (re-sent, marked ``CLOSING``, by :meth:`close`)."""
+        self._resume_transit_ns: int | None = None
+        """The last session's lowest transit, until a new session's first frame anchors on it."""
         self._closed = False
         self._sent: list[tuple[Datagram, bytes]] = []
         """DATA datagrams sealed since the last tick began (a skip's frames, then the tick's)."""
         self._last_out: FloatArray = np.zeros(self.tx_shape)
         """The last outgoing sample (mm's skipped ticks repeat it; see :meth:`skip`)."""
+        self.receipts = SessionReceipts(config.tick_ns)
+        """This peer session's receive accounting (loss, reordering, delays)."""
         self._new_session_state()
 
     @property
@@ -377,14 +372,10 @@ class Endpoint:
         self._silence: list[float] | FloatArray = zero.tolist() if zero.ndim == 1 else zero
         if self.t0_ns is not None:
             self.jitter.start_clock(self.t0_ns)
-        self._seq_low: int | None = None
-        self._seq_high = -1
         # The last session's lowest transit on the peer's clock (now − send_ns): a new session
         # of the same peer clock anchors its playout from it, without a warm-up.
-        self._resume_transit_ns = self._min_transit_ns
-        self._min_lead_ns = None
-        self._min_transit_ns = None
-        self._session_received = 0
+        self._resume_transit_ns = self.receipts.min_transit_ns
+        self.receipts = SessionReceipts(c.tick_ns)
         self._peer_echo_ns = 0
 
     @property
@@ -486,16 +477,12 @@ class Endpoint:
                 self._events.append(events.HandshakeRefused(self.ticks, news.reason))
 
     def _accept(self, datagram: Datagram, size: int, now_ns: int) -> Receipt:
-        delays = self._delays(datagram, now_ns)
-        newest = datagram.seq > self._seq_high
+        receipts = self.receipts
+        delays = receipts.delays(datagram.send_ns, datagram.frame.first_sample, now_ns)
+        newest, reordered = receipts.take(datagram.seq)
         self.link.heard(now_ns, datagram.flags if newest else None)
-        if datagram.seq < self._seq_high:
-            self.reordered += 1  # arrived after a later one: accepted, and counted
-        self._seq_high = max(self._seq_high, datagram.seq)
-        if self._seq_low is None or datagram.seq < self._seq_low:
-            self._seq_low = datagram.seq
+        self.reordered += reordered
         self.rx.datagrams += 1
-        self._session_received += 1
         self.rx.bytes_wire += size + UDP_IP_HEADER_BYTES
         self.watchdog.feed(now_ns)
         self._peer_echo_ns, self._peer_echo_at_ns = datagram.send_ns, now_ns
@@ -533,18 +520,6 @@ class Endpoint:
         if -RESUME_SLACK_NS <= excess_ns <= RESUME_MAX_EXCESS_NS:
             self.jitter.resume(excess_ns)
             self.resumed_sessions += 1
-
-    def _delays(self, datagram: Datagram, now_ns: int) -> tuple[int, int]:
-        """How much later than the fastest frame of the session this one was sent (the peer's
-        loop: its ``send_ns`` against its sample timeline, the peer's clock only) and how much
-        longer it travelled (arrival against ``send_ns``, less the lowest such): each against
-        its own minimum, so neither needs the two clocks to agree."""
-        lead = datagram.send_ns - datagram.frame.first_sample * self.config.tick_ns
-        transit = now_ns - datagram.send_ns
-        self._min_lead_ns = lead if self._min_lead_ns is None else min(self._min_lead_ns, lead)
-        low = self._min_transit_ns
-        self._min_transit_ns = transit if low is None else min(low, transit)
-        return lead - self._min_lead_ns, transit - self._min_transit_ns
 
     def _blame_late(self, sent_late_ns: int, travelled_ns: int) -> None:
         """A late frame is the network's when it travelled longer than the margin holds, else
@@ -785,116 +760,13 @@ class Endpoint:
     @property
     def lost(self) -> int:
         """Datagrams the peer sent this session (by sequence range) that never arrived."""
-        if self._seq_low is None:
-            return 0
-        expected = self._seq_high - self._seq_low + 1
-        return max(0, expected - self._session_received)
-
-    def _session_state(self) -> str:
-        """``established`` only once data has flowed both ways; ``keyed`` when the handshake
-        completed but it never did (a one-way link from the start)."""
-        state = self.session.state
-        if state is State.ESTABLISHED and not self.link.both_ways_seen:
-            return "keyed"
-        return str(state)
+        return self.receipts.lost
 
     def summary(self) -> DaemonSummary:
-        """Counters for the daemon's exit summary (the shell adds tick lateness, the socket,
-        real time and the log).
-
-        ``min_margin_j`` of the outgoing path is the encoder's ``E_in`` minus its mirror of the
-        peer decoder's output; of the incoming path, the ledger's smallest available energy
-        (credit − debit). Credit never exceeds the peer's true ``E_in``, so the incoming figure is a
-        lower bound of that path's passivity margin. ``lost`` counts sequence numbers of this peer
-        session that never arrived; ``rejected`` the datagrams dropped before the jitter buffer.
-        """
-        seconds = self.ticks * self.ts_s
-        rejected = sum(self.statuses[s] for s in RECEIVE_STATUSES if not s.accepted)
-        cr = self.spec.compression_ratio(self.config.k)
-
-        def rate(counters: PathCounters) -> float:
-            return counters.bytes_wire * 8 / seconds if seconds else 0.0
-
-        tx = TxPath(
-            "tx",
-            sent=self.tx.datagrams,
-            bitrate_bps=rate(self.tx),
-            cr=cr,
-            min_margin_j=tuple(float(v) for v in self.tx_min_margin_j),
-            energy_in_j=tuple(float(v) for v in self.encoder.energy_in_j),
-            bitrate_per_second_bps=None,
-            cr_measured=None,
-        )
-        rx = RxPath(
-            "rx",
-            received=self.rx.datagrams,
-            late=self.statuses[ReceiveStatus.LATE],
-            lost=self.lost,
-            reordered=self.reordered,
-            duplicate=self.statuses[ReceiveStatus.DUPLICATE],
-            rejected=rejected,
-            statuses={str(k): v for k, v in self.statuses.items()},
-            bitrate_bps=rate(self.rx),
-            cr=cr,
-            min_margin_j=tuple(float(v) if math.isfinite(v) else 0.0 for v in self.rx_min_margin_j),
-            energy_out_j=tuple(float(v) for v in self.rx_energy_out_j),
-            playout_offset_ticks=self.jitter.offset_ticks,
-            slips=self.slips,
-            enforced_ticks=self.enforced_samples,
-            bitrate_per_second_bps=None,
-        )
-        command, reflection = (tx, rx) if self.config.role == "operator" else (rx, tx)
-        nothing = Percentiles(None, None, None)
-        return DaemonSummary(
-            role=self.config.role,
-            codec=self.config.codec,
-            k=self.config.k,
-            ticks=self.ticks,
-            seconds=seconds,
-            command=command,
-            reflection=reflection,
-            rtt_ms=Percentiles.of(self.rtt.percentiles(1e6)),
-            tick_lateness_us=nothing,
-            watchdog_trips=self.watchdog_trips,
-            events={},
-            overruns=Overruns(self.overruns, self.caught_up_ticks, self.skipped_ticks),
-            socket_errors=sum(self.socket_errors.values()),
-            socket_errors_by_errno=dict(self.socket_errors),
-            session=SessionSummary(
-                state=self._session_state(),
-                session_id=self.session_id,
-                sessions=self.sessions,
-                first_session_tick=self.first_session_tick,
-                hellos_sent=self.session.hellos_sent,
-                hellos_answered=self.session.hellos_answered,
-                unsent_no_session=self.unsent,
-                from_other_address=self.session.from_other_address,
-                refused=self.refusal or "",
-            ),
-            socket=None,
-            realtime=None,
-            gc_pause_us=None,
-            log=None,
-            link=self.link_summary(),
-        )
+        """Counters for the daemon's exit summary (:func:`hapnet.endpoint_summary.summarize`;
+        the shell adds tick lateness, the socket, real time and the log)."""
+        return summarize(self)
 
     def link_summary(self) -> LinkSummary:
         """Whether data flowed both ways, and what the link did (:mod:`hapnet.core.linkstate`)."""
-        link = self.link
-        buffering = self.jitter.buffering_ns
-        return LinkSummary(
-            state=str(link.state),
-            both_ways_seen=link.both_ways_seen,
-            peer_closed=link.peer_closed,
-            changes=link.changes,
-            seconds={str(state): link.ticks[state] * self.ts_s for state in Link},
-            roams=self.session.roams,
-            expected_watchdog_trips=self.expected_trips,
-            late_network=self.late_network,
-            late_peer_loop=self.late_peer_loop,
-            late_transit_max_ms=self.late_transit_max_ns / 1e6,
-            margin_ms=self.config.margin_ms,
-            buffering_ms=None if buffering is None else buffering / 1e6,
-            stall_frames_dropped=self.stall_frames_dropped,
-            resumed_sessions=self.resumed_sessions,
-        )
+        return summarize_link(self)
