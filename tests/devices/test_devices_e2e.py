@@ -302,7 +302,11 @@ def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path) -> None:
         thread.join(timeout=60)
     assert operator.summary is not None and teleoperator.summary is not None
     op, to = operator.summary, teleoperator.summary
-    assert op.session.sessions == 1 and to.session.sessions == 1
+    # One session, unless the busy machine stalled the servo past the 250 ms silence: then the
+    # operator opens a new one (hapnet.session), and its watchdog saw each such silence. The
+    # teleoperator takes only sessions the operator opened.
+    trips = op.watchdog_trips
+    assert 1 <= to.session.sessions <= op.session.sessions <= 1 + trips, (op.session, trips)
     assert op.tx.sent > 100 and to.tx.sent > 100 and op.rx.received > 100
     # Not "none late" (a busy machine): but not most, which a timeline off the servo's gives.
     assert to.rx.late < to.rx.received // 2 and op.rx.late < op.rx.received // 2
