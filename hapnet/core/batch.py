@@ -13,7 +13,8 @@ energy the previous frames spent:
 * eDS's values are the last input of each horizon unless criterion (15) passivates them, and
   whether it does depends on everything output before: a sequential recurrence.
 
-Both recurrences run here per channel in Python floats (IEEE doubles, the operations of
+Both recurrences run here per channel in Python floats with the tick's
+:func:`hapnet.core.tick.fit_hold` (IEEE doubles, the operations of
 :func:`~hapnet.core.energy.fit_hold` in the same order: the decoder's sequential sum of the
 horizon's ``k`` sample energies, then the real-arithmetic passivated value, then shrinking by
 ulps), about a microsecond per frame instead of numpy's tens, after a speculative array pass
@@ -23,42 +24,13 @@ every output sample, frame count and mode count equal to the streaming path.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from hapnet.core.codecs.base import FrameMode
-from hapnet.core.energy import MAX_SHRINK_STEPS, FloatArray, accumulate_energy
+from hapnet.core.energy import FloatArray, accumulate_energy
+from hapnet.core.tick import fit_hold
 
 BATCH_CODECS = ("raw", "ids", "eds")
-
-
-def _repeat_add(start: float, step: float, count: int) -> float:
-    """``start + step + step + …`` (``count`` additions, left to right): ``repeat_add``'s."""
-    total = start
-    for _ in range(count):
-        total += step
-    return total
-
-
-def _fit_hold(
-    value: float, spent: float, limit: float, count: int, ts_s: float
-) -> tuple[float, float]:
-    """:func:`hapnet.core.energy.fit_hold` for one channel in Python floats."""
-    if spent > limit:
-        raise AssertionError("ledger invariant broken: spent energy above its limit")
-    p = value
-    after = _repeat_add(spent, (ts_s * p) * p, count)
-    if not after > limit:
-        return p, after
-    exact = math.sqrt(max(limit - spent, 0.0) / (count * ts_s))
-    p = math.copysign(min(abs(p), exact), p) if p != 0.0 else p
-    for step in range(MAX_SHRINK_STEPS):
-        after = _repeat_add(spent, (ts_s * p) * p, count)
-        if not after > limit:
-            return p, after
-        p = p * (1.0 - 2.0 ** (step - 52))
-    return 0.0, _repeat_add(spent, 0.0, count)
 
 
 def _hold_sequence(candidates: FloatArray, claims: FloatArray, k: int, ts_s: float) -> FloatArray:
@@ -78,7 +50,7 @@ def _hold_sequence(candidates: FloatArray, claims: FloatArray, k: int, ts_s: flo
     first = int(np.argmin(fits))
     spent = float(spent_after[first * k])
     for j in range(first, candidates.shape[0]):
-        values[j], spent = _fit_hold(float(candidates[j]), spent, float(claims[j]), k, ts_s)
+        values[j], spent = fit_hold(float(candidates[j]), spent, float(claims[j]), k, ts_s)
     return values
 
 
