@@ -511,3 +511,32 @@ def test_only_a_plausible_transit_resumes_the_anchor(excess_ms: float, resumed: 
     endpoint = make_pair("eds", 10).op
     endpoint._resume(round(excess_ms * 1e6))
     assert endpoint.resumed_sessions == int(resumed)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.lists(st.tuples(st.integers(300, 800), st.integers(0, 900)), min_size=1, max_size=3))
+def test_every_new_session_follows_a_stall_the_operators_watchdog_saw(
+    stalls: list[tuple[int, int]],
+) -> None:
+    # Both sides' loops stall together (one servo callback steps both, a busy machine), the
+    # rule tests/devices' servo test relies on: past the 250 ms silence the operator may open a
+    # new session, its watchdog saw each such silence, and the teleoperator keys only
+    # sessions the operator opened; a shorter stall changes nothing.
+    pair = make_pair("eds", 10)
+    tick = 0
+    for run_ticks, stall_ms in stalls:
+        run_pair(pair, run_ticks, start_tick=tick)
+        tick += run_ticks + stall_ms  # time jumps: neither side ran, datagrams waited
+    run_pair(pair, 600, start_tick=tick)
+    op, to = pair.op, pair.to
+    assert 1 <= to.sessions <= op.sessions <= 1 + op.watchdog_trips, (stalls, op.sessions)
+    if max(stall_ms for _, stall_ms in stalls) < 200:
+        assert op.sessions == 1
+
+
+def test_a_stall_past_the_silence_is_re_keyed_and_the_watchdog_counts_it() -> None:
+    # The case the property above bounds, made to happen (a longer stall need not re-key: an
+    # answer that arrives once the session is alive again is superseded).
+    pair = run_pair(make_pair("eds", 10), 1000)
+    run_pair(pair, 1600, start_tick=1000 + 600)
+    assert pair.op.sessions == pair.to.sessions == 2 and pair.op.watchdog_trips == 1
