@@ -426,7 +426,7 @@ class Endpoint:
         if datagram is None:
             return self._reject(status, received.detail)
         c = self.config
-        shape = (datagram.codec, datagram.k, datagram.frame.energy_in_j.shape[0])
+        shape = (datagram.codec, datagram.k, datagram.frame.dof)
         if shape != (self.spec.wire_id, c.k, c.dof):  # the handshake agreed: a peer's bug
             detail = f"frame of codec {datagram.codec} k {datagram.k}"
             return self._reject(ReceiveStatus.MALFORMED, detail)

@@ -151,7 +151,7 @@ class MmPath:
         return np.broadcast_to(sample, (ticks, *sample.shape)).copy()
 
     def refusal(self, frame: Frame) -> str | None:
-        width = frame.values.shape[0]
+        width = frame.width
         if width == mm_width(self.direction):
             return None
         # The other path's width: a reflected command, or a peer's bug.

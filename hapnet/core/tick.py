@@ -168,13 +168,9 @@ class _FloatEncoder:
         return held
 
     def _frame(self, first_sample: int, values: Floats, modes: Sequence[int]) -> Frame:
-        """The frame on the wire: the arrays are built here, once per frame."""
-        return Frame(
-            first_sample,
-            np.array([values], dtype=np.float64),
-            np.array(self.energy_in_j, dtype=np.float64),
-            np.array(modes, dtype=np.uint8),
-        )
+        """The frame to send, in floats (:meth:`Frame.of_floats`: no arrays unless a reader
+        asks for them)."""
+        return Frame.of_floats(first_sample, tuple(values), tuple(self.energy_in_j), bytes(modes))
 
 
 class RawTick(_FloatEncoder):
@@ -295,7 +291,7 @@ class TickLedger:
         """Energy that may still be played per channel (``credit − debit ≥ 0``)."""
         return [c - d for c, d in zip(self.credit_j, self.debit_j, strict=True)]
 
-    def grant(self, energy_in_j: Floats) -> None:
+    def grant(self, energy_in_j: Sequence[float]) -> None:
         """Raise the credit to a claimed cumulative energy (a max, never a sum)."""
         self.credit_j = [e if e > c else c for c, e in zip(self.credit_j, energy_in_j, strict=True)]
 
@@ -346,12 +342,13 @@ class HoldDecoder:
 
     def receive(self, frame: Frame) -> ReceiveOutcome:
         """Take an authenticated frame (:meth:`Decoder.receive`'s rules)."""
-        if frame.first_sample % self.k != 0 or frame.energy_in_j.shape != (self.dof,):
+        energy = frame.energy_floats()
+        if frame.first_sample % self.k != 0 or len(energy) != self.dof or frame.dof != self.dof:
             raise InputError(
                 f"frame at sample {frame.first_sample} with energy shape "
                 f"{frame.energy_in_j.shape} does not fit k={self.k}, channels={(self.dof,)}"
             )
-        self.ledger.grant(frame.energy_in_j.tolist())
+        self.ledger.grant(energy)
         index = frame.first_sample // self.k
         if index in self._frames:
             self.stats.frames_duplicate += 1
@@ -359,12 +356,12 @@ class HoldDecoder:
         if frame.first_sample < self.next_sample:
             self.stats.frames_late += 1
             if (index + 1) * self.k > self.next_sample:
-                self._frames[index] = frame.values[0].tolist()
+                self._frames[index] = list(frame.flat_values()[: self.dof])
             return ReceiveOutcome.LATE
         if index > self.next_sample // self.k + self.max_frames_ahead:
             self.stats.frames_too_early += 1
             return ReceiveOutcome.TOO_EARLY
-        self._frames[index] = frame.values[0].tolist()
+        self._frames[index] = list(frame.flat_values()[: self.dof])
         self.stats.frames_stored += 1
         return ReceiveOutcome.STORED
 

@@ -30,7 +30,6 @@ floats, non-negative energies and aligned frames. Anything else raises
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import hmac
 import math
@@ -118,6 +117,9 @@ class MessageType(IntEnum):
 
 
 HELLO_TYPES = frozenset({MessageType.HELLO, MessageType.COOKIE_HELLO})
+
+_DATA_LEAD = bytes([VERSION, MessageType.DATA])
+"""A DATA datagram's first two bytes: :func:`peek` tests for it first."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -261,6 +263,14 @@ def parse_key(data: bytes) -> bytes:
 
 def peek(data: bytes) -> Header:
     """Size, version, type and the clear header fields: the cheapest rejection, no crypto."""
+    if type(data) is bytes and len(data) <= MAX_DATAGRAM_BYTES and data[:2] == _DATA_LEAD:
+        # The 1 kHz case first, with the same checks as below in the same order.
+        if len(data) < DATA_HEADER_BYTES + TAG_BYTES + 1:
+            raise WireError(f"size {len(data)}: too short for DATA")
+        _, _, session, seq = _DATA_HEADER.unpack_from(data)
+        if seq > _U63:
+            raise WireError(f"seq {seq} exceeds 2^63 - 1")
+        return Header(MessageType.DATA, session, seq)
     if not isinstance(data, bytes | bytearray | memoryview):
         raise WireError("not bytes")
     size = len(data)
@@ -389,15 +399,16 @@ def open_cookie(data: bytes, hello_mac: bytes, cipher: ChaCha20Poly1305) -> byte
 def body(datagram: Datagram) -> bytes:
     """The frame body (the plaintext a DATA datagram seals)."""
     frame = datagram.frame
+    values, energy = frame.flat_values(), frame.energy_floats()
     packed: bytes = msgpack.packb(
         [
             frame.first_sample,
             datagram.codec,
             datagram.k,
-            int(frame.energy_in_j.shape[0]),
-            np.ascontiguousarray(frame.values, dtype="<f8").tobytes(),
-            np.ascontiguousarray(frame.energy_in_j, dtype="<f8").tobytes(),
-            np.ascontiguousarray(frame.modes, dtype=np.uint8).tobytes(),
+            len(energy),
+            struct.pack(f"<{len(values)}d", *values),
+            struct.pack(f"<{len(energy)}d", *energy),
+            frame.mode_bytes(),
             datagram.send_ns,
             datagram.echo_ns,
             datagram.hold_ns,
@@ -494,7 +505,8 @@ def seal(datagram: Datagram, cipher: ChaCha20Poly1305) -> bytes:
 
 def open_data(data: bytes, header: Header, cipher: ChaCha20Poly1305) -> Datagram:
     """Authenticate, decrypt and strictly decode a DATA datagram; raises only WireError."""
-    data = bytes(data)
+    if type(data) is not bytes:  # a bytearray or memoryview: one copy, so slices are bytes
+        data = bytes(data)
     head = data[:DATA_HEADER_BYTES]
     try:
         plaintext = cipher.decrypt(nonce(header.seq), data[DATA_HEADER_BYTES:], head)
@@ -506,10 +518,10 @@ def open_data(data: bytes, header: Header, cipher: ChaCha20Poly1305) -> Datagram
 def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     """Strictly decode a frame body; raises only WireError.
 
-    The checks run on Python values (struct, ``math.isfinite``, ``min``/``max``): numpy comes in
-    only to hold the accepted frame, one array per field. ``tests/wire/test_decode.py`` holds it
-    equal, datagram or error message, to the first numpy-per-check version on valid, mutated and
-    mistyped bodies."""
+    The checks run on Python values (struct, ``math.isfinite``, ``min``/``max``) and the frame
+    holds the floats it read (:meth:`Frame.of_floats`): no numpy per call.
+    ``tests/wire/test_decode.py`` holds it equal, datagram or error message, to the first
+    numpy-per-check version on valid, mutated and mistyped bodies."""
     fields = _unpack(plaintext, _BODY_FIELDS)
     first_sample = _int(fields[0], "first_sample", 0, _U63)
     codec_id = _int(fields[1], "codec", 0, 255)
@@ -536,12 +548,7 @@ def decode_body(plaintext: bytes, session: int, seq: int) -> Datagram:
     if flags & ~_FLAG_BITS:
         raise WireError(f"flags {flags:#04x}: unknown bits")
     ack_seq = _int(fields[11], "ack_seq", 0, _U63)
-    frame = Frame(
-        first_sample,
-        np.array(values, dtype=np.float64).reshape(len(values) // dof, dof),
-        np.array(energy, dtype=np.float64),
-        np.frombuffer(modes, dtype=np.uint8).copy(),
-    )
+    frame = Frame.of_floats(first_sample, values, energy, modes)
     return Datagram(session, seq, codec_id, k, frame, send_ns, echo_ns, hold_ns, flags, ack_seq)
 
 
@@ -603,7 +610,8 @@ def mm_budget(width: int, dof: int, k: int) -> Budget:
         key = (codec == raw, _msgpack_uint_width(sample))
         size = sizes.get(key)
         if size is None:
-            size = datagram_bytes(dataclasses.replace(frame, first_sample=sample), codec, ratio)
+            at_sample = Frame(sample, frame.values, frame.energy_in_j, frame.modes)
+            size = datagram_bytes(at_sample, codec, ratio)
             sizes[key] = size
         return size
 

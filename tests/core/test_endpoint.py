@@ -137,7 +137,8 @@ def test_garbage_of_every_kind_is_dropped_counted_and_changes_nothing() -> None:
             op_sent = pair.op_last.sent if pair.op_last is not None else ()
             frame = to_sent[0][0].frame if to_sent else None
             template = Datagram(header.index, fresh, 2, 10, frame or _frame(), n, 0, 0)
-            nan_frame = dataclasses.replace(template.frame, values=np.array([[np.nan]]))
+            t = template.frame
+            nan_frame = Frame(t.first_sample, np.array([[np.nan]]), t.energy_in_j, t.modes)
             sealed = seal(template, current.send)
             own = (
                 op_sent[0][1]
@@ -351,7 +352,7 @@ def _late_frames(transits_ns: np.ndarray, margin_ns: int) -> tuple[int, int | No
         while tick * MS < at:
             buffer.play(tick)
             tick += 1
-        moved = dataclasses.replace(frame, first_sample=n * 10)
+        moved = Frame(n * 10, frame.values, frame.energy_in_j, frame.modes)
         late += buffer.receive(moved, at, tick).name == "LATE"
     return late, buffer.offset_ticks
 

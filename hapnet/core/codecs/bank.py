@@ -19,8 +19,6 @@ buffer uses, so the simulator's receive core runs unchanged in front of it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import numpy.typing as npt
 
@@ -51,12 +49,31 @@ NONE = 255
 """No mode: the channel does not send at this step."""
 
 
-@dataclass(frozen=True, slots=True)
 class BankFrame(Frame):
     """The frames the channels in ``sent`` sent at one step (values elsewhere are 0 and claim
     no energy)."""
 
-    sent: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=np.bool_))
+    __slots__ = ("_sent",)
+
+    def __init__(
+        self,
+        first_sample: int,
+        values: FloatArray,
+        energy_in_j: FloatArray,
+        modes: npt.NDArray[np.uint8],
+        sent: BoolArray,
+    ) -> None:
+        super().__init__(first_sample, values, energy_in_j, modes)
+        self._sent = sent
+
+    @property
+    def sent(self) -> BoolArray:
+        """Which channels sent at this step."""
+        return self._sent
+
+    def __reduce__(self) -> tuple[object, ...]:
+        state = (self.first_sample, self.values, self.energy_in_j, self.modes, self.sent)
+        return (BankFrame, state)
 
 
 def predict(

@@ -70,18 +70,123 @@ class HoldPolicy(IntEnum):
     """Play zero (no energy)."""
 
 
-@dataclass(frozen=True, slots=True)
 class Frame:
-    """One encoded frame: what a packet carries for one path."""
+    """One encoded frame: what a packet carries for one path.
 
-    first_sample: int
-    """Index, on the sender's sample timeline, of the first output sample this frame covers."""
-    values: FloatArray
-    """Parameters per channel, shape ``(values_per_frame, *channels)``."""
-    energy_in_j: FloatArray
-    """The encoder's cumulative input energy per channel when it sent this frame (monotonic)."""
-    modes: ModeArray
-    """:class:`FrameMode` per channel."""
+    A frame is held in one of two forms and read in either: the arrays the batch codecs build
+    (``values`` of shape ``(width, *channels)``, ``energy_in_j``, ``modes``), or the flat floats
+    and mode bytes that the tick kernel (:mod:`hapnet.core.tick`) and the wire decoder produce
+    (:meth:`of_floats`, ``channels == (dof,)`` only). The other form is made on first use and
+    kept, so a 1 kHz path that never asks for an array builds none (issue 26: numpy at the edges
+    only). Read-only: every attribute is a property, and an array handed out must not be written.
+    """
+
+    __slots__ = ("_energy", "_first_sample", "_flat", "_flat_energy", "_modes", "_values")
+
+    def __init__(
+        self, first_sample: int, values: FloatArray, energy_in_j: FloatArray, modes: ModeArray
+    ) -> None:
+        self._first_sample = first_sample
+        self._values: FloatArray | None = values
+        self._energy: FloatArray | None = energy_in_j
+        self._modes: ModeArray | bytes = modes
+        self._flat: tuple[float, ...] | None = None
+        self._flat_energy: tuple[float, ...] | None = None
+
+    @classmethod
+    def of_floats(
+        cls,
+        first_sample: int,
+        values: tuple[float, ...],
+        energy_in_j: tuple[float, ...],
+        modes: bytes,
+    ) -> Frame:
+        """A frame of ``len(energy_in_j)`` channels from its flat floats: ``values`` row-major,
+        ``width × dof`` of them, and one mode byte per channel. The caller has checked them
+        (the wire decoder's refusals, or a tick encoder's own arithmetic)."""
+        frame = cls.__new__(cls)
+        frame._first_sample = first_sample
+        frame._values = None
+        frame._energy = None
+        frame._modes = modes
+        frame._flat = values
+        frame._flat_energy = energy_in_j
+        return frame
+
+    @property
+    def first_sample(self) -> int:
+        """Index, on the sender's sample timeline, of the first output sample this frame
+        covers."""
+        return self._first_sample
+
+    @property
+    def values(self) -> FloatArray:
+        """Parameters per channel, shape ``(values_per_frame, *channels)``."""
+        if self._values is None:
+            assert self._flat is not None and self._flat_energy is not None
+            dof = len(self._flat_energy)
+            flat = np.array(self._flat, dtype=np.float64)
+            self._values = flat.reshape(len(self._flat) // dof, dof)
+        return self._values
+
+    @property
+    def energy_in_j(self) -> FloatArray:
+        """The encoder's cumulative input energy per channel when it sent this frame
+        (monotonic)."""
+        if self._energy is None:
+            self._energy = np.array(self._flat_energy, dtype=np.float64)
+        return self._energy
+
+    @property
+    def modes(self) -> ModeArray:
+        """:class:`FrameMode` per channel."""
+        if isinstance(self._modes, bytes):
+            self._modes = np.frombuffer(self._modes, dtype=np.uint8).copy()
+        return self._modes
+
+    @property
+    def dof(self) -> int:
+        """The channels' first dimension (``channels[0]``)."""
+        if self._flat_energy is not None:
+            return len(self._flat_energy)
+        assert self._energy is not None
+        return int(self._energy.shape[0])
+
+    @property
+    def width(self) -> int:
+        """Values per channel (``values.shape[0]``)."""
+        if self._flat is not None:
+            return len(self._flat) // self.dof
+        assert self._values is not None
+        return int(self._values.shape[0])
+
+    def flat_values(self) -> tuple[float, ...]:
+        """Every value as floats, row-major: one sample's ``dof`` values after another (the
+        wire's order)."""
+        if self._flat is None:
+            self._flat = tuple(np.ravel(self.values).tolist())
+        return self._flat
+
+    def energy_floats(self) -> tuple[float, ...]:
+        """:attr:`energy_in_j` as floats, channel by channel."""
+        if self._flat_energy is None:
+            self._flat_energy = tuple(np.ravel(self.energy_in_j).tolist())
+        return self._flat_energy
+
+    def mode_bytes(self) -> bytes:
+        """:attr:`modes` as one byte per channel (the wire's form)."""
+        if isinstance(self._modes, bytes):
+            return self._modes
+        return np.ascontiguousarray(self._modes, dtype=np.uint8).tobytes()
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (Frame, (self.first_sample, self.values, self.energy_in_j, self.modes))
+
+    def __repr__(self) -> str:
+        return (
+            f"Frame(first_sample={self.first_sample}, values={self.flat_values()!r}, "
+            f"energy_in_j={self.energy_floats()!r}, modes={list(self.mode_bytes())!r})"
+        )
 
 
 @dataclass(frozen=True, slots=True)
