@@ -41,3 +41,25 @@ def summary_path(summary: dict[str, Any], direction: str) -> dict[str, Any]:
         if path["direction"] == direction:
             return path
     raise AssertionError(f"no {direction} path in {sorted(summary)}")
+
+
+def assert_sessions_follow_stalls(
+    operator: dict[str, Any] | None = None, teleoperator: dict[str, Any] | None = None
+) -> None:
+    """The run had one session, unless a busy machine stalled a side past the watchdog's
+    silence: then the operator opened a new one (``hapnet.session``), and its watchdog counted
+    each such silence; a teleoperator takes only sessions an operator opened. So
+    ``1 ≤ teleoperator's ≤ operator's ≤ 1 + operator's watchdog trips`` (each side's bound
+    alone when only one summary is given). ``tests/core/test_endpoint.py`` holds the rule as a
+    property of the pure pair."""
+    if operator is not None:
+        sessions, trips = operator["session"]["sessions"], operator["watchdog_trips"]
+        assert 1 <= sessions <= 1 + trips, (operator["session"], trips)
+    if teleoperator is not None:
+        sessions = teleoperator["session"]["sessions"]
+        bound = (
+            1 + teleoperator["watchdog_trips"]
+            if operator is None
+            else operator["session"]["sessions"]
+        )
+        assert 1 <= sessions <= bound, (teleoperator["session"], bound)

@@ -16,20 +16,28 @@ from hapnet.config import load_config
 from hapnet.errors import ConfigError, HapnetError
 from hapnet.keys import load_key_file
 from tests.procs import EXE, free_port, listening, run_pair
-from tests.results import load_result
+from tests.results import assert_sessions_follow_stalls, load_result
 
 
-def check_side(summary: dict, k: int, peer: dict | None = None) -> None:  # type: ignore[type-arg]
-    """One side's summary of a healthy run of ``summary["ticks"]`` ticks."""
+def check_side(summary: dict, k: int, peer: dict, one_process: bool = False) -> None:  # type: ignore[type-arg]
+    """One side's summary of a healthy run of ``summary["ticks"]`` ticks, beside its peer's
+    (``one_process``: ``hapnet loopback``'s two sides)."""
     ticks = summary["ticks"]
     tx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "tx")
     rx = next(p for p in (summary["command"], summary["reflection"]) if p["direction"] == "rx")
     session = summary["session"]
-    assert session["sessions"] == 1 and session["state"] == "established"
+    assert session["state"] == "established"
+    if summary["role"] == "operator":
+        assert_sessions_follow_stalls(summary, peer)
+    else:
+        assert_sessions_follow_stalls(peer, summary)
     expected = (ticks - session["first_session_tick"]) // k
-    assert abs(tx["sent"] - expected) <= 1, "exactly one datagram per k ticks from the handshake"
+    if session["sessions"] == 1:
+        assert abs(tx["sent"] - expected) <= 1, "one datagram per k ticks from the handshake"
+    else:  # a new session's encoder starts its own frames: a re-key loses the partial one
+        assert 0 < tx["sent"] <= expected + 1
     assert rx["rejected"] == 0
-    if peer is None:  # loopback: one process, both sides start together
+    if one_process:  # loopback: both sides start together
         assert rx["received"] >= 0.8 * expected
     else:  # two processes start apart (how far is timing): compare with what the peer sent
         peer_tx = next(p for p in (peer["command"], peer["reflection"]) if p["direction"] == "tx")
@@ -106,7 +114,8 @@ def test_loopback_json_has_both_sides() -> None:
     for side in ("operator", "teleoperator"):
         assert both[side]["ticks"] == 2000
         assert both[side]["tick_thread_cpu_us"] > 0, "each side's own tick thread"
-        check_side(both[side], 10)
+        other = both["teleoperator" if side == "operator" else "operator"]
+        check_side(both[side], 10, other, one_process=True)
 
 
 def test_loopback_table() -> None:

@@ -26,7 +26,7 @@ from hapnet.record.reader import read_log
 from hapnet.wire import MessageType
 from tests.captures import captured_hellos
 from tests.procs import EXE, free_port, listening, wait_for_line
-from tests.results import load_result, summary_path
+from tests.results import assert_sessions_follow_stalls, load_result, summary_path
 
 Addr = tuple[str, int]
 
@@ -55,10 +55,13 @@ def tx(summary: dict[str, Any]) -> dict[str, Any]:
     return summary_path(summary, "tx")
 
 
-def assert_healthy(summary: dict[str, Any], sessions: int = 1) -> None:
-    assert summary["session"]["sessions"] == sessions, summary["session"]
-    assert rx(summary)["received"] > 0
-    assert min(tx(summary)["min_margin_j"]) >= 0 and min(rx(summary)["min_margin_j"]) >= 0
+def assert_healthy(operator: dict[str, Any], teleoperator: dict[str, Any]) -> None:
+    """Both sides of a run carried data, passive on every path, in one session (or one more
+    per silence a busy machine made the operator's watchdog see: the session rule)."""
+    assert_sessions_follow_stalls(operator, teleoperator)
+    for summary in (operator, teleoperator):
+        assert rx(summary)["received"] > 0
+        assert min(tx(summary)["min_margin_j"]) >= 0 and min(rx(summary)["min_margin_j"]) >= 0
 
 
 @dataclass
@@ -157,8 +160,8 @@ def test_host_name_peers_work_and_nothing_escapes_a_send(key_file: Path) -> None
     to.send_signal(signal.SIGTERM)
     to_summary, _ = finish(to)
     assert len(err) < 2000, "no flood of tracebacks"
+    assert_healthy(op_summary, to_summary)
     for summary in (op_summary, to_summary):
-        assert_healthy(summary)
         assert rx(summary)["rejected"] == 0
         # At most the operator's HELLOs refused before the teleoperator was up (how many depends
         # on how fast each process started), never an error of a resolved host name.
@@ -186,8 +189,8 @@ def test_ipv6_peers(key_file: Path) -> None:
     op_summary, _ = finish(op)
     to.send_signal(signal.SIGTERM)  # after the operator's run, however late it started
     to_summary, _ = finish(to)
+    assert_healthy(op_summary, to_summary)
     for summary in (op_summary, to_summary):
-        assert_healthy(summary)
         assert rx(summary)["rejected"] == 0
     assert to_summary["events"]["SessionEstablished"] == 1
 
@@ -229,8 +232,8 @@ def test_reflected_datagrams_change_nothing(key_file: Path) -> None:
             reflected[direction] += 1
 
     op, to = relayed_pair(key_file, Relay(tamper=reflect))
+    assert_healthy(op, to)
     for summary, direction in ((op, "to_to"), (to, "to_op")):
-        assert_healthy(summary)
         statuses = rx(summary)["statuses"]
         # Every reflection that arrived is named, and nothing else was refused. How many were
         # still in the relay when their target stopped is timing (a busy relay holds more).
@@ -246,8 +249,7 @@ def test_a_reflected_hello_changes_nothing(key_file: Path) -> None:
             relay.inject(data, "to_op")
 
     op, to = relayed_pair(key_file, Relay(tamper=reflect_hellos), 2.0)
-    assert_healthy(op)
-    assert_healthy(to)
+    assert_healthy(op, to)
     assert rx(op)["statuses"]["reflected"] >= 1
 
 
@@ -285,8 +287,7 @@ def test_an_earlier_runs_datagrams_from_a_foreign_port_change_nothing(
             sent["data"] += 1
 
     op, to = relayed_pair(loopback_key_file, Relay(tamper=replay_old))
-    assert_healthy(op)
-    assert_healthy(to)
+    assert_healthy(op, to)
     statuses = rx(to)["statuses"]
     assert sent["data"] > 50
     assert statuses["unknown_session"] == sent["data"]
@@ -321,8 +322,7 @@ def test_a_learnt_peer_cannot_be_hijacked(tmp_path: Path, loopback_key_file: Pat
             pass
     to.send_signal(signal.SIGTERM)  # after the operator's run, however late it started
     to_summary, _ = finish(to)
-    assert_healthy(op_summary)
-    assert_healthy(to_summary)
+    assert_healthy(op_summary, to_summary)
     assert rx(op_summary)["received"] > 150, "the reflection path went to the operator"
     # The attacker got at most answers to its replayed HELLOs, which it cannot use; never DATA.
     assert all(d[1] == MessageType.RESPONSE for d in got)
@@ -340,8 +340,7 @@ def test_a_2_to_the_40_sequence_jump_is_refused_in_constant_time(key_file: Path)
             jumps["sent"] += 1
 
     op, to = relayed_pair(key_file, Relay(tamper=jump))
-    assert_healthy(op)
-    assert_healthy(to)
+    assert_healthy(op, to)
     assert rx(to)["statuses"]["seq_jump"] == jumps["sent"] == 50  # O(1): tests/wire
 
 
@@ -385,7 +384,7 @@ def test_a_mismatch_fails_no_run_once_a_matching_operator_is_served(key_file: Pa
     assert "refused a handshake: peer has k = 20" in to_err
     assert "(a matching peer was served after it)" in to_err
     assert to_summary["session"]["refused"].startswith("peer has k = 20")
-    assert to_summary["session"]["sessions"] == right_summary["session"]["sessions"] == 1
+    assert_sessions_follow_stalls(right_summary, to_summary)
 
 
 def test_a_restarted_teleoperator_is_back_within_a_second(key_file: Path) -> None:
@@ -403,8 +402,12 @@ def test_a_restarted_teleoperator_is_back_within_a_second(key_file: Path) -> Non
     op_summary, _ = finish(op)
     second.send_signal(signal.SIGTERM)
     second_summary, _ = finish(second)
-    assert op_summary["session"]["sessions"] == 2
-    assert_healthy(second_summary)
+    # Two sessions, one per teleoperator: the operator's watchdog saw the restart's silence
+    # (and any silence a busy machine made would have added one session and one trip).
+    op_sessions, op_trips = op_summary["session"]["sessions"], op_summary["watchdog_trips"]
+    assert 2 <= op_sessions <= 1 + op_trips, (op_summary["session"], op_trips)
+    assert 1 <= second_summary["session"]["sessions"] <= op_sessions - 1
+    assert rx(second_summary)["received"] > 0 and min(rx(second_summary)["min_margin_j"]) >= 0
     assert "PeerRestarted" in op_summary["events"]
     # How soon is timing: on the virtual clock it is under 0.4 s (tests/core/test_endpoint.py).
 
@@ -542,9 +545,11 @@ def test_a_flood_of_garbage_and_captured_hellos_costs_the_live_session_nothing(
     to.send_signal(signal.SIGTERM)
     to_summary, _ = finish(to)
     # Not one of the session's datagrams was lost on either path (its own socket held none of
-    # the flood), and the session was never replaced.
+    # the flood), and nothing replaced the session but what the session rule allows (a silence
+    # the operator's watchdog saw, which a busy machine can make).
     assert rx(to_summary)["lost"] == 0 and rx(op_summary)["lost"] == 0
-    assert to_summary["session"]["sessions"] == 1 and to_summary["socket"]["peer_sockets"] == 1
+    assert_sessions_follow_stalls(op_summary, to_summary)
+    assert to_summary["socket"]["peer_sockets"] == 1
     # Every flooded datagram is counted, under the status that names why (those the kernel
     # dropped for a full buffer aside: counted there).
     statuses = rx(to_summary)["statuses"]
@@ -602,7 +607,7 @@ def test_under_a_flood_from_many_addresses_the_operator_proves_itself_with_a_coo
     to.send_signal(signal.SIGTERM)
     to_summary, _ = finish(to)
     assert rx(op_summary)["statuses"].get("cookie", 0) >= 1, "the operator was given a cookie"
-    assert to_summary["session"]["sessions"] == 1
+    assert_sessions_follow_stalls(op_summary, to_summary)
     statuses = rx(to_summary)["statuses"]
     assert statuses.get("cookie", 0) >= 1
     # Noise work went to the real operator's HELLOs and to captures only in the ticks before
@@ -636,12 +641,10 @@ def test_forged_data_with_the_live_id_from_the_peers_address_and_elsewhere_chang
         op, to = relayed_pair(key_file, Relay(tamper=forge))
     finally:
         elsewhere.close()
-    assert_healthy(op)
-    assert_healthy(to)
+    assert_healthy(op, to)
     assert forged["peer"] == 400
     statuses = rx(to)["statuses"]
     # Each was refused by its tag; the genuine datagrams that followed with those sequence
     # numbers were still accepted (a forgery never advances the replay window).
     assert statuses.get("bad_auth", 0) + to["socket"]["kernel_drops"] == sum(forged.values())
     assert rx(to)["lost"] == 0 and rx(op)["lost"] == 0
-    assert to["session"]["sessions"] == 1

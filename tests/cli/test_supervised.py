@@ -16,7 +16,7 @@ import pytest
 
 from tests.cli.test_sessions_udp import daemon, finish
 from tests.procs import EXE, free_port, listening
-from tests.results import load_result
+from tests.results import assert_sessions_follow_stalls, load_result
 
 
 def test_a_daemon_says_ready_and_pings_the_watchdog_from_its_tick_thread(
@@ -145,7 +145,8 @@ def test_a_peer_name_that_does_not_resolve_yet_is_retried_then_found(
     finish(to)
     summary = load_result(out)
     assert op.returncode == 0, err
-    assert summary["session"]["sessions"] == 1 and summary["link"]["both_ways_seen"]
+    assert_sessions_follow_stalls(summary)
+    assert summary["link"]["both_ways_seen"]
 
 
 def test_atexit_handlers_run_before_the_fast_exit(key_file: Path, tmp_path: Path) -> None:

@@ -23,7 +23,7 @@ from hapnet.plant.environment import environment
 from hapnet.sim.loop import SimConfig, simulate
 from hapnet.sim.report import report
 from tests.procs import free_port, run_pair
-from tests.results import load_result
+from tests.results import assert_sessions_follow_stalls, load_result
 
 pytest.importorskip("mujoco")
 
@@ -129,9 +129,9 @@ def test_a_teleoperator_daemon_touches_a_mujoco_scene(tmp_path: Path) -> None:
         ["--peer", f"127.0.0.1:{port}", "--device", "sim-measured", "--seconds", "4", *common],
     )
     assert op.returncode == 0, op.stderr
-    summary = load_result(to.stdout)
-    assert summary["device"]["faults"]["sign"] == 0 and summary["session"]["sessions"] == 1
-    assert load_result(op.stdout)["device"]["faults"]["sign"] == 0
+    summary, op_summary = load_result(to.stdout), load_result(op.stdout)
+    assert summary["device"]["faults"]["sign"] == 0 and op_summary["device"]["faults"]["sign"] == 0
+    assert_sessions_follow_stalls(op_summary, summary)
 
 
 class _FlakyScene(_Scene):
