@@ -36,9 +36,10 @@ from hapnet.endpoint import Endpoint, WavePort
 from hapnet.errors import HapnetError
 from hapnet.health import health
 from hapnet.keys import LOOPBACK_KEY, generate_key_file, load_key_file
-from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
+from hapnet.plant import environment, make_intent
 from hapnet.plant.environment import ENVIRONMENTS
 from hapnet.plant.operator import SCENARIOS
+from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 from hapnet.record.sink import unique_paths
 from hapnet.results import to_json
 from hapnet.summary import DaemonSummary, LoopbackSummary
@@ -224,8 +225,8 @@ def _device(config: DaemonConfig) -> WavePort:
     mm = get_codec(config.codec).model_mediated
     if config.device == "sim" and not mm:
         if operator:
-            return HsiArm(config.b, ts, intent)
-        return Teleoperator(config.b, ts, env, (config.dof,))
+            return TickHsiArm(config.b, ts, intent)
+        return TickTeleoperator(config.b, ts, env, (config.dof,))
     device: Any
     if config.device in SIMULATED:
         robot = SimulatedImpedanceRobot if config.device == "sim-impedance" else SimulatedRobot

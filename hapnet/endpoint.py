@@ -34,7 +34,7 @@ import math
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -112,10 +112,11 @@ class Receipt:
 class TickResult:
     """What one :meth:`Endpoint.tick` did."""
 
-    wave_in: FloatArray
-    """The incoming wave played this tick (zero before playout)."""
-    wave_out: FloatArray
-    """The wave the device gave the encoder."""
+    wave_in: list[float] | FloatArray
+    """The incoming wave played this tick (zero before playout): one float per DoF on a wave
+    path, an mm path's ``(width, dof)`` array."""
+    wave_out: list[float] | FloatArray
+    """The wave the device gave the encoder (as the device gave it)."""
     sent: Sequence[tuple[Datagram, bytes]]
     """The DATA datagrams this tick (and any skip before it) produced, with their bytes."""
     playing: bool
@@ -125,18 +126,21 @@ class TickResult:
 class WavePort(Protocol):
     """A device behind an endpoint: steps once per tick with the incoming wave.
 
-    Its port state after the last step (per DoF) is what the log records as its signals.
+    On a wave path the wave is one float per DoF, a list both ways (``wave_floats``; a port
+    written for arrays is adapted, :mod:`hapnet.devices.waves`); an mm path's sample is its
+    ``(width, dof)`` array. Its port state after the last step (per DoF, a list or an array) is
+    what the log records as its signals.
     """
 
-    position_m: FloatArray
-    velocity_m_per_s: FloatArray
-    force_n: FloatArray
+    position_m: Any
+    velocity_m_per_s: Any
+    force_n: Any
 
-    def step(self, wave_in: FloatArray) -> FloatArray:
+    def step(self, wave_in: Any) -> Any:
         """Advance one tick coupled to the link; return the outgoing wave."""
         ...
 
-    def safe_step(self) -> FloatArray:
+    def safe_step(self) -> Any:
         """Advance one tick in the safe state; return the outgoing wave (zero)."""
         ...
 
@@ -560,7 +564,7 @@ class Endpoint:
         self._check_link(now_ns)
         before = self.jitter.offset_ticks
         result = self.jitter.play(self.ticks)
-        wave_in = np.array(self.wave_filter(self._silence if result is None else result.values))
+        wave_in = self.wave_filter(self._silence if result is None else result.values)
         if before is None and self.jitter.offset_ticks is not None:
             self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
         for step in self.jitter.take_slips():

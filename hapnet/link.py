@@ -32,6 +32,7 @@ from hapnet.aio.tickloop import RECEIVE_BUDGET, RECEIVE_BUDGET_FRACTION
 from hapnet.config import DaemonConfig, parse_address
 from hapnet.core.codecs import get_codec
 from hapnet.devices.sides import measured_side
+from hapnet.devices.waves import tick_port
 from hapnet.endpoint import Endpoint, TickResult, WavePort
 from hapnet.record.sink import unique_paths
 from hapnet.summary import DaemonSummary
@@ -64,6 +65,8 @@ class Link:
 
     def _port(self) -> WavePort:
         if callable(getattr(self.device, "step", None)):
+            if get_codec(self.config.codec).path == "wave":
+                return tick_port(self.device)  # a port written for arrays steps in floats
             return self.device  # type: ignore[no-any-return]
         c = self.config
         return measured_side(

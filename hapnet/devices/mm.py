@@ -28,7 +28,7 @@ import numpy as np
 from hapnet.core.energy import FloatArray
 from hapnet.core.mm.estimator import ContactEstimator
 from hapnet.core.mm.render import ModelRenderer, RenderLimits
-from hapnet.devices.port import OperatorPort, PortLimits, TeleoperatorPort
+from hapnet.devices.port import HandPort, PortLimits, RobotPort
 
 SETPOINT_TAU_S = 0.01
 """Time constant of the teleoperator's set-point filter. A command frame corrects the
@@ -38,9 +38,11 @@ force impulse on the environment. It adds 10 ms of lag to the robot, which the o
 feel: the operator feels the model."""
 
 
-class MmOperatorPort(OperatorPort):
+class MmOperatorPort(HandPort):
     """A haptic interface rendering the received model (the wave port's measuring, limits and
-    safe state; its own step and held command)."""
+    safe state; its own step and held command). Its path carries ``(width, dof)`` arrays."""
+
+    wave_floats = False
 
     def __init__(
         self,
@@ -62,6 +64,8 @@ class MmOperatorPort(OperatorPort):
         if device_damping_n_s_per_m is not None:
             render = dataclasses.replace(render, device_damping_n_s_per_m=device_damping_n_s_per_m)
         self.renderer = ModelRenderer(render, (dof,))
+        self.position_m, self.velocity_m_per_s = np.zeros(dof), np.zeros(dof)
+        self.force_n = np.zeros(dof)
         self.model: FloatArray = np.zeros((3, dof))
         """The model rendered last tick."""
         self._held: FloatArray | None = None
@@ -113,13 +117,16 @@ class MmOperatorPort(OperatorPort):
         self.force_n = np.zeros(self.dof)
         self._display([0.0] * self.dof)
         if self._held is None:
-            self._held = self.position_m.copy()
+            self._held = np.array(self.position_m)
         return np.stack([self._held, np.zeros(self.dof)])
 
 
-class MmTeleoperatorPort(TeleoperatorPort):
+class MmTeleoperatorPort(RobotPort):
     """A velocity-commanded robot following the operator's position and estimating its
-    environment (the wave port's measuring, limits and safe state; its own step)."""
+    environment (the wave port's measuring, limits and safe state; its own step). Its path
+    carries ``(width, dof)`` arrays."""
+
+    wave_floats = False
 
     def __init__(
         self,
@@ -133,6 +140,8 @@ class MmTeleoperatorPort(TeleoperatorPort):
         super().__init__(device, 1.0, dof, limits, clock_ns, ts_s=ts_s, check_sign=check_sign)
         self.ts_s = ts_s
         self.estimator = ContactEstimator((dof,))
+        self.position_m, self.velocity_m_per_s = np.zeros(dof), np.zeros(dof)
+        self.force_n = np.zeros(dof)
         self._alpha = 1.0 - float(np.exp(-ts_s / SETPOINT_TAU_S))
         self._setpoint: FloatArray | None = None
         self._previous: FloatArray | None = None

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,8 +50,9 @@ from hapnet.devices.sign import ContactWork, HandleResponse
 from hapnet.errors import ConfigError
 
 Floats = list[float]
-"""One value per DoF: the port's tick runs on floats (numpy only at the device's edge and in
-the attributes the log reads), as the endpoint's does (:mod:`hapnet.core.tick`)."""
+"""One value per DoF: the port's tick runs on floats, its waves and its state (numpy only at the
+device protocol's edge, ``measure`` and ``actuate``), as the endpoint's does
+(:mod:`hapnet.core.tick`; :mod:`hapnet.devices.waves`)."""
 
 
 def device_force(force_n: FloatArray) -> FloatArray:
@@ -160,9 +161,9 @@ class _Port:
         """Why this side's device keeps the other sign of force, once a check found it: the side
         stays safe for the rest of the run (a module's convention does not mend itself)."""
         self._observed = False
-        self.position_m = np.zeros(dof)
-        self.velocity_m_per_s = np.zeros(dof)
-        self.force_n = np.zeros(dof)
+        self.position_m: Floats | FloatArray = [0.0] * dof
+        self.velocity_m_per_s: Floats | FloatArray = [0.0] * dof
+        self.force_n: Floats | FloatArray = [0.0] * dof
         self.faults: Counter[str] = Counter()
         """Faults by kind (:data:`FAULT_KINDS`)."""
         self.clipped_ticks = 0
@@ -314,40 +315,8 @@ class _Port:
         return {**{kind: self.faults[kind] for kind in FAULT_KINDS}, "clipped": self.clipped_ticks}
 
 
-class OperatorPort(_Port):
-    """A haptic interface (``measure() -> (position_m, velocity_m_per_s)``,
-    ``actuate(force_n)``) as the operator's wave port."""
-
-    def step(self, h_l: FloatArray) -> FloatArray:
-        """One tick with the received wave ``h_l``: measure, display ``f_c``, send ``g_l``."""
-        measured = self._measure_hand()
-        if not self._coupled(measured):
-            return self._hold()
-        assert measured is not None
-        position, v = measured
-        self.position_m, self.velocity_m_per_s = np.array(position), np.array(v)
-        h, b = h_l.tolist(), self.b
-        wanted = [operator_force(vi, hi, b) for vi, hi in zip(v, h, strict=True)]
-        force = self._clip(wanted, self.limits.max_force_n)
-        self.force_n = np.array(force)
-        self._display(force)
-        g_l = [operator_wave_out(vi, hi, b) for vi, hi in zip(v, h, strict=True)]
-        if force != wanted:
-            # The channel must not be credited with more than the hand put in, v·f_clip: with
-            # g_l unchanged it would get v·f_c. Shrink |g_l| to ½(g_l² − h_l²) = min(v·f_c,
-            # v·f_clip); feasible, since v·f_clip ≥ −h_l²/2 (docs/devices.md).
-            g_l = [
-                _sign(g) * math.sqrt(max(0.0, hi * hi + 2.0 * min(vi * fw, vi * fc)))
-                for g, hi, vi, fw, fc in zip(g_l, h, v, wanted, force, strict=True)
-            ]
-        return np.array(g_l)
-
-    def safe_step(self) -> FloatArray:
-        """The watchdog's safe state: measure (for the log), display no force, send nothing."""
-        measured = self._measure()
-        if measured is not None:
-            self.position_m, self.velocity_m_per_s = np.array(measured[0]), np.array(measured[1])
-        return self._hold()
+class HandPort(_Port):
+    """What the operator's ports share (:class:`OperatorPort`, mm's): displaying a force."""
 
     def _display(self, force_c: Floats) -> None:
         """Display ``f_c``, the force the hand puts on the port (the channel's sign), as the
@@ -360,51 +329,95 @@ class OperatorPort(_Port):
             self.handle = HandleResponse(self.dof, self.handle.ts_s)
         self._observed = False
 
-    def _hold(self) -> FloatArray:
-        self.force_n = np.zeros(self.dof)
+
+class OperatorPort(HandPort):
+    """A haptic interface (``measure() -> (position_m, velocity_m_per_s)``,
+    ``actuate(force_n)``) as the operator's wave port, in floats."""
+
+    wave_floats = True
+
+    def step(self, h_l: Sequence[float]) -> Floats:
+        """One tick with the received wave ``h_l``: measure, display ``f_c``, send ``g_l``."""
+        measured = self._measure_hand()
+        if not self._coupled(measured):
+            return self._hold()
+        assert measured is not None
+        position, v = measured
+        self.position_m, self.velocity_m_per_s = position, v
+        h, b = h_l, self.b
+        wanted = [operator_force(vi, hi, b) for vi, hi in zip(v, h, strict=True)]
+        force = self._clip(wanted, self.limits.max_force_n)
+        self.force_n = force
+        self._display(force)
+        g_l = [operator_wave_out(vi, hi, b) for vi, hi in zip(v, h, strict=True)]
+        if force != wanted:
+            # The channel must not be credited with more than the hand put in, v·f_clip: with
+            # g_l unchanged it would get v·f_c. Shrink |g_l| to ½(g_l² − h_l²) = min(v·f_c,
+            # v·f_clip); feasible, since v·f_clip ≥ −h_l²/2 (docs/devices.md).
+            g_l = [
+                _sign(g) * math.sqrt(max(0.0, hi * hi + 2.0 * min(vi * fw, vi * fc)))
+                for g, hi, vi, fw, fc in zip(g_l, h, v, wanted, force, strict=True)
+            ]
+        return g_l
+
+    def safe_step(self) -> Floats:
+        """The watchdog's safe state: measure (for the log), display no force, send nothing."""
+        measured = self._measure()
+        if measured is not None:
+            self.position_m, self.velocity_m_per_s = measured
+        return self._hold()
+
+    def _hold(self) -> Floats:
+        self.force_n = [0.0] * self.dof
         self._display([0.0] * self.dof)
-        return np.zeros(self.dof)
+        return [0.0] * self.dof
 
 
-class TeleoperatorPort(_Port):
-    """A velocity-controlled robot (``measure() -> (position_m, force_n)``,
-    ``actuate(velocity_m_per_s)``) as the teleoperator's wave port."""
+class RobotPort(_Port):
+    """What the teleoperator's ports share (:class:`TeleoperatorPort`, mm's)."""
 
     @property
-    def command_m_per_s(self) -> FloatArray:
+    def command_m_per_s(self) -> Floats | FloatArray:
         """The velocity command of the last tick (what ``actuate`` got)."""
         return self.velocity_m_per_s
 
-    def step(self, g_r: FloatArray) -> FloatArray:
+
+class TeleoperatorPort(RobotPort):
+    """A velocity-controlled robot (``measure() -> (position_m, force_n)``,
+    ``actuate(velocity_m_per_s)``) as the teleoperator's wave port, in floats."""
+
+    wave_floats = True
+
+    def step(self, g_r: Sequence[float]) -> Floats:
         """One tick with the received wave ``g_r``: measure, command ``v_c``, send ``h_r``."""
         measured = self._measure_robot()
         if not self._coupled(measured):
             return self._hold()
         assert measured is not None
         position, force = measured
-        self.position_m, self.force_n = np.array(position), np.array(force)
-        g, b = g_r.tolist(), self.b
+        self.position_m, self.force_n = position, force
+        g, b = g_r, self.b
         command = [teleop_velocity(gi, fi, b) for gi, fi in zip(g, force, strict=True)]
         velocity = self._clip(command, self.limits.max_velocity_m_per_s)
-        self.velocity_m_per_s = np.array(velocity)
+        self.velocity_m_per_s = velocity
         self._actuate(velocity)
         # A clipped command: the robot absorbs f·v_clip, and the wave must not claim it returned
         # more. Scaling the force in h_r by r = v_clip/v_c ∈ (0, 1] gives the port
         # ½(g_r² − h_r²) = f·v_clip + r(1 − r)·f²/b ≥ f·v_clip (docs/devices.md); r = 1 unclipped.
         scaled = _scaled(command, velocity, force)
-        return np.array([teleop_wave_out(gi, fi, b) for gi, fi in zip(g, scaled, strict=True)])
+        return [teleop_wave_out(gi, fi, b) for gi, fi in zip(g, scaled, strict=True)]
 
-    def safe_step(self) -> FloatArray:
+    def safe_step(self) -> Floats:
         """The watchdog's safe state: measure (for the log), command zero velocity (hold)."""
         measured = self._measure()
         if measured is not None:
-            self.position_m, self.force_n = np.array(measured[0]), np.array(_negated(measured[1]))
+            self.position_m, self.force_n = measured[0], _negated(measured[1])
         return self._hold()
 
-    def _hold(self) -> FloatArray:
-        self.velocity_m_per_s = np.zeros(self.dof)
+    def _hold(self) -> Floats:
+        self.velocity_m_per_s = [0.0] * self.dof
         self._actuate(self.velocity_m_per_s)
-        return np.zeros(self.dof)
+        return [0.0] * self.dof
 
 
 class ImpedancePort(TeleoperatorPort):
@@ -444,7 +457,7 @@ class ImpedancePort(TeleoperatorPort):
         self.stiffness_n_per_m, self.damping_n_s_per_m = declared_impedance(device)
         self.ts_s = ts_s
         self._setpoint: Floats | None = None
-        self.coupling_force_n = np.zeros(dof)
+        self.coupling_force_n: Floats = [0.0] * dof
         """The coupling's force of the last tick, the channel's ``f_t`` (the robot's on the
         set-point: what the operator feels)."""
         self._previous: Floats | None = None
@@ -458,7 +471,7 @@ class ImpedancePort(TeleoperatorPort):
     def setpoint_m(self, value: FloatArray | None) -> None:
         self._setpoint = None if value is None else np.asarray(value, dtype=np.float64).tolist()
 
-    def step(self, g_r: FloatArray) -> FloatArray:
+    def step(self, g_r: Sequence[float]) -> Floats:
         """One tick with the received wave ``g_r``: measure, move the set-point at ``v_c``,
         send ``h_r`` from the coupling's force."""
         measured = self._measure_robot()
@@ -466,12 +479,12 @@ class ImpedancePort(TeleoperatorPort):
             return self._hold()
         assert measured is not None
         x, force = measured
-        self.position_m, self.force_n = np.array(x), np.array(force)
+        self.position_m, self.force_n = x, force
         v = self._velocity(x)
         setpoint = x if self._setpoint is None else self._setpoint
         k, c, b, ts = self.stiffness_n_per_m, self.damping_n_s_per_m, self.b, self.ts_s
         root = math.sqrt(2.0 * b)
-        g = g_r.tolist()
+        g = g_r
         command = [
             (root * gi - k * (si - xi) + c * vi) / (b + k * ts + c)
             for gi, si, xi, vi in zip(g, setpoint, x, v, strict=True)
@@ -479,20 +492,20 @@ class ImpedancePort(TeleoperatorPort):
         # = k·(x_d + Ts·v_c − x) + c·(v_c − v)
         coupling = [root * gi - b * ci for gi, ci in zip(g, command, strict=True)]
         velocity = self._clip(command, self.limits.max_velocity_m_per_s)
-        self.velocity_m_per_s = np.array(velocity)
-        self.coupling_force_n = np.array(coupling)
+        self.velocity_m_per_s = velocity
+        self.coupling_force_n = coupling
         self._setpoint = [si + ts * vi for si, vi in zip(setpoint, velocity, strict=True)]
         self._actuate(self._setpoint)
         # A clipped set-point's speed: the same scaling of the force as in velocity mode.
         scaled = _scaled(command, velocity, coupling)
-        return np.array([teleop_wave_out(gi, fi, b) for gi, fi in zip(g, scaled, strict=True)])
+        return [teleop_wave_out(gi, fi, b) for gi, fi in zip(g, scaled, strict=True)]
 
-    def safe_step(self) -> FloatArray:
+    def safe_step(self) -> Floats:
         """The watchdog's safe state: measure (for the log), hold the set-point."""
         measured = self._measure()
         if measured is not None:
             x = measured[0]
-            self.position_m, self.force_n = np.array(x), np.array(_negated(measured[1]))
+            self.position_m, self.force_n = x, _negated(measured[1])
             self._previous = x  # the next coupled tick's velocity: from here
             if self._setpoint is None:
                 self._setpoint = list(x)
@@ -503,14 +516,14 @@ class ImpedancePort(TeleoperatorPort):
         self._previous = x
         return [(xi - pi) / self.ts_s for xi, pi in zip(x, previous, strict=True)]
 
-    def _hold(self) -> FloatArray:
+    def _hold(self) -> Floats:
         """Safe: the set-point stays where it is (the robot's loop holds there)."""
-        self.velocity_m_per_s = np.zeros(self.dof)
-        self.coupling_force_n = np.zeros(self.dof)
+        self.velocity_m_per_s = [0.0] * self.dof
+        self.coupling_force_n = [0.0] * self.dof
         command = self._safe_command()
         if command is not None:
             self._actuate(command)
-        return np.zeros(self.dof)
+        return [0.0] * self.dof
 
     def _safe_command(self) -> FloatArray | Floats | None:
         """The set-point where it is, or, before any, where the robot is measured to be; None
@@ -519,7 +532,7 @@ class ImpedancePort(TeleoperatorPort):
             measured = self._measure()
             if measured is None:
                 return None
-            self.position_m = np.array(measured[0])
+            self.position_m = measured[0]
             self._setpoint = list(measured[0])
         return self._setpoint
 

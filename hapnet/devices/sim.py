@@ -4,18 +4,22 @@
 wave (DESIGN.md §5, trap 1). ``--device sim-measured`` puts the same plants behind the device
 protocol instead, measured and then actuated like real hardware, so what the explicit one-tick
 scattering of :mod:`hapnet.devices.port` does can be measured against the implicit one
-(docs/devices.md). The hand and the robot here are the simulator's (:mod:`hapnet.plant`).
+(docs/devices.md). The hand and the robot here are the simulator's (:mod:`hapnet.plant`): the
+float plants of :mod:`hapnet.plant.tick` for one side's ``(dof,)`` (a daemon's), or any plant
+given to ``of`` (the simulator's batches of the array plants).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
 from hapnet.core.energy import FloatArray
 from hapnet.devices.port import device_force
-from hapnet.plant.device import HsiArm, Teleoperator
 from hapnet.plant.environment import Environment
 from hapnet.plant.operator import Intent
+from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 
 
 class SimulatedHand:
@@ -23,10 +27,10 @@ class SimulatedHand:
     ``actuate(force_n)`` displays that force for the next tick."""
 
     def __init__(self, b_n_s_per_m: float, period_s: float, intent: Intent) -> None:
-        self.plant = HsiArm(b_n_s_per_m, period_s, intent)
+        self.plant: Any = TickHsiArm(b_n_s_per_m, period_s, intent)
 
     @classmethod
-    def of(cls, plant: HsiArm) -> SimulatedHand:
+    def of(cls, plant: Any) -> SimulatedHand:
         """This adapter over an existing plant (a configured arm, or a batch of them)."""
         hand = cls.__new__(cls)
         hand.plant = plant
@@ -34,7 +38,7 @@ class SimulatedHand:
 
     def measure(self) -> tuple[FloatArray, FloatArray]:
         """Position and velocity now (after the last tick)."""
-        return self.plant.position_m.copy(), self.plant.velocity_m_per_s.copy()
+        return np.array(self.plant.position_m), np.array(self.plant.velocity_m_per_s)
 
     def actuate(self, force_n: FloatArray) -> None:
         """Push the hand with ``force_n`` (along +axis) for one tick (the plant advances; its
@@ -47,10 +51,10 @@ class SimulatedRobot:
     force_n)``, ``actuate(velocity_m_per_s)`` tracks that command for the next tick."""
 
     def __init__(self, b_n_s_per_m: float, period_s: float, env: Environment, dof: int) -> None:
-        self.plant = Teleoperator(b_n_s_per_m, period_s, env, (dof,))
+        self.plant: Any = TickTeleoperator(b_n_s_per_m, period_s, env, (dof,))
 
     @classmethod
-    def of(cls, plant: Teleoperator) -> SimulatedRobot:
+    def of(cls, plant: Any) -> SimulatedRobot:
         """This adapter over an existing plant (a configured servo, or a batch of them)."""
         robot = cls.__new__(cls)
         robot.plant = plant
@@ -59,7 +63,7 @@ class SimulatedRobot:
     def measure(self) -> tuple[FloatArray, FloatArray]:
         """Position now, and the force the environment put on the robot during the last tick
         (the plant's ``force_n`` is the robot's on the environment, the negative)."""
-        return self.plant.position_m.copy(), device_force(self.plant.force_n)
+        return np.array(self.plant.position_m), device_force(np.array(self.plant.force_n))
 
     def actuate(self, velocity_m_per_s: FloatArray) -> None:
         """Track ``velocity_m_per_s`` for one tick (the plant advances)."""
@@ -77,10 +81,10 @@ class SimulatedImpedanceRobot(SimulatedRobot):
         self._setpoint = np.zeros(dof)
 
     @classmethod
-    def of(cls, plant: Teleoperator) -> SimulatedImpedanceRobot:
+    def of(cls, plant: Any) -> SimulatedImpedanceRobot:
         robot = cls.__new__(cls)
         robot.plant = plant
-        robot._setpoint = plant.command_position_m.copy()
+        robot._setpoint = np.array(plant.command_position_m)
         return robot
 
     @property

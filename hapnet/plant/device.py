@@ -2,7 +2,8 @@
 
 Both are the paper's linear actuators (2.5 kg carriage, friction compensated, 310 mm workspace,
 312 N peak force) and step once per network tick with the wave they received, returning the wave
-they send. Each is vectorized over channels (DoF, or DoF × trials).
+they send. Each is vectorized over channels (DoF, or DoF × trials): the batch job. A tick's
+``(dof,)`` channels run the same equations in floats (:mod:`hapnet.plant.tick`).
 
 **HSI (operator side), trap 1 of DESIGN.md §5.** The wave termination
 ``f_c = b·v_o − √(2b)·h_l`` (eq. 6) is a damper ``b`` on the HSI. Evaluated with the previous
@@ -52,7 +53,7 @@ from hapnet.core.energy import FloatArray
 from hapnet.core.wave import check_impedance
 from hapnet.errors import ConfigError
 from hapnet.plant.environment import TO_MASS_KG, Environment
-from hapnet.plant.operator import ArmParams, Intent, intent_at
+from hapnet.plant.operator import ArmParams, Intent
 
 
 def port_impedance(
@@ -108,11 +109,6 @@ def contact_step(
     return np.where(touching, v_contact, v_free), np.where(touching, f_contact, 0.0)
 
 
-SCALAR_CHANNELS = 16
-"""Up to this many channels (a daemon's DoF) a plant steps in Python floats, not numpy: at a few
-elements numpy's per-call cost (~1 µs) dominates; the simulator's DoF × trials arrays stay numpy."""
-
-
 @dataclass(frozen=True, slots=True)
 class HsiParams:
     """The operator-side carriage."""
@@ -158,12 +154,6 @@ class HsiArm:
     force_n: FloatArray = field(init=False)
     """Force displayed during the last tick, ``f_c``."""
     time_s: float = field(init=False, default=0.0)
-    _arm_floats: list[tuple[float, float, float]] = field(init=False, default_factory=list)
-    """Per channel (mass, stiffness, damping) of the arm as floats, for the scalar path."""
-    _intent_floats: list[tuple[float, float, float, float]] = field(
-        init=False, default_factory=list
-    )
-    """Per channel, the intent's parameters as floats (:meth:`Intent.channels`)."""
 
     def __post_init__(self) -> None:
         self.b_n_s_per_m = check_impedance(self.b_n_s_per_m)
@@ -201,8 +191,6 @@ class HsiArm:
         self.time_s += self.ts_s
 
     def _advance(self, h_l: FloatArray, coupled: bool) -> FloatArray:
-        if self.position_m.ndim == 1 and self.position_m.shape[0] <= SCALAR_CHANNELS:
-            return self._advance_scalar(h_l, coupled)
         b = self.b_n_s_per_m if coupled else 0.0
         root = math.sqrt(2.0 * self.b_n_s_per_m)
         mass = self.hsi.mass_kg + self.arm.mass_kg
@@ -217,54 +205,6 @@ class HsiArm:
         self.time_s += self.ts_s
         g_l: FloatArray = root * velocity - h_l
         return g_l
-
-    def _advance_scalar(self, h_l: FloatArray, coupled: bool) -> FloatArray:
-        """:meth:`_advance` channel by channel in Python floats: the same operations in the same
-        order (IEEE doubles both), so the same result to the bit, without numpy's per-call cost
-        on a few elements (as :meth:`Teleoperator._advance_scalar`; the intent stays numpy's)."""
-        b = self.b_n_s_per_m if coupled else 0.0
-        root = math.sqrt(2.0 * self.b_n_s_per_m)
-        ts, hsi = self.ts_s, self.hsi
-        if not self._intent_floats:
-            self._intent_floats = self.intent.channels()
-        x_i, v_i = intent_at(self._intent_floats, self.time_s)
-        if not self._arm_floats:
-            channels = self.position_m.shape
-            arm = [
-                np.broadcast_to(np.asarray(value, dtype=np.float64), channels).tolist()
-                for value in (
-                    self.arm.mass_kg,
-                    self.arm.stiffness_n_per_m,
-                    self.arm.damping_n_s_per_m,
-                )
-            ]
-            self._arm_floats = list(zip(*arm, strict=True))
-        positions, velocities, forces, waves = [], [], [], []
-        for (x, v, h, xi, vi), (arm_mass, k_a, b_a) in zip(
-            zip(
-                self.position_m.tolist(),
-                self.velocity_m_per_s.tolist(),
-                h_l.tolist(),
-                x_i,
-                v_i,
-                strict=True,
-            ),
-            self._arm_floats,
-            strict=True,
-        ):
-            mass = hsi.mass_kg + arm_mass
-            rhs = (mass / ts) * v + k_a * (xi - x)
-            rhs = rhs + b_a * vi + (root * h if coupled else 0.0)
-            velocity = rhs / (mass / ts + b + b_a + hsi.damping_n_s_per_m)
-            forces.append(b * velocity - root * h if coupled else 0.0)
-            velocities.append(velocity)
-            positions.append(x + ts * velocity)
-            waves.append(root * velocity - h)
-        self.force_n = np.array(forces)
-        self.velocity_m_per_s = np.array(velocities)
-        self.position_m = np.array(positions)
-        self.time_s += ts
-        return np.array(waves)
 
 
 @dataclass(slots=True)
@@ -318,16 +258,10 @@ class Teleoperator:
         :class:`hapnet.devices.port.TeleoperatorPort`): the command does not depend on this
         tick's force, so there is no implicit gain; ``x_c`` integrates the command."""
         command = np.asarray(command_m_per_s, dtype=np.float64)
-        if command.ndim == 1 and command.shape[0] <= SCALAR_CHANNELS:
-            self._integrate_scalar(command.tolist(), 1.0, "follow")
-        else:
-            self._integrate(command, 1.0, command)
+        self._integrate(command, 1.0, command)
         self.command_m_per_s = command.copy()
 
     def _advance(self, g_r: FloatArray, coupled: bool) -> None:
-        if self.position_m.ndim == 1 and self.position_m.shape[0] <= SCALAR_CHANNELS:
-            self._advance_scalar(g_r, coupled)
-            return
         b = self.b_n_s_per_m
         p = self.params
         h = self.ts_s / p.substeps
@@ -359,74 +293,3 @@ class Teleoperator:
                 x_c = x_c + h * track
         self.position_m, self.velocity_m_per_s, self.command_position_m = x, v, x_c
         self.force_n = total / p.substeps
-
-    def _advance_scalar(self, g_r: FloatArray, coupled: bool) -> None:
-        """:meth:`_advance` channel by channel in Python floats: the same operations in the same
-        order (IEEE doubles both), so the same result to the bit, without numpy's per-call cost
-        on arrays of a few elements (a daemon's tick: 5 sub-steps × ~20 operations)."""
-        b = self.b_n_s_per_m
-        root = math.sqrt(2.0 * b)
-        p = self.params
-        k_eff = p.velocity_gain_n_s_per_m + p.position_gain_n_per_m * (self.ts_s / p.substeps)
-        gain = 1.0 + k_eff / b if coupled else 1.0
-        references = [root * g / b for g in g_r.tolist()]
-        self._integrate_scalar(references, gain, "wave" if coupled else "hold")
-
-    def _integrate_scalar(self, references: list[float], gain: float, track: str) -> None:
-        """:meth:`_integrate` in Python floats: ``track`` ``wave`` integrates ``x_c`` by
-        ``a − f/b``, ``hold`` holds it, ``follow`` integrates it by the reference itself."""
-        b = self.b_n_s_per_m
-        p = self.params
-        h = self.ts_s / p.substeps
-        k_v, k_p = p.velocity_gain_n_s_per_m, p.position_gain_n_per_m
-        k_eff = k_v + k_p * h
-        env = self.env
-        k_e, b_e, wall = env.stiffness_n_per_m, env.damping_n_s_per_m, env.wall_m
-        m_over_h = p.mass_kg / h
-        free_den = m_over_h + k_eff
-        contact_c = k_e * h + b_e
-        env_m_over_h = env.mass_kg / h
-        if env.mass_kg:
-            contact_c = contact_c + env_m_over_h
-        contact_den = free_den + gain * contact_c
-        engaged = env.bilateral or k_e > 0.0
-        positions, velocities, commands, forces = [], [], [], []
-        for a, x, v, x_c in zip(
-            references,
-            self.position_m.tolist(),
-            self.velocity_m_per_s.tolist(),
-            self.command_position_m.tolist(),
-            strict=True,
-        ):
-            total = 0.0
-            for _ in range(p.substeps):
-                known = m_over_h * v + k_v * a
-                known = known + k_p * (x_c - x + h * a)
-                v_free = known / free_den
-                force = 0.0
-                if engaged:
-                    offset = k_e * (x - wall)
-                    if env.mass_kg:
-                        offset = offset - env_m_over_h * v
-                    v_contact = (known - gain * offset) / contact_den
-                    f_contact = offset + contact_c * v_contact
-                    if env.bilateral or (x + h * v_free > wall and f_contact > 0.0):
-                        v, force = v_contact, f_contact
-                    else:
-                        v = v_free
-                    total = total + force
-                else:
-                    v = v_free
-                x = x + h * v
-                if track == "wave":
-                    x_c = x_c + h * (a - force / b)
-                elif track == "follow":
-                    x_c = x_c + h * a
-            positions.append(x)
-            velocities.append(v)
-            commands.append(x_c)
-            forces.append(total / p.substeps)
-        self.position_m = np.array(positions)
-        self.velocity_m_per_s = np.array(velocities)
-        self.command_position_m = np.array(commands)
-        self.force_n = np.array(forces)

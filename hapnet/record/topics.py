@@ -95,7 +95,10 @@ def describe(event: events.Event) -> str:
     return type(event).__name__
 
 
-def _floats(values: FloatArray) -> list[float]:
+def _floats(values: list[float] | FloatArray) -> list[float]:
+    """A record's numbers: a tick's floats as they are (copied), an array flattened."""
+    if type(values) is list:
+        return list(values)
     result: list[float] = np.ravel(values).tolist()
     return result
 

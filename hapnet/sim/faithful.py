@@ -31,7 +31,8 @@ from hapnet.core.codecs import get_codec
 from hapnet.core.energy import FloatArray
 from hapnet.core.receive import WAVE_FILTER_HZ
 from hapnet.endpoint import Endpoint, EndpointConfig, TickResult
-from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
+from hapnet.plant import environment, make_intent
+from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 from hapnet.sim.link import Link, LinkConfig
 from hapnet.sim.loop import MM_TRACES, PathReport, SimConfig, SimRun, Traces, mm_ports, path_report
 from hapnet.wire import UDP_IP_HEADER_BYTES
@@ -99,8 +100,8 @@ def pair_for(config: SimConfig) -> Pair:
     link = config.link()
     # One tick of transport on top of the network's own delay, as in the fast simulator.
     transport = dataclasses.replace(link, delay_ns=link.delay_ns + round(config.ts_s * 1e9))
-    hsi: Any = HsiArm(config.b_n_s_per_m, config.ts_s, intent, config.arm)
-    robot: Any = Teleoperator(
+    hsi: Any = TickHsiArm(config.b_n_s_per_m, config.ts_s, intent, config.arm)
+    robot: Any = TickTeleoperator(
         config.b_n_s_per_m, config.ts_s, env, (config.dof,), config.teleoperator
     )
     if get_codec(config.codec).model_mediated:
@@ -142,8 +143,8 @@ def make_pair(
     return Pair(
         Endpoint(config("operator"), KEY, entropy(2 * seed), peer=TO_ADDR),
         Endpoint(config("teleoperator"), KEY, entropy(2 * seed + 1)),
-        HsiArm(40.0, 1e-3, make_intent("probe", e.wall_m, 1, seed)),
-        Teleoperator(40.0, 1e-3, e, (1,)),
+        TickHsiArm(40.0, 1e-3, make_intent("probe", e.wall_m, 1, seed)),
+        TickTeleoperator(40.0, 1e-3, e, (1,)),
         Link(link, seed=2 * seed + 1),
         Link(link, seed=2 * seed + 2),
     )
@@ -182,8 +183,8 @@ def run_pair(
             tamper(n, pair)
         pair.op_last = pair.op.tick(now, pair.hsi)
         pair.to_last = pair.to.tick(now, pair.robot)
-        pair.op_wave_in.append(pair.op_last.wave_in.copy())
-        pair.to_wave_in.append(pair.to_last.wave_in.copy())
+        pair.op_wave_in.append(np.array(pair.op_last.wave_in))
+        pair.to_wave_in.append(np.array(pair.to_last.wave_in))
         for data, _ in pair.op.datagrams_to_send():
             if not cut(n):
                 pair.to_link.send(now, data, len(data) + UDP_IP_HEADER_BYTES)

@@ -45,10 +45,12 @@ from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
 from hapnet.devices.port import ImpedancePort, OperatorPort, PortLimits, TeleoperatorPort
 from hapnet.devices.sim import SimulatedHand, SimulatedImpedanceRobot, SimulatedRobot
+from hapnet.devices.waves import array_port
 from hapnet.errors import ConfigError
-from hapnet.plant.device import HsiArm, Teleoperator, TeleoperatorParams
+from hapnet.plant.device import TeleoperatorParams
 from hapnet.plant.environment import Environment, environment
 from hapnet.plant.operator import ArmParams, make_intent
+from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 from hapnet.sim.link import Link, LinkConfig, LinkStats
 from hapnet.wire import datagram_bytes, mm_budget
 
@@ -461,8 +463,8 @@ def simulate(config: SimConfig) -> SimRun:
     env = config.environment
     intent = make_intent(config.scenario, env.wall_m, config.dof, config.seed)
     b, ts = config.b_n_s_per_m, config.ts_s
-    hsi: Any = HsiArm(b, ts, intent, config.arm)
-    to: Any = Teleoperator(b, ts, env, (config.dof,), config.teleoperator)
+    hsi: Any = TickHsiArm(b, ts, intent, config.arm)  # one run's (dof,): the tick's plants
+    to: Any = TickTeleoperator(b, ts, env, (config.dof,), config.teleoperator)
     spec = get_codec(config.codec)
     if spec.model_mediated:
         hsi, to = mm_ports(config, hsi, to, config.dof)
@@ -499,9 +501,10 @@ def within_rig(
 
 
 def mm_ports(
-    config: SimConfig, hsi: HsiArm, to: Teleoperator, dof: int, check_sign: bool = True
+    config: SimConfig, hsi: Any, to: Any, dof: int, check_sign: bool = True
 ) -> tuple[MmOperatorPort, MmTeleoperatorPort]:
-    """The simulated plants ``hsi`` and ``to`` (any channel count ``dof``) as the model-mediated
+    """The simulated plants ``hsi`` and ``to`` (any channel count ``dof``; the array plants or
+    the tick's, :mod:`hapnet.plant.tick`) as the model-mediated
     link's two sides: measured, then actuated, through the device protocol's adapters
     (``check_sign``: their sign checks, :mod:`hapnet.devices.sign`)."""
     limits = PortLimits(max_force_n=PEAK_FORCE_N)
@@ -534,10 +537,11 @@ def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection:
     """Step both plants and both paths for ``config.seconds``; the traces of every channel.
 
     The plants and paths may have any channel shape (``(dof,)``, or one channel per trial), as
-    long as all four agree. ``hsi`` and ``to`` are wave ports (:class:`HsiArm`,
-    :class:`Teleoperator`, the device adapters) or, for mm, its two sides
+    long as all four agree. ``hsi`` and ``to`` are wave ports (the plants, array or float
+    (:mod:`hapnet.devices.waves` adapts the latter), the device adapters) or, for mm, its two sides
     (:func:`mm_ports`).
     """
+    hsi, to = array_port(hsi), array_port(to)  # this loop carries arrays of any channel shape
     ticks = round(config.seconds * config.fs_hz)
     channels = command.encoder.channels
     tick_ns = round(config.ts_s * 1e9)

@@ -68,7 +68,7 @@ def test_passive_and_fixed_rate_over_any_network(
     pair = run_pair(make_pair(codec, k, link, seed, env="rigid"), 2000)
     assert_passive(pair)
     assert_fixed_rate(pair, k)
-    assert pair.hsi.force_n.max() < 100
+    assert max(pair.hsi.force_n) < 100
 
 
 @pytest.mark.parametrize("jitter_ms", [0.0, 2.0, 4.9])

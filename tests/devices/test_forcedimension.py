@@ -80,9 +80,9 @@ def test_measure_and_actuate_map_dof_to_the_device_axes(dhd: StandInDhd) -> None
 def test_behind_the_port_a_binding_error_is_a_fault_and_zero_force(dhd: StandInDhd) -> None:
     device = open_device("forcedimension", 1, 1e-3)
     port = OperatorPort(device, 40.0, 1, PortLimits(), lambda: 0, ts_s=1e-3)
-    port.step(np.array([0.0]))
+    port.step([0.0])
     dhd.fail_next = "position"
-    assert np.array_equal(port.step(np.array([0.5])), [0.0])
+    assert np.array_equal(port.step([0.5]), [0.0])
     assert dhd.forces[-1] == [0.0, 0.0, 0.0]
     fault = port.take_faults()[0]
     assert fault.kind == "exception" and "communication error" in fault.detail
@@ -146,7 +146,7 @@ def test_the_adapter_keeps_the_sdks_sign_of_force(
     device = open_device("forcedimension", 1, 1e-3)
     port = OperatorPort(device, 40.0, 1, PortLimits(), lambda: 0, ts_s=1e-3)
     for _ in range(1000):
-        port.step(np.array([0.0]))
+        port.step([0.0])
     if not reverse:
         assert port.sign_fault is None and abs(physical.x) < 1e-4, "settled"
         # The hand's spring pulls the handle back toward 0 (along -x): the damper resists that.

@@ -67,11 +67,11 @@ def test_the_coupling_is_solved_with_the_command_and_the_port_identity_holds(
     terminates on the coupling as it will be at the tick's end, and ``v_c·f = ½(g² − h²)``."""
     robot = Robot([x0, x0 + dx])
     port = _port(robot, limit=1e6)
-    port.step(np.array([g1]))
+    port.step([g1])
     setpoint = port.setpoint_m
     assert setpoint is not None
     x_d = float(setpoint[0])
-    h = port.step(np.array([g2]))[0]
+    h = port.step([g2])[0]
     v_c, f = float(port.velocity_m_per_s[0]), float(port.coupling_force_n[0])
     k, c = robot.impedance
     v = dx / TS
@@ -89,7 +89,7 @@ def test_a_clipped_set_point_speed_never_returns_more_than_the_coupling_absorbed
     robot = Robot([0.0])
     port = _port(robot, limit=limit)
     port.setpoint_m = np.array([offset])
-    h = port.step(np.array([g]))[0]
+    h = port.step([g])[0]
     v, f = float(port.velocity_m_per_s[0]), float(port.coupling_force_n[0])
     assert abs(v) <= limit
     assert 0.5 * (g**2 - h**2) >= f * v - 1e-9
@@ -98,7 +98,7 @@ def test_a_clipped_set_point_speed_never_returns_more_than_the_coupling_absorbed
 def test_the_safe_state_holds_the_set_point() -> None:
     robot = Robot([0.01])
     port = _port(robot)
-    port.step(np.array([1.0]))
+    port.step([1.0])
     held = robot.setpoints[-1]
     assert np.array_equal(port.safe_step(), [0.0])
     assert robot.setpoints[-1] == held and port.coupling_force_n[0] == 0.0
@@ -112,7 +112,7 @@ def test_closing_holds_the_set_point_it_never_sends_the_robot_to_zero() -> None:
     port.close()
     assert robot.setpoints == [0.02], "before any step: where the robot is"
     port = _port(robot := Robot([0.02]))
-    port.step(np.array([2.0]))
+    port.step([2.0])
     moved = robot.setpoints[-1]
     port.close()
     assert robot.setpoints[-1] == moved

@@ -60,7 +60,7 @@ def teleoperator(device: Scripted, limits: PortLimits | None = None) -> Teleoper
 def test_operator_scattering_is_exact_when_not_clipped(v: float, h_l: float) -> None:
     device = Scripted((0.01,), (v,))
     port = operator(device, PortLimits(max_force_n=1e6))
-    g_l = port.step(np.array([h_l]))
+    g_l = port.step([h_l])
     on_hand = device.commands[-1][0]  # the device protocol: the force the device puts on the hand
     f_c = -on_hand  # the hand's on the port: what the channel is credited with, times v
     assert f_c == pytest.approx(B * v - math.sqrt(2 * B) * h_l)
@@ -73,7 +73,7 @@ def test_a_clipped_operator_force_never_credits_the_channel_with_more_than_the_h
     v: float, h_l: float, limit: float
 ) -> None:
     device = Scripted((0.01,), (v,))
-    g_l = operator(device, PortLimits(max_force_n=limit)).step(np.array([h_l]))
+    g_l = operator(device, PortLimits(max_force_n=limit)).step([h_l])
     on_hand = device.commands[-1][0]
     assert abs(on_hand) <= limit
     assert 0.5 * (g_l[0] ** 2 - h_l**2) <= v * -on_hand + 1e-9
@@ -85,7 +85,7 @@ def test_a_clipped_velocity_command_never_returns_more_than_the_robot_absorbed(
     force: float, g_r: float, limit: float
 ) -> None:
     device = Scripted((0.01,), (-force,))  # the environment's on the robot: -force
-    h_r = teleoperator(device, PortLimits(max_velocity_m_per_s=limit)).step(np.array([g_r]))
+    h_r = teleoperator(device, PortLimits(max_velocity_m_per_s=limit)).step([g_r])
     v = device.commands[-1][0]
     assert abs(v) <= limit
     # The port absorbs at least what the robot did: it never claims energy it did not get back.
@@ -94,7 +94,7 @@ def test_a_clipped_velocity_command_never_returns_more_than_the_robot_absorbed(
 
 def test_teleoperator_scattering_is_exact_when_not_clipped() -> None:
     device = Scripted((0.02,), (-3.0,))  # the environment pushes the robot back along -x
-    h_r = teleoperator(device).step(np.array([1.2]))
+    h_r = teleoperator(device).step([1.2])
     v_c = device.commands[-1][0]
     assert v_c == pytest.approx((math.sqrt(2 * B) * 1.2 - 3.0) / B)
     assert h_r[0] == pytest.approx(1.2 - math.sqrt(2 / B) * 3.0)
@@ -105,11 +105,11 @@ def test_the_convention_a_port_damper_resists_the_motion_and_a_wall_slows_the_ro
     received the operator's port is the damper ``b``, so a hand moving along +x is pushed back
     along -x; a robot that the environment pushes along -x (a wall ahead) is commanded slower."""
     hand = Scripted((0.01,), (0.1,))
-    operator(hand).step(np.array([0.0]))
+    operator(hand).step([0.0])
     assert hand.commands[-1][0] == pytest.approx(-B * 0.1)
     free, pressed = Scripted((0.01,), (0.0,)), Scripted((0.01,), (-2.0,))
-    teleoperator(free).step(np.array([1.0]))
-    teleoperator(pressed).step(np.array([1.0]))
+    teleoperator(free).step([1.0])
+    teleoperator(pressed).step([1.0])
     assert pressed.commands[-1][0] == pytest.approx(free.commands[-1][0] - 2.0 / B)
 
 
@@ -132,28 +132,28 @@ def _faults(port: Any) -> list[str]:
 def test_a_bad_measurement_puts_the_operator_in_its_safe_state(break_it: Any, kind: str) -> None:
     device = Scripted((0.0,), (0.1,))
     port = operator(device, PortLimits(recover_ticks=3))
-    assert port.step(np.array([0.5])).any()
+    assert any(port.step([0.5]))
     break_it(device)
-    out = port.step(np.array([0.5]))
+    out = port.step([0.5])
     assert np.array_equal(out, [0.0]) and np.array_equal(device.commands[-1], [0.0])
     assert _faults(port) == [kind] and port.faults[kind] == 1 and port.faulted
     device.values, device.fail_measure = (np.array([0.0]), np.array([0.1])), None
     for _ in range(2):  # still safe while recovering
-        assert np.array_equal(port.step(np.array([0.5])), [0.0])
-    assert port.step(np.array([0.5])).any() and not port.faulted, "couples again after 3 good"
+        assert np.array_equal(port.step([0.5]), [0.0])
+    assert any(port.step([0.5])) and not port.faulted, "couples again after 3 good"
 
 
 def test_a_late_measure_faults() -> None:
     device = Scripted((0.0,), (0.1,))
     port = operator(device, PortLimits(late_ns=500_000), Clock(step_ns=600_000))
-    assert np.array_equal(port.step(np.array([0.5])), [0.0])
+    assert np.array_equal(port.step([0.5]), [0.0])
     assert _faults(port) == ["late"]
 
 
 def test_the_teleoperator_faults_on_excess_contact_force_and_holds() -> None:
     device = Scripted((0.0,), (400.0,))
     port = teleoperator(device)
-    assert np.array_equal(port.step(np.array([1.0])), [0.0])
+    assert np.array_equal(port.step([1.0]), [0.0])
     assert np.array_equal(device.commands[-1], [0.0]), "zero velocity: the robot holds"
     assert _faults(port) == ["out_of_range"]
 
@@ -163,7 +163,7 @@ def test_an_actuate_that_raises_is_counted_and_the_loop_goes_on() -> None:
     device.fail_actuate = RuntimeError("amplifier fault")
     port = operator(device)
     for _ in range(50):
-        port.step(np.array([0.5]))
+        port.step([0.5])
     assert port.faults["actuate_failed"] >= 50 and port.summary()["actuate_failed"] >= 50
     # Every fault counted, one reported: a device that stays broken is one event in the log.
     assert [f.kind for f in port.take_faults()] == ["actuate_failed"]
@@ -172,7 +172,7 @@ def test_an_actuate_that_raises_is_counted_and_the_loop_goes_on() -> None:
 def test_clips_are_counted_and_the_safe_step_displays_nothing() -> None:
     device = Scripted((0.0,), (1.0,))
     port = operator(device, PortLimits(max_force_n=1.0))
-    port.step(np.array([0.0]))
+    port.step([0.0])
     assert device.commands[-1][0] == -1.0 and port.clipped_ticks == 1
     assert np.array_equal(port.safe_step(), [0.0]) and np.array_equal(device.commands[-1], [0.0])
 

@@ -13,7 +13,6 @@ from hapnet.plant import (
     HsiArm,
     Teleoperator,
     TeleoperatorParams,
-    environment,
     make_intent,
 )
 from hapnet.plant.device import port_passivity_margin
@@ -107,70 +106,6 @@ def test_intent_is_seeded_and_scenarios_differ() -> None:
 def test_bad_plant_parameters_name_the_field(build: object, field: str) -> None:
     with pytest.raises(ConfigError, match=rf"^{field} = "):
         build()  # type: ignore[operator]
-
-
-@pytest.mark.parametrize(
-    "env_name", ["free", "soft", "medium", "rigid", "spring", "damper", "inertia"]
-)
-@pytest.mark.parametrize("dof", [1, 6])
-def test_the_scalar_to_step_is_the_numpy_step_to_the_bit(
-    env_name: str, dof: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """A daemon's few channels step in Python floats (``SCALAR_CHANNELS``); the simulator's arrays
-    in numpy. Both are the same operations in the same order: every output equal, bit for bit,
-    through contact, release, the safe state and the explicit ``follow`` step."""
-    from hapnet.plant import device
-
-    env = environment(env_name)
-    scalar = Teleoperator(40.0, 1e-3, env, (dof,))
-    vector = Teleoperator(40.0, 1e-3, env, (dof,))
-    rng = np.random.default_rng(dof)
-    waves = rng.normal(0.0, 3.0, (3000, dof)) + np.linspace(0.0, 8.0, 3000)[:, np.newaxis]
-    paths = ((scalar, device.SCALAR_CHANNELS), (vector, 0))  # the limit read once, here
-    assert paths[0][1] >= dof
-    for n, wave in enumerate(waves):
-        outputs = []
-        for plant, limit in paths:
-            monkeypatch.setattr(device, "SCALAR_CHANNELS", limit)
-            if n % 5 == 3:  # a measured robot's explicit step (mm, sim-measured)
-                plant.follow(wave / 40.0)
-                outputs.append(plant.force_n)
-            else:
-                outputs.append(plant.safe_step() if n % 97 == 0 else plant.step(wave))
-        assert np.array_equal(outputs[0], outputs[1]), n
-        for name in ("position_m", "velocity_m_per_s", "force_n", "command_position_m"):
-            assert np.array_equal(getattr(scalar, name), getattr(vector, name)), (n, name)
-    assert (scalar.force_n > 0).any() or env_name == "free"  # contact was reached
-
-
-@pytest.mark.parametrize("per_channel_arm", [False, True])
-@pytest.mark.parametrize("dof", [1, 6])
-def test_the_scalar_hsi_step_is_the_numpy_step_to_the_bit(
-    dof: int, per_channel_arm: bool, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The HSI too steps a few channels in Python floats: every output equal to the numpy step,
-    bit for bit, coupled and in the safe state, with one arm or an arm per channel."""
-    from hapnet.plant import device
-
-    rng = np.random.default_rng(dof)
-    arm = (
-        ArmParams(rng.uniform(0.5, 2, dof), rng.uniform(200, 1000, dof), rng.uniform(5, 30, dof))
-        if per_channel_arm
-        else ArmParams()
-    )
-    intent = make_intent("probe", 0.02, dof, seed=dof)
-    scalar, vector = HsiArm(40.0, 1e-3, intent, arm), HsiArm(40.0, 1e-3, intent, arm)
-    waves = rng.normal(0.0, 3.0, (3000, dof))
-    paths = ((scalar, device.SCALAR_CHANNELS), (vector, 0))
-    assert paths[0][1] >= dof
-    for n, wave in enumerate(waves):
-        outputs = []
-        for plant, limit in paths:
-            monkeypatch.setattr(device, "SCALAR_CHANNELS", limit)
-            outputs.append(plant.safe_step() if n % 97 == 0 else plant.step(wave))
-        assert np.array_equal(outputs[0], outputs[1]), n
-        for name in ("position_m", "velocity_m_per_s", "force_n"):
-            assert np.array_equal(getattr(scalar, name), getattr(vector, name)), (n, name)
 
 
 def test_a_mass_belongs_to_an_attached_environment() -> None:
