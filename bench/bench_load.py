@@ -42,7 +42,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # bench/ as a pack
 from bench.cref import Reference, build, ratio
 from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.keys import LOOPBACK_KEY, generate_key_file
-from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
+from hapnet.plant import environment, make_intent
+from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 
 EXE = shutil.which("hapnet") or "hapnet"
 FLOOD_PER_S = 20_000
@@ -234,8 +235,8 @@ def stage_costs(codec: str, k: int, dof: int, ticks: int) -> dict[str, float]:
         return Endpoint(config, LOOPBACK_KEY, rng.randbytes, peer=peer)
 
     op, to = make("operator", to_addr), make("teleoperator", None)
-    hsi = TimedDevice(HsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, dof, 0)))
-    robot = TimedDevice(Teleoperator(40.0, 1e-3, env, (dof,)))
+    hsi = TimedDevice(TickHsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, dof, 0)))
+    robot = TimedDevice(TickTeleoperator(40.0, 1e-3, env, (dof,)))
     in_flight: list[tuple[int, bytes, Endpoint, tuple[str, int]]] = []
     receive_ns = tick_ns = datagrams = 0
     for n in range(ticks):

@@ -24,7 +24,8 @@ from typing import Any
 
 from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.keys import LOOPBACK_KEY
-from hapnet.plant import HsiArm, Teleoperator, environment, make_intent
+from hapnet.plant import environment, make_intent
+from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 from hapnet.record.framing import pack_frame, unpack_frames
 from hapnet.record.records import Record
 from hapnet.record.topics import Recorder
@@ -42,8 +43,8 @@ def control_path(codec: str, k: int, ticks: int) -> tuple[float, float, list[byt
         EndpointConfig(role="operator", codec=codec, k=k), LOOPBACK_KEY, os.urandom, peer=to_addr
     )
     to = Endpoint(EndpointConfig(role="teleoperator", codec=codec, k=k), LOOPBACK_KEY, os.urandom)
-    hsi = HsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, 1, 0))
-    robot = Teleoperator(40.0, 1e-3, env, (1,))
+    hsi = TickHsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, 1, 0))
+    robot = TickTeleoperator(40.0, 1e-3, env, (1,))
     recorder = Recorder(op)
     config: Record = recorder.config({"role": "operator", "codec": codec, "k": k}, 0)
     frames = [pack_frame([config])]
