@@ -30,7 +30,6 @@ send time and the peer's hold time, so no clock sync is needed.
 
 from __future__ import annotations
 
-import math
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -46,6 +45,7 @@ from hapnet.core.energy import FloatArray
 from hapnet.core.histogram import LogHistogram
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
 from hapnet.core.linkstate import Link, LinkMonitor
+from hapnet.core.margins import LowestAfterChanges, LowestBeforeChanges
 from hapnet.core.paths import codec_path
 from hapnet.core.receive import WAVE_FILTER_HZ, TickWaveFilter, Watchdog, filter_alpha
 from hapnet.core.rxsession import SessionReceipts
@@ -284,8 +284,8 @@ class Endpoint:
         """Frames of skipped ticks not sent after a stall longer than the watchdog (``skip``)."""
         self.socket_errors: Counter[str] = Counter()
         """Send and receive errors the shell met, by errno name (the shell reports them)."""
-        self.tx_min_margin_j = [0.0] * config.dof
-        self.rx_min_margin_j = [math.inf] * config.dof
+        self._tx_margin = LowestAfterChanges(config.dof)
+        self._rx_margin = LowestBeforeChanges(config.dof)
         self._outbox: list[tuple[bytes, Address]] = []
         self._handshakes_sent: list[tuple[bytes, Address]] = []
         self._events: deque[events.Event] = deque()
@@ -360,6 +360,7 @@ class Endpoint:
         """A fresh encoder: the outgoing path of a new session starts at E_in = 0, so each
         session's channel is passive on its own (its peer's decoder starts afresh with it)."""
         self.encoder: TickEncoder = self.tx_codec.encoder()
+        self._tx_margin.changed()
 
     def _new_receive_state(self) -> None:
         """Fresh jitter buffer, decoder and ledger: no claim of one session is credited to
@@ -471,6 +472,7 @@ class Endpoint:
                 peer = _show(news.peer)
                 self._events.append(events.SessionEstablished(self.ticks, news.session_id, peer))
             elif isinstance(news, Receiving):
+                self._rx_margin.changing(self._rx_available_j)  # the old ledger, at its last play
                 self._new_receive_state()
                 self._events.append(events.SessionReceiving(self.ticks, news.session_id))
             elif isinstance(news, Roamed):
@@ -502,6 +504,7 @@ class Endpoint:
         before = self.jitter.offset_ticks
         if before is None and self._resume_transit_ns is not None:
             self._resume(now_ns - datagram.send_ns - self._resume_transit_ns)
+        self._rx_margin.changing(self._rx_available_j)  # the claim may raise the credit
         outcome = self.jitter.receive(datagram.frame, now_ns, self.ticks)
         if before is None and self.jitter.offset_ticks is not None:
             self._events.append(events.PlayoutStarted(self.ticks, self.jitter.offset_ticks))
@@ -576,17 +579,16 @@ class Endpoint:
             if result.enforced:
                 self.enforced_samples += 1
                 self._events.append(events.PassivityEnforced(self.ticks, result.enforced))
-            available = zip(self.rx_min_margin_j, self.decoder.ledger.available_j, strict=True)
-            self.rx_min_margin_j = [min(low, now) for low, now in available]
+            self._rx_margin.observed()
         wave_out = device.safe_step() if self.safe else device.step(wave_in)
         self.device_safe = bool(getattr(device, "faulted", False))
         self._last_out = wave_out
         frame = self.encoder.step(wave_out)
         if frame is not None:
             self._send(frame, now_ns)
-        encoder = self.encoder
-        margins = zip(self.tx_min_margin_j, encoder.energy_in_j, encoder.energy_out_j, strict=True)
-        self.tx_min_margin_j = [min(low, e_in - e_out) for low, e_in, e_out in margins]
+        if frame is not None or not self.encoder.margin_rises_between_frames:
+            self._tx_margin.changed()
+        self._tx_margin.observe(self._tx_margin_now_j)
         self.ticks += 1
         sent: Sequence[tuple[Datagram, bytes]] = ()  # most ticks send nothing: no new list
         if self._sent:  # a skip's frames first, then this tick's
@@ -619,6 +621,8 @@ class Endpoint:
             frames = frames[-1:]
         for frame in frames:
             self._send(frame, now_ns)  # the next tick reports these with its own
+        if frames:
+            self._tx_margin.changed()
         self.ticks += ticks
         self.skipped_ticks += ticks
 
@@ -633,6 +637,34 @@ class Endpoint:
         """Anchor local tick 0 at ``t0_ns`` (the shell passes its first tick's deadline, so a
         late first tick does not shift every later one); no-op once anchored."""
         self._start_clock(t0_ns)
+
+    # --- the margins (hapnet.core.margins: taken only at the ticks where they can fall) -------
+
+    def _tx_margin_now_j(self) -> list[float]:
+        encoder = self.encoder
+        pairs = zip(encoder.energy_in_j, encoder.energy_out_j, strict=True)
+        return [e_in - e_out for e_in, e_out in pairs]
+
+    def _rx_available_j(self) -> list[float]:
+        return self.decoder.ledger.available_j
+
+    @property
+    def tx_lowest_margin_j(self) -> list[float]:
+        """The lowest ``E_in − E_out`` of the outgoing path after any tick (``inf`` before
+        the first)."""
+        return list(self._tx_margin.lowest)
+
+    @property
+    def tx_min_margin_j(self) -> list[float]:
+        """:attr:`tx_lowest_margin_j` with tick 0's zero (``E_in = E_out = 0``) counted, as
+        ``hapnet replay`` counts it: 0 for a passive encoder, below only if it was not."""
+        return [min(0.0, low) for low in self._tx_margin.lowest]
+
+    @property
+    def rx_min_margin_j(self) -> list[float]:
+        """The lowest energy the incoming ledger held after any tick that played (``inf``
+        before playout)."""
+        return self._rx_margin.lowest(self._rx_available_j)
 
     def _start_clock(self, now_ns: int) -> None:
         """Local tick 0 is nominally at the first event (a tick or a datagram)."""

@@ -113,6 +113,12 @@ class TickEncoder(Protocol):
         """The mirror of the peer decoder's output energy per channel (criterion 15)."""
         ...
 
+    @property
+    def margin_rises_between_frames(self) -> bool:
+        """Whether ``E_out`` moves only when a frame is emitted, so ``E_in − E_out`` can only
+        rise between frames (what lets the endpoint take its lowest at frames only)."""
+        ...
+
     def step(self, wave: FloatArray) -> Frame | None:
         """Absorb one sample; return the frame emitted, if any."""
         ...
@@ -126,6 +132,8 @@ class _FloatEncoder:
     """The state every float encoder keeps: ``E_in`` and the ``E_out`` mirror per channel."""
 
     lead = 1
+    margin_rises_between_frames = True
+    """``E_out`` moves only in :meth:`_hold` (or raw's copy), when a frame is sent."""
 
     def __init__(self, k: int, channels: tuple[int, ...], ts_s: float) -> None:
         if len(channels) != 1:
@@ -239,6 +247,9 @@ FLOAT_ENCODERS: dict[str, Callable[[int, tuple[int, ...], float], _FloatEncoder]
 
 class ArrayEncoder:
     """An array encoder (deadband, event codecs, mm) behind :class:`TickEncoder`."""
+
+    margin_rises_between_frames = False
+    """Not claimed for every codec behind it: the endpoint takes its margin every tick."""
 
     def __init__(self, encoder: Encoder | MmEncoder) -> None:
         self.encoder = encoder

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from hapnet.core import events
@@ -541,3 +542,46 @@ def test_a_stall_past_the_silence_is_re_keyed_and_the_watchdog_counts_it() -> No
     pair = run_pair(make_pair("eds", 10), 1000)
     run_pair(pair, 1600, start_tick=1000 + 600)
     assert pair.op.sessions == pair.to.sessions == 2 and pair.op.watchdog_trips == 1
+
+
+@settings(max_examples=20, deadline=None)
+@example(codec_k=("ids", 10), link=LinkConfig(), seed=0, skip_at=505, stall_ms=0)
+@given(
+    codec_k=st.sampled_from([("raw", 1), ("ids", 10), ("eds", 10), ("eds", 4), ("edsev", 10)]),
+    link=links,
+    seed=st.integers(0, 1000),
+    skip_at=st.one_of(st.none(), st.integers(100, 900)),
+    stall_ms=st.sampled_from([0, 400]),
+)
+def test_the_margins_are_the_lowest_over_every_tick(
+    codec_k: tuple[str, int], link: LinkConfig, seed: int, skip_at: int | None, stall_ms: int
+) -> None:
+    """The endpoint takes its margins only where they can fall (at frames going out, before
+    claims coming in); both must equal the minimum taken after every tick, to the bit, through
+    loss, reordering, a skip's frames and a stall's new sessions. The outgoing one is compared
+    after every tick; the incoming one at the end only (reading it takes it)."""
+    codec, k = codec_k
+    pair = make_pair(codec, k, link, seed)
+    lowest = {"operator": ([math.inf], [math.inf]), "teleoperator": ([math.inf], [math.inf])}
+
+    def observe(n: int, pair: Pair) -> None:
+        for ep, last in ((pair.op, pair.op_last), (pair.to, pair.to_last)):
+            tx, rx = lowest[ep.config.role]
+            e_in, e_out = ep.encoder.energy_in_j, ep.encoder.energy_out_j
+            tx[:] = [min(low, i - o) for low, i, o in zip(tx, e_in, e_out, strict=True)]
+            assert ep.tx_lowest_margin_j == tx, (n, ep.config.role)  # every prefix (reads only)
+            if last is not None and last.playing:
+                available = ep.decoder.ledger.available_j
+                rx[:] = [min(low, a) for low, a in zip(rx, available, strict=True)]
+
+    def skip(n: int, pair: Pair) -> None:
+        if n == skip_at:
+            pair.op.skip(7, n * MS)  # an overloaded operator: 7 ticks' frames of zero wave
+
+    run_pair(pair, 1000, tamper=skip, on_tick=observe)
+    run_pair(pair, 800, start_tick=1000 + stall_ms, on_tick=observe)  # time jumps: a stall
+    for ep in (pair.op, pair.to):
+        tx, rx = lowest[ep.config.role]
+        assert ep.tx_lowest_margin_j == tx and ep.rx_min_margin_j == rx, ep.config.role
+        assert ep.tx_min_margin_j == [min(0.0, v) for v in tx]
+    assert math.isfinite(pair.op.rx_min_margin_j[0]), "playout ran: the margin was taken"
