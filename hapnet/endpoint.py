@@ -33,7 +33,7 @@ from __future__ import annotations
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -108,9 +108,9 @@ class Receipt:
     """The round trip measured from its echo; -1 if it carried none."""
 
 
-@dataclass(frozen=True, slots=True)
-class TickResult:
-    """What one :meth:`Endpoint.tick` did."""
+class TickResult(NamedTuple):
+    """What one :meth:`Endpoint.tick` did (a tuple: built every tick, and a frozen dataclass
+    costs a microsecond more to build)."""
 
     wave_in: list[float] | FloatArray
     """The incoming wave played this tick (zero before playout): one float per DoF on a wave
