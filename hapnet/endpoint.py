@@ -94,8 +94,7 @@ _STORED_STATUS = {
 }
 
 
-@dataclass(frozen=True, slots=True)
-class Receipt:
+class Receipt(NamedTuple):
     """What :meth:`Endpoint.receive_datagram` did with one datagram (for the shell and a
     recorder: the endpoint keeps no "last received" state)."""
 

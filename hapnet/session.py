@@ -49,6 +49,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import NamedTuple
 
 from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
 
@@ -252,8 +253,7 @@ class Refused:
 News = Established | Receiving | Roamed | Refused
 
 
-@dataclass(frozen=True, slots=True)
-class Received:
+class Received(NamedTuple):
     """What one datagram did: its status, and the decoded DATA if it was accepted."""
 
     status: ReceiveStatus

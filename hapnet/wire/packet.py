@@ -36,6 +36,7 @@ import math
 import struct
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
+from typing import NamedTuple
 
 import msgpack
 import numpy as np
@@ -209,8 +210,7 @@ class HandshakePayload:
         return cls(role, LinkParams(version, codec, k, dof, b, fs), timestamp)
 
 
-@dataclass(frozen=True, slots=True)
-class Datagram:
+class Datagram(NamedTuple):
     """One decoded DATA datagram."""
 
     session: int
@@ -238,15 +238,29 @@ class Datagram:
 _HANDSHAKE_TYPES = frozenset({MessageType.HELLO, MessageType.RESPONSE, MessageType.COOKIE_HELLO})
 
 
-@dataclass(frozen=True, slots=True)
 class Header:
-    """What can be read of a datagram before any cryptography."""
+    """What can be read of a datagram before any cryptography (read per datagram: a plain
+    slotted class, half a frozen dataclass's cost to build)."""
 
-    type: MessageType
-    index: int
-    """DATA: the direction id; the handshake types and COOKIE: the hello id."""
-    seq: int
-    """DATA: the sequence number; 0 otherwise."""
+    __slots__ = ("index", "seq", "type")
+
+    def __init__(self, type: MessageType, index: int, seq: int) -> None:
+        self.type = type
+        self.index = index
+        """DATA: the direction id; the handshake types and COOKIE: the hello id."""
+        self.seq = seq
+        """DATA: the sequence number; 0 otherwise."""
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Header):
+            return NotImplemented
+        return (self.type, self.index, self.seq) == (other.type, other.index, other.seq)
+
+    def __hash__(self) -> int:
+        return hash((self.type, self.index, self.seq))
+
+    def __repr__(self) -> str:
+        return f"Header(type={self.type!r}, index={self.index}, seq={self.seq})"
 
 
 def parse_key(data: bytes) -> bytes:

@@ -145,7 +145,7 @@ def test_garbage_of_every_kind_is_dropped_counted_and_changes_nothing() -> None:
                 op_sent[0][1]
                 if op_sent
                 else seal(
-                    dataclasses.replace(template, seq=fresh + 1),
+                    template._replace(seq=fresh + 1),
                     pair.op.session.current.send,  # type: ignore[union-attr]
                 )
             )
@@ -163,7 +163,7 @@ def test_garbage_of_every_kind_is_dropped_counted_and_changes_nothing() -> None:
                 GOLDEN_V1,  # an old-version datagram
             ]
             with contextlib.suppress(ValueError):
-                bad.append(seal(dataclasses.replace(template, frame=nan_frame), current.send))
+                bad.append(seal(template._replace(frame=nan_frame), current.send))
             for data in bad:
                 pair.op.receive_datagram(data, now, TO_ADDR)
 
