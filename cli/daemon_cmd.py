@@ -30,7 +30,7 @@ from hapnet.aio.tickloop import TickLoop
 from hapnet.config import DaemonConfig, load_config, parse_address
 from hapnet.core.codecs import codec_names, get_codec
 from hapnet.devices.registry import open_device
-from hapnet.devices.sides import measured_side
+from hapnet.devices.sides import SIMULATED_AS_WAVE_PORT, measured_side
 from hapnet.devices.sim import SimulatedHand, SimulatedImpedanceRobot, SimulatedRobot
 from hapnet.endpoint import Endpoint, WavePort
 from hapnet.errors import HapnetError
@@ -215,15 +215,15 @@ SIMULATED = ("sim", "sim-measured", "sim-impedance")
 
 
 def _device(config: DaemonConfig) -> WavePort:
-    """The side's device: the simulated plant, or a measured device behind its port adapter
-    (for mm, behind that link's sides, DESIGN.md §10: ``sim`` and ``sim-measured`` are the same
-    there, since a rendered model is always measured, then actuated)."""
+    """The side's device: the simulated plant, or a measured device behind its side's port
+    (:mod:`hapnet.devices.sides`, chosen by what the codec's paths carry; on an mm path ``sim``
+    and ``sim-measured`` are the same, DESIGN.md §10)."""
     env = environment(config.env)
     ts = 1.0 / config.fs_hz
     operator = config.role == "operator"
     intent = make_intent(config.scenario, env.wall_m, config.dof, config.seed)
-    mm = get_codec(config.codec).model_mediated
-    if config.device == "sim" and not mm:
+    path = get_codec(config.codec).path
+    if config.device == "sim" and path in SIMULATED_AS_WAVE_PORT:
         if operator:
             return TickHsiArm(config.b, ts, intent)
         return TickTeleoperator(config.b, ts, env, (config.dof,))
@@ -240,7 +240,7 @@ def _device(config: DaemonConfig) -> WavePort:
     return measured_side(
         device,
         role=config.role,
-        model_mediated=mm,
+        path=path,
         b_n_s_per_m=config.b,
         dof=config.dof,
         limits=config.port_limits(),

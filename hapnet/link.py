@@ -72,7 +72,7 @@ class Link:
         return measured_side(
             self.device,
             role=c.role,
-            model_mediated=get_codec(c.codec).model_mediated,
+            path=get_codec(c.codec).path,
             b_n_s_per_m=c.b,
             dof=c.dof,
             limits=c.port_limits(),

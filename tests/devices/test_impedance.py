@@ -133,7 +133,7 @@ def test_a_declared_impedance_is_checked_and_mm_refuses_one() -> None:
         SimConfig(codec="mm", k=18, device="sim-impedance")
     with pytest.raises(ConfigError, match="velocity-commanded robot for codec mm"):
         measured_side(
-            Robot([0.0]), role="teleoperator", model_mediated=True, b_n_s_per_m=B, dof=1,
+            Robot([0.0]), role="teleoperator", path="mm", b_n_s_per_m=B, dof=1,
             limits=PortLimits(), clock_ns=lambda: 0, ts_s=TS,
         )  # fmt: skip
 

@@ -84,7 +84,7 @@ def test_scenes_and_specs_are_checked_by_name(
     assert isinstance(impedance, MujocoImpedanceRobot) and impedance.impedance == (20000.0, 400.0)
     with pytest.raises(ConfigError, match="a device for the operator"):
         measured_side(
-            impedance, role="operator", model_mediated=False, b_n_s_per_m=40.0, dof=1,
+            impedance, role="operator", path="wave", b_n_s_per_m=40.0, dof=1,
             limits=PortLimits(), clock_ns=lambda: 0, ts_s=1e-3,
         )  # fmt: skip
     monkeypatch.setitem(sys.modules, "mujoco", None)  # not installed
