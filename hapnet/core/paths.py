@@ -10,7 +10,11 @@ the codec's name (issue 26: no ``if model_mediated`` in the endpoint):
 * :meth:`CodecPath.skipped`: what ticks the loop had no time for send (a zero wave carries no
   energy; mm's position and model are information, so their last value is held);
 * :attr:`CodecPath.wave_filter`: whether the passive wave filter applies (it is for waves);
-* :meth:`CodecPath.refusal`: why a frame that decoded does not fit the path.
+* :meth:`CodecPath.refusal`: why a frame that decoded does not fit the path;
+* the batch job (the simulator's :class:`~hapnet.sim.loop.SimPath`, any channel shape, one
+  channel per trial in ``perceive``): :meth:`CodecPath.batch_encoder`,
+  :meth:`CodecPath.batch_decoder`, :meth:`CodecPath.batch_sample_shape` and
+  :meth:`CodecPath.raw_bytes` (what raw would have sent, for a path judged by its byte ratio).
 
 The registry chooses the path (:attr:`~hapnet.core.codecs.CodecSpec.path`): :class:`WavePath`
 for every wave codec, :class:`MmPath` for ``mm``.
@@ -23,12 +27,16 @@ from typing import Protocol
 
 import numpy as np
 
-from hapnet.core.codecs.base import CodecSpec, Frame, HoldPolicy, check_ratio
+from hapnet.core.codecs.bank import BankDecoder, BankEncoder, bank_of
+from hapnet.core.codecs.base import CodecSpec, Decoder, Encoder, Frame, HoldPolicy, check_ratio
 from hapnet.core.energy import FloatArray
-from hapnet.core.mm.codec import MmDecoder, make_encoder, mm_width
+from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
 from hapnet.core.tick import ArrayDecoder, ArrayEncoder, HoldDecoder, TickEncoder
 from hapnet.core.tick import tick_decoder as _wave_decoder
 from hapnet.core.tick import tick_encoder as _wave_encoder
+
+BatchEncoder = Encoder | BankEncoder | MmEncoder
+BatchDecoder = Decoder | BankDecoder | MmDecoder
 
 DIRECTIONS = ("command", "reflection")
 """The operator sends ``command`` and the teleoperator ``reflection``."""
@@ -69,6 +77,24 @@ class CodecPath(Protocol):
         """Why ``frame`` (authentic, decoded, of this codec) does not fit the path, or None."""
         ...
 
+    def batch_sample_shape(self, channels: tuple[int, ...]) -> tuple[int, ...]:
+        """One tick's sample on this path for ``channels`` (the batch job's shape)."""
+        ...
+
+    def batch_encoder(self, channels: tuple[int, ...], independent: bool) -> BatchEncoder:
+        """A fresh array encoder over ``channels`` (``independent``: each channel is its own
+        run, not a DoF sharing each packet)."""
+        ...
+
+    def batch_decoder(self, channels: tuple[int, ...], independent: bool) -> BatchDecoder:
+        """A fresh array decoder over ``channels``."""
+        ...
+
+    def raw_bytes(self, samples: int) -> float | None:
+        """The bytes raw would have sent for ``samples`` on one DoF's link, for a path whose
+        rate is a byte budget against raw; None for a path of frames at ``k``:1."""
+        ...
+
 
 @dataclass(frozen=True, slots=True)
 class WavePath:
@@ -104,6 +130,24 @@ class WavePath:
         return np.zeros((ticks, self.dof))
 
     def refusal(self, frame: Frame) -> str | None:
+        return None
+
+    def batch_sample_shape(self, channels: tuple[int, ...]) -> tuple[int, ...]:
+        return channels
+
+    def batch_encoder(self, channels: tuple[int, ...], independent: bool) -> BatchEncoder:
+        """The codec's encoder; an event codec over independent channels runs as a bank, one
+        codec per channel (:mod:`hapnet.core.codecs.bank`)."""
+        if independent and self.spec.event:
+            return bank_of(self.spec.name, self.k, channels, self.ts_s, self.policy)[0]
+        return self.spec.make_encoder(self.k, channels, self.ts_s)
+
+    def batch_decoder(self, channels: tuple[int, ...], independent: bool) -> BatchDecoder:
+        if independent and self.spec.event:
+            return bank_of(self.spec.name, self.k, channels, self.ts_s, self.policy)[1]
+        return self.spec.make_decoder(self.k, channels, self.ts_s, self.policy)
+
+    def raw_bytes(self, samples: int) -> float | None:
         return None
 
 
@@ -156,6 +200,27 @@ class MmPath:
             return None
         # The other path's width: a reflected command, or a peer's bug.
         return f"mm frame of {width} values per DoF on the {self.direction} path"
+
+    def batch_sample_shape(self, channels: tuple[int, ...]) -> tuple[int, ...]:
+        return (mm_width(self.direction), *channels)
+
+    def batch_encoder(self, channels: tuple[int, ...], independent: bool) -> BatchEncoder:
+        """The budget is one link's: the DoF's, or one channel's when each is its own run."""
+        from hapnet.wire import mm_budget  # the wire sizes the budget; it imports the codecs
+
+        dof = 1 if independent else channels[0]
+        budget = mm_budget(mm_width(self.direction), dof, self.k)
+        return make_encoder(self.direction, budget, channels, self.ts_s, independent)
+
+    def batch_decoder(self, channels: tuple[int, ...], independent: bool) -> BatchDecoder:
+        width, command = mm_width(self.direction), self.direction == "command"
+        return MmDecoder(width, channels, self.ts_s, command=command)
+
+    def raw_bytes(self, samples: int) -> float | None:
+        from hapnet.wire import mm_budget
+
+        budget = mm_budget(mm_width(self.direction), self.dof, self.k)
+        return float(sum(budget.raw_bytes(n) for n in range(samples)))
 
 
 PATH_KINDS: dict[str, type[WavePath] | type[MmPath]] = {"wave": WavePath, "mm": MmPath}

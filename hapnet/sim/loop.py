@@ -35,11 +35,10 @@ import numpy as np
 
 from hapnet import limits
 from hapnet.core.codecs import Frame, HoldPolicy, get_codec
-from hapnet.core.codecs.bank import BankDecoder, bank_of
-from hapnet.core.codecs.base import Decoder, DecoderStats, Encoder
+from hapnet.core.codecs.base import DecoderStats
 from hapnet.core.energy import FloatArray
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
-from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
+from hapnet.core.paths import codec_path
 from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
@@ -52,7 +51,7 @@ from hapnet.plant.environment import Environment, environment
 from hapnet.plant.operator import ArmParams, make_intent
 from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 from hapnet.sim.link import Link, LinkConfig, LinkStats
-from hapnet.wire import datagram_bytes, mm_budget
+from hapnet.wire import datagram_bytes
 
 # The rig's limits (paper §V-A): leaving them means the loop is not stable in practice.
 WORKSPACE_M = 0.31
@@ -189,23 +188,15 @@ class SimPath:
         channels = (config.dof,) if channels is None else channels
         self.sized = sized
         self.spec = spec
-        self.bank = independent and spec.event and not spec.model_mediated
+        self.codec_path = codec_path(spec, path, config.k, config.dof, config.ts_s, config.policy)
+        """What this codec's path is (:mod:`hapnet.core.paths`, the registry's choice)."""
         self.independent = independent
         self.path = path
         self.channels = channels
-        self._config = config
-        self.encoder = self._encoder()
-        self.sample_shape: tuple[int, ...] = channels
+        self.encoder = self.codec_path.batch_encoder(channels, independent)
+        self.sample_shape = self.codec_path.batch_sample_shape(channels)
         """The shape of one played sample: ``channels``, or ``(width, *channels)`` for mm."""
-        self.decoder: Decoder | BankDecoder | MmDecoder
-        if spec.model_mediated:
-            width = mm_width(path)
-            self.sample_shape = (width, *channels)
-            self.decoder = MmDecoder(width, channels, config.ts_s, command=path == "command")
-        elif self.bank:
-            self.decoder = bank_of(spec.name, config.k, channels, config.ts_s, config.policy)[1]
-        else:
-            self.decoder = spec.make_decoder(config.k, channels, config.ts_s, config.policy)
+        self.decoder = self.codec_path.batch_decoder(channels, independent)
         tick_ns = round(config.ts_s * 1e9)
         link = config.link()
         # One tick of transport on top of the network's own delay (see the module docstring).
@@ -220,8 +211,8 @@ class SimPath:
         self.jitter.start_clock(0)
         self.watchdog = Watchdog(round(config.watchdog_ms * 1e6))
         """The receiving side's safe state."""
-        # The wave filter is for waves: an mm path carries positions and models.
-        cutoff = 0.0 if spec.model_mediated else config.wave_filter_hz
+        # The wave filter is for waves (an mm path carries positions and models).
+        cutoff = config.wave_filter_hz if self.codec_path.wave_filter else 0.0
         self.wave_filter = WaveFilter(cutoff, config.ts_s, channels)
         self.sending = True
         """Whether the sending side has a session (the teleoperator's starts with the first
@@ -250,24 +241,9 @@ class SimPath:
         """Whether the receiving side's device is in its safe state."""
         return self.watchdog.safe
 
-    def _encoder(self) -> Encoder | MmEncoder:
-        c = self._config
-        if self.spec.model_mediated:
-            dof = 1 if self.independent else self.channels[0]
-            return make_encoder(
-                self.path,
-                mm_budget(mm_width(self.path), dof, c.k),
-                self.channels,
-                c.ts_s,
-                self.independent,
-            )
-        if self.bank:
-            return bank_of(self.spec.name, c.k, self.channels, c.ts_s, c.policy)[0]
-        return self.spec.make_encoder(c.k, self.channels, c.ts_s)
-
     def start_sending(self) -> None:
         """The sending side's session starts now: a fresh encoder, as the daemons' does."""
-        self.encoder = self._encoder()
+        self.encoder = self.codec_path.batch_encoder(self.channels, self.independent)
         self.sending = True
 
     def send(self, now_ns: int, wave: FloatArray) -> None:
@@ -438,9 +414,8 @@ def _report(path: SimPath, e_in: FloatArray, e_out: FloatArray, seconds: float) 
         path.encoder.ts_s,
         seconds,
     )
-    if path.spec.model_mediated and path.sized:
-        budget = mm_budget(mm_width(path.path), path.channels[0], path.encoder.k)
-        raw = float(sum(budget.raw_bytes(n) for n in range(path.encoder.samples_in)))
+    raw = path.codec_path.raw_bytes(path.encoder.samples_in) if path.sized else None
+    if raw is not None:  # a path judged by its byte ratio against raw (mm)
         report = dataclasses.replace(report, raw_bytes=raw)
     return report
 

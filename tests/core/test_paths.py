@@ -57,3 +57,24 @@ def test_a_path_validates_k_for_its_codec() -> None:
         codec_path(get_codec("mm"), "reflection", 0, 1, TS_S)
     with pytest.raises(ValueError, match="command, reflection"):
         codec_path(get_codec("eds"), "sideways", 10, 1, TS_S)
+
+
+@pytest.mark.parametrize("name", codec_names())
+def test_the_batch_job_runs_over_any_channels(name: str) -> None:
+    """The simulator's path (one channel per trial in perceive): the sample shape the decoder
+    plays, a frame per k samples or events, and raw's bytes only where a byte ratio judges."""
+    from hapnet.core.codecs.bank import BankDecoder, BankEncoder, DeadbandBankEncoder
+
+    path = codec_path(get_codec(name), "reflection", _k(name), 2, TS_S)
+    for channels, independent in (((2, 5), False), ((6,), True)):  # DoF × trials; trials
+        shape = path.batch_sample_shape(channels)
+        assert shape == ((3, *channels) if name == "mm" else channels)
+        encoder = path.batch_encoder(channels, independent)
+        decoder = path.batch_decoder(channels, independent)
+        banked = independent and get_codec(name).event and get_codec(name).path == "wave"
+        assert isinstance(encoder, BankEncoder | DeadbandBankEncoder) == banked
+        assert isinstance(decoder, BankDecoder) == banked
+        waves = np.random.default_rng(0).normal(0.0, 1.0, (40, *shape))
+        assert encoder.push(waves), "frames come out"
+    raw = path.raw_bytes(100)
+    assert (raw is not None and raw > 0) if name == "mm" else raw is None
