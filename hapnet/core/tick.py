@@ -84,8 +84,12 @@ def fit_hold(
 def _checked(wave: FloatArray, dof: int) -> Floats:
     """``wave`` (shape ``(dof,)``) as floats, with :func:`check_samples`'s refusals."""
     values: Floats = wave.tolist() if isinstance(wave, np.ndarray) else [float(v) for v in wave]
-    if len(values) == dof and all(abs(v) <= MAX_ABS_WAVE for v in values):
-        return values
+    if len(values) == dof:
+        for v in values:  # a loop, not all() over a generator: half the cost at one DoF
+            if not abs(v) <= MAX_ABS_WAVE:  # NaN too
+                break
+        else:
+            return values
     check_samples(np.asarray(wave, dtype=np.float64), (dof,))  # raises InputError, the detail
     raise InputError(f"a tick's wave has {len(values)} channels; expected {dof}")
 
