@@ -1,0 +1,25 @@
+"""The adapters between the tick's float waves and array wave ports (hapnet.devices.waves)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hapnet.devices.waves import ArrayWaves, FloatWaves, array_port, speaks_floats, tick_port
+from hapnet.plant import HsiArm, make_intent
+from hapnet.plant.tick import TickHsiArm
+
+
+def test_an_array_port_steps_in_floats_and_a_float_port_in_arrays() -> None:
+    intent = make_intent("probe", 0.02, 2, seed=3)
+    arrays, floats = HsiArm(40.0, 1e-3, intent), TickHsiArm(40.0, 1e-3, intent)
+    as_floats, as_arrays = tick_port(arrays), array_port(floats)
+    assert isinstance(as_floats, FloatWaves) and isinstance(as_arrays, ArrayWaves)
+    assert tick_port(floats) is floats and array_port(arrays) is arrays
+    assert speaks_floats(as_floats) and not speaks_floats(as_arrays)
+    for n, wave in enumerate(np.random.default_rng(0).normal(0.0, 2.0, (300, 2))):
+        out = as_floats.safe_step() if n % 50 == 7 else as_floats.step(wave.tolist())
+        back = as_arrays.safe_step() if n % 50 == 7 else as_arrays.step(wave)
+        assert isinstance(out, list) and all(type(v) is float for v in out)
+        assert isinstance(back, np.ndarray) and np.array_equal(back, out)
+    # Everything else is the port's own, read through the adapter.
+    assert as_floats.position_m is arrays.position_m and as_arrays.force_n is floats.force_n
