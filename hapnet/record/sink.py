@@ -213,8 +213,11 @@ class McapSink:
         if wait and process is not None:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 process.wait(timeout=SETTLE_NS / 1e9)
-        reason = self._writer_reason()
+        # Whether it had exited, asked before its reason: asked after, a writer that exits
+        # between the two reads as exited with no reason, and the broken pipe is reported in
+        # place of what it said (a flaky test found it).
         exited = process is None or process.poll() is not None
+        reason = self._writer_reason()
         late = time.monotonic_ns() - self._broken_at_ns >= SETTLE_NS
         if reason or exited or late or wait:
             self.failure = reason or f"the log writer stopped ({self._broken})"

@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -242,6 +243,30 @@ def test_a_writer_slow_to_exit_after_its_pipe_broke_is_reported_by_its_reason() 
     sink.close()
     assert sink.failure == "the log stopped: No space left on device"
     assert sink.accepted + sink.dropped > 0 and sink.dropped > 0
+
+
+class _ExitsWhileAsked:
+    """A writer process that exits between two ``poll()`` calls, having said why."""
+
+    def __init__(self, polls: list[int | None]) -> None:
+        self._polls, self.returncode = polls, 0
+        self.stdout = io.BytesIO(b'{"written": 0, "errors": 0, "failure": "No space left"}\n')
+
+    def poll(self) -> int | None:
+        return self._polls.pop(0) if len(self._polls) > 1 else self._polls[0]
+
+
+def test_a_writer_that_exits_while_the_sink_asks_is_reported_by_its_reason() -> None:
+    """The race the test above hit once in four runs: the sink asked for the writer's reason
+    while it still ran, then found it exited, and reported the broken pipe in its place."""
+    read_fd, write_fd = os.pipe()
+    sink = McapSink(write_fd)
+    sink._process = _ExitsWhileAsked([None, 0])  # type: ignore[assignment]
+    sink._broken, sink._broken_at_ns = "BrokenPipeError", time.monotonic_ns()
+    sink._settle()
+    assert sink.failure == "the log stopped: No space left"
+    os.close(read_fd)
+    os.close(write_fd)
 
 
 def test_a_record_msgpack_cannot_hold_is_dropped_not_raised() -> None:
