@@ -467,7 +467,10 @@ class Session:
 
     def _lookup(self, index: int) -> tuple[Keyed | None, bool]:
         """The session a DATA datagram's direction id names, and whether it is a pending one."""
-        for keyed in (self.current, self.previous):
+        current = self.current
+        if current is not None and current.receive_id == index:  # nearly every datagram
+            return current, False
+        for keyed in (current, self.previous):
             if keyed is not None and keyed.receive_id == index:
                 return keyed, False
         pending = self._pending.get(index)

@@ -9,7 +9,7 @@ datagram and starts a new session (sequence 0) after any long silence.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 MAX_SEQ_JUMP = 1 << 20
 """The largest forward jump accepted: 17 minutes of datagrams at raw's 1 kHz, far more than any
@@ -24,6 +24,11 @@ class ReplayWindow:
     highest: int = -1
     _seen: int = 0
     """Bit ``i`` set: ``highest − i`` has been accepted."""
+    _mask: int = field(init=False, repr=False, default=0)
+    """``size`` ones: the bitmap's width, computed once."""
+
+    def __post_init__(self) -> None:
+        self._mask = (1 << self.size) - 1
 
     def verdict(self, seq: int) -> str:
         """``ok``, ``replayed`` (seen), ``stale`` (older than the window) or ``seq_jump``."""
@@ -40,6 +45,10 @@ class ReplayWindow:
 
     def accept(self, seq: int) -> bool:
         """Record ``seq`` if acceptable; returns whether it was."""
+        if seq == self.highest + 1:  # the next one, nearly always: acceptable by construction
+            self._seen = ((self._seen << 1) | 1) & self._mask
+            self.highest = seq
+            return True
         if not self.check(seq):
             return False
         if seq > self.highest:
@@ -47,7 +56,7 @@ class ReplayWindow:
             if shift >= self.size:
                 self._seen = 1
             else:
-                self._seen = ((self._seen << shift) | 1) & ((1 << self.size) - 1)
+                self._seen = ((self._seen << shift) | 1) & self._mask
             self.highest = seq
         else:
             self._seen |= 1 << (self.highest - seq)
