@@ -452,6 +452,25 @@ def test_replay_window_accepts_each_seq_once_and_nothing_too_old(
             accepted.add(seq)
 
 
+@given(
+    steps=st.lists(st.sampled_from([1, 1, 1, 1, 2, 0, -1, -5, 40, 2000]), max_size=300),
+    size=st.sampled_from([16, 1024]),
+)
+def test_replay_window_in_order_mostly(steps: list[int], size: int) -> None:
+    """The same oracle on what a live session sends: the next number nearly always (the fast
+    path), with duplicates, reordering, small losses and a long one mixed in."""
+    window = ReplayWindow(size)
+    accepted: set[int] = set()
+    seq = 0
+    for step in steps:
+        seq = max(0, seq + step)
+        highest_before = window.highest
+        ok = window.accept(seq)
+        assert ok == (seq not in accepted and (seq > highest_before or highest_before - seq < size))
+        if ok:
+            accepted.add(seq)
+
+
 @settings(max_examples=200)
 @given(jumps=st.lists(st.integers(1, 2**62), max_size=30))
 def test_replay_window_is_bounded_for_any_jump(jumps: list[int]) -> None:
