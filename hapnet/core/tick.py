@@ -2,9 +2,9 @@
 
 A daemon's tick (and ``hapnet.Link.step()``) handles one sample of ``dof`` channels, mostly one.
 On arrays that is ~30 numpy calls on one-element arrays, each costing more than the arithmetic it
-does; here the same arithmetic runs on a list of floats per path, and numpy appears only at the
-edges: a :class:`~hapnet.core.codecs.Frame` is built when one is sent, and a received frame's
-values are read into floats once, when it arrives.
+does; here the same arithmetic runs on a list of floats per path. Frames go out and come in as
+floats too (:meth:`Frame.of_floats <hapnet.core.codecs.Frame.of_floats>`): numpy appears only
+where a reader asks a frame for its arrays (the log, a batch path).
 
 The batch paths (``hapnet.core.offline``, the simulator's trials, ``perceive``, ``replay
 --recode``) keep the arrays of :mod:`hapnet.core.codecs` and :mod:`hapnet.core.energy`. The two
@@ -358,7 +358,7 @@ class HoldDecoder:
     def receive(self, frame: Frame) -> ReceiveOutcome:
         """Take an authenticated frame (:meth:`Decoder.receive`'s rules)."""
         energy = frame.energy_floats()
-        if frame.first_sample % self.k != 0 or len(energy) != self.dof or frame.dof != self.dof:
+        if frame.first_sample % self.k != 0 or len(energy) != self.dof:
             raise InputError(
                 f"frame at sample {frame.first_sample} with energy shape "
                 f"{frame.energy_in_j.shape} does not fit k={self.k}, channels={(self.dof,)}"

@@ -84,7 +84,7 @@ def intent_at(
 ) -> tuple[list[float], list[float]]:
     """:meth:`Intent.at` on :meth:`Intent.channels`' floats (a daemon's tick): the same
     operations in the same order, so the same values to the bit (``math``'s cos and sin are
-    numpy's here: ``tests/plant/test_plant.py`` holds the two HSI steps equal)."""
+    numpy's here: ``tests/plant/test_tick_plant.py`` holds the two HSI steps equal)."""
     positions, velocities = [], []
     for low, rate, phase, half in channels:
         angle = 2.0 * math.pi * rate * t_s + phase

@@ -251,14 +251,6 @@ class Header:
         self.seq = seq
         """DATA: the sequence number; 0 otherwise."""
 
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, Header):
-            return NotImplemented
-        return (self.type, self.index, self.seq) == (other.type, other.index, other.seq)
-
-    def __hash__(self) -> int:
-        return hash((self.type, self.index, self.seq))
-
     def __repr__(self) -> str:
         return f"Header(type={self.type!r}, index={self.index}, seq={self.seq})"
 

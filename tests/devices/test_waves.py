@@ -23,3 +23,18 @@ def test_an_array_port_steps_in_floats_and_a_float_port_in_arrays() -> None:
         assert isinstance(back, np.ndarray) and np.array_equal(back, out)
     # Everything else is the port's own, read through the adapter.
     assert as_floats.position_m is arrays.position_m and as_arrays.force_n is floats.force_n
+
+
+def test_link_steps_a_wave_port_written_for_arrays_through_the_adapter() -> None:
+    """hapnet.Link's tick hands its device floats: an array wave port of the user's own is
+    wrapped; hapnet's float plants, and an mm link's ports, are not."""
+    from hapnet import Link
+    from hapnet.keys import LOOPBACK_KEY
+
+    intent = make_intent("probe", 0.02, 1, seed=0)
+    user_port = HsiArm(40.0, 1e-3, intent)
+    wrapped = Link("operator", user_port, LOOPBACK_KEY)._port()
+    assert isinstance(wrapped, FloatWaves) and wrapped.port is user_port
+    ours = TickHsiArm(40.0, 1e-3, intent)
+    assert Link("operator", ours, LOOPBACK_KEY)._port() is ours
+    assert Link("operator", user_port, LOOPBACK_KEY, codec="mm", k=18)._port() is user_port
