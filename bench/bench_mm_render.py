@@ -20,7 +20,8 @@ from hapnet.devices.sim import SimulatedHand, SimulatedRobot
 from hapnet.perceive.cues import stimulus_cues
 from hapnet.plant.device import HsiArm, Teleoperator
 from hapnet.plant.operator import make_intent
-from hapnet.sim.loop import PEAK_FORCE_N, SimConfig, SimPath, Traces, run_loop, simulate
+from hapnet.sim.loop import SimConfig, SimPath, Traces, run_loop, simulate
+from hapnet.sim.sides import PEAK_FORCE_N
 
 
 def mm_run(config: SimConfig, damping_n_s_per_m: float) -> Traces:

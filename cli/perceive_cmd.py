@@ -12,6 +12,7 @@ from typing import Any
 import click
 
 from hapnet.core.codecs import codec_names, get_codec
+from hapnet.core.paths import path_kind
 from hapnet.errors import ConfigError, HapnetError
 from hapnet.perceive.cohort import RATE_HZ
 from hapnet.perceive.experiment import (
@@ -159,7 +160,7 @@ def _by_cue(result: ConditionResult, cue: str) -> str:
 
 
 def _conditions(codec: str | None, env: str | None) -> list[tuple[str, str]]:
-    if codec is not None and get_codec(codec).model_mediated and env in BILATERAL:
+    if codec is not None and path_kind(get_codec(codec)).walls_only and env in BILATERAL:
         # mm's robot publishes a unilateral wall (docs/mm.md): an attached spring, damper or
         # mass is not a model it has, so its "threshold" there would measure nothing.
         raise ConfigError("env", env, "a wall (rigid, medium or soft) for mm")

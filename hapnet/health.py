@@ -38,8 +38,9 @@ class Health:
     caught_up_ticks: int = 0
     realtime_refused: str = ""
     """What real-time scheduling asked for and did not get (``--realtime auto``)."""
-    model_mediated: bool = False
-    """The link is mm: a skipped tick repeats the last sample sent, not a zero wave."""
+    skipped_sends: str = "a zero wave"
+    """What a skipped tick sends on this link (its codec's path kind says: a zero wave, or
+    mm's last sample)."""
     rx_path: str = "reflection"
     received: int = 0
     lost: int = 0
@@ -129,7 +130,7 @@ class Health:
         if self.loop_behind and not self.overruns:
             lines.append(f"{role}: ticks ran late ({self._timing()})")
         if self.overruns:
-            sent = "the last sample" if self.model_mediated else "a zero wave"
+            sent = self.skipped_sends
             lines.append(
                 f"{role}: the loop woke more than a period late {self.overruns} time(s): "
                 f"{self.caught_up_ticks} tick(s) caught up, {self.skipped_ticks} skipped (the "
@@ -180,6 +181,19 @@ class Health:
         return lines
 
 
+def _skipped_sends(codec: str) -> str:
+    """What a skipped tick of ``codec``'s link sends (:attr:`hapnet.core.paths.CodecPath.
+    skipped_sends`); a codec this hapnet does not know (a newer one's summary) is said so."""
+    from hapnet.core.codecs import get_codec  # the codecs import numpy; only a verdict needs it
+    from hapnet.core.paths import path_kind
+    from hapnet.errors import ConfigError
+
+    try:
+        return path_kind(get_codec(codec)).skipped_sends
+    except ConfigError:
+        return f"the fill of codec {codec!r}"
+
+
 def health(summary: Mapping[str, Any]) -> Health:
     """The verdict of one side's exit summary (a printed ``hapnet.daemon-summary``)."""
     rx_name = "reflection" if summary["reflection"]["direction"] == "rx" else "command"
@@ -199,7 +213,7 @@ def health(summary: Mapping[str, Any]) -> Health:
         skipped_ticks=int(overruns.get("skipped_ticks", 0)),
         caught_up_ticks=int(overruns.get("caught_up_ticks", 0)),
         realtime_refused=str(realtime.get("refused", "")),
-        model_mediated=summary.get("codec") == "mm",
+        skipped_sends=_skipped_sends(str(summary.get("codec", ""))),
         rx_path=rx_name,
         received=int(rx.get("received", 0)),
         lost=int(rx.get("lost", 0)),

@@ -15,6 +15,7 @@ from tests.results import load_result
 
 def summary(late: int, trips: int, p99_us: float) -> dict[str, Any]:
     return {
+        "codec": "eds",
         "command": {"direction": "tx"},
         "reflection": {"direction": "rx", "late": late},
         "watchdog_trips": trips,
@@ -105,6 +106,9 @@ def test_overruns_and_refused_real_time_each_get_a_line() -> None:
     ]
     s["codec"] = "mm"  # mm repeats the last position or model for a skipped tick
     assert "skipped (the device paused, the last sample sent;" in health(s).headlines("operator")[0]
+    s["codec"] = "lpc"  # a newer hapnet's codec: not guessed
+    (line, _) = health(s).headlines("operator")
+    assert "skipped (the device paused, the fill of codec 'lpc' sent;" in line
 
 
 def test_fail_on_late_refuses_a_negative_count() -> None:

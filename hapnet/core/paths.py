@@ -2,7 +2,7 @@
 
 An endpoint sends one path and receives the other (the operator sends ``command``, the
 teleoperator ``reflection``). What differs between codecs is asked of the path object, never of
-the codec's name (issue 26: no ``if model_mediated`` in the endpoint):
+the codec's name, so the endpoint, the simulators and the commands hold no branch on it:
 
 * :attr:`CodecPath.sample_shape`: one tick's sample, ``(dof,)`` waves or mm's ``(width, dof)``;
 * :meth:`CodecPath.encoder` and :meth:`CodecPath.decoder`: the tick kernel's
@@ -11,6 +11,9 @@ the codec's name (issue 26: no ``if model_mediated`` in the endpoint):
   energy; mm's position and model are information, so their last value is held);
 * :attr:`CodecPath.wave_filter`: whether the passive wave filter applies (it is for waves);
 * :meth:`CodecPath.refusal`: why a frame that decoded does not fit the path;
+* what both paths of a kind share (:func:`path_kind`): what a skipped tick sends in words, whether
+  an impedance robot can serve the link, whether it carries walls only, and whether its operator
+  renders a model learned from contact;
 * the batch job (the simulator's :class:`~hapnet.sim.loop.SimPath`, any channel shape, one
   channel per trial in ``perceive``): :meth:`CodecPath.batch_encoder`,
   :meth:`CodecPath.batch_decoder`, :meth:`CodecPath.batch_sample_shape` and
@@ -23,7 +26,7 @@ for every wave codec, :class:`MmPath` for ``mm``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -44,6 +47,18 @@ DIRECTIONS = ("command", "reflection")
 
 class CodecPath(Protocol):
     """One direction of a codec at one side (see the module docstring)."""
+
+    skipped_sends: ClassVar[str]
+    """What a skipped tick sends, in words (``hapnet.health``)."""
+    impedance_robot: ClassVar[bool]
+    """Whether a teleoperator in impedance mode can serve the link (mm's robot is commanded a
+    velocity toward the operator's position)."""
+    walls_only: ClassVar[bool]
+    """Whether the link can only carry a unilateral wall (mm's estimator fits one; an
+    attached spring, damper or mass is not a model it has)."""
+    learns_model: ClassVar[bool]
+    """Whether the operator renders a model learned from contact, so that a link's first
+    contact is blind until one arrives (a real link keeps it across contacts)."""
 
     @property
     def direction(self) -> str:
@@ -107,6 +122,11 @@ class WavePath:
     ts_s: float
     policy: HoldPolicy = HoldPolicy.HOLD
 
+    skipped_sends: ClassVar[str] = "a zero wave"
+    impedance_robot: ClassVar[bool] = True
+    walls_only: ClassVar[bool] = False
+    learns_model: ClassVar[bool] = False
+
     def __post_init__(self) -> None:
         self.spec.make_encoder(self.k, (self.dof,), self.ts_s)  # validates k (raw needs 1)
 
@@ -163,6 +183,11 @@ class MmPath:
     dof: int
     ts_s: float
     policy: HoldPolicy = HoldPolicy.HOLD
+
+    skipped_sends: ClassVar[str] = "the last sample"
+    impedance_robot: ClassVar[bool] = False  # its robot follows the operator's position
+    walls_only: ClassVar[bool] = True  # its robot estimates a unilateral wall (docs/mm.md)
+    learns_model: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         check_ratio(self.k)
@@ -225,6 +250,11 @@ class MmPath:
 
 PATH_KINDS: dict[str, type[WavePath] | type[MmPath]] = {"wave": WavePath, "mm": MmPath}
 """The path object of each kind a codec registers (``CodecSpec.path``)."""
+
+
+def path_kind(spec: CodecSpec) -> type[WavePath] | type[MmPath]:
+    """The class of ``spec``'s paths, for what both its paths share (its class variables)."""
+    return PATH_KINDS[spec.path]
 
 
 def codec_path(

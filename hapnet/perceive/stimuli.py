@@ -19,6 +19,7 @@ import numpy.typing as npt
 
 from hapnet.core.codecs import get_codec
 from hapnet.core.energy import FloatArray
+from hapnet.core.paths import path_kind
 from hapnet.core.receive import WAVE_FILTER_HZ
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M
 from hapnet.perceive.cohort import Explorations
@@ -27,7 +28,8 @@ from hapnet.plant.device import HsiArm, Teleoperator
 from hapnet.plant.direct import DirectTouch
 from hapnet.plant.environment import Environment
 from hapnet.plant.operator import ArmParams, Intent
-from hapnet.sim.loop import PEAK_FORCE_N, SimConfig, SimPath, mm_ports, run_loop, within_rig
+from hapnet.sim.loop import SimConfig, SimPath, run_loop, within_rig
+from hapnet.sim.sides import PEAK_FORCE_N, SIM_SIDES
 
 STIMULUS_S = 2.0
 MAX_BATCH = 360
@@ -162,10 +164,10 @@ def _run(config: SimConfig, batch: Explorations, seed: int, priming: bool = Fals
     channels = (batch.channels,)
     hsi: Any = HsiArm(config.b_n_s_per_m, config.ts_s, batch.intent, batch.arm)
     to: Any = Teleoperator(config.b_n_s_per_m, config.ts_s, config.environment, channels)
-    if get_codec(config.codec).model_mediated:
-        # The plants keep the protocol's sign by construction (tests/devices/test_sign.py);
-        # a check per trial channel in Python would cost more than the trials.
-        hsi, to = mm_ports(config, hsi, to, batch.channels, check_sign=False)
+    # The plants keep the protocol's sign by construction (tests/devices/test_sign.py); a check
+    # per trial channel in Python would cost more than the trials.
+    sides = SIM_SIDES[get_codec(config.codec).path]
+    hsi, to = sides(config, hsi, to, batch.channels, False)
     # Each channel is one trial: an event codec runs one codec per trial (a bank), and mm one
     # byte bucket per trial.
     command = SimPath(config, seed=2 * seed + 1, channels=channels, sized=False, independent=True)
@@ -249,5 +251,5 @@ def present(
     slices = [_slice(batch, start, start + MAX_BATCH) for start in starts]
     if codec == DIRECT:
         return Cues.join([_run_direct(config, part) for part in slices])
-    priming = rig.mm_priming and get_codec(codec).model_mediated
+    priming = rig.mm_priming and path_kind(get_codec(codec)).learns_model
     return Cues.join([_run(config, part, seed, priming) for part in slices])

@@ -34,7 +34,8 @@ from hapnet.endpoint import Endpoint, EndpointConfig, TickResult
 from hapnet.plant import environment, make_intent
 from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 from hapnet.sim.link import Link, LinkConfig
-from hapnet.sim.loop import MM_TRACES, PathReport, SimConfig, SimRun, Traces, mm_ports, path_report
+from hapnet.sim.loop import PathReport, SimConfig, SimRun, Traces, path_report
+from hapnet.sim.sides import MM_TRACES, RECORDS, SIM_SIDES
 from hapnet.wire import UDP_IP_HEADER_BYTES
 
 KEY = bytes(range(32))
@@ -104,8 +105,7 @@ def pair_for(config: SimConfig) -> Pair:
     robot: Any = TickTeleoperator(
         config.b_n_s_per_m, config.ts_s, env, (config.dof,), config.teleoperator
     )
-    if get_codec(config.codec).model_mediated:
-        hsi, robot = mm_ports(config, hsi, robot, config.dof)
+    hsi, robot = SIM_SIDES[get_codec(config.codec).path](config, hsi, robot, config.dof, True)
     return Pair(
         Endpoint(endpoint_config(config, "operator"), KEY, entropy(2 * config.seed), TO_ADDR),
         Endpoint(endpoint_config(config, "teleoperator"), KEY, entropy(2 * config.seed + 1)),
@@ -209,7 +209,7 @@ def _path_report(
     e_out: FloatArray,
     seconds: float,
 ) -> PathReport:
-    return path_report(
+    report = path_report(
         (sender.tx.datagrams, sender.tx_samples, sender.spec.values_per_frame),
         link.stats,
         (receiver.rx_decoder_stats, receiver.statuses["late"], receiver.playout_offset_ticks or 0),
@@ -218,6 +218,10 @@ def _path_report(
         sender.ts_s,
         seconds,
     )
+    raw = sender.tx_codec.raw_bytes(sender.tx_samples)
+    if raw is not None:  # a path judged by its byte ratio against raw (mm), as the fast one is
+        report = dataclasses.replace(report, raw_bytes=raw)
+    return report
 
 
 def simulate_faithful(config: SimConfig) -> SimRun:
@@ -229,7 +233,7 @@ def simulate_faithful(config: SimConfig) -> SimRun:
     rec = {name: np.empty(shape) for name in Traces.__dataclass_fields__}
     for name in MM_TRACES:
         rec[name] = np.zeros(shape)
-    mm = get_codec(config.codec).model_mediated
+    kind = RECORDS[get_codec(config.codec).path](shape[1:])
     sent: dict[str, list[int]] = {"op": [], "to": []}
     handshake(pair)
 
@@ -242,15 +246,11 @@ def simulate_faithful(config: SimConfig) -> SimRun:
         rec["to_force_n"][n] = p.robot.force_n
         rec["to_command_m_per_s"][n] = p.robot.command_m_per_s
         assert p.op_last is not None and p.to_last is not None
-        if mm:  # positions and walls for the waves (as the fast simulator records them)
-            rec["g_l"][n], rec["h_r"][n] = p.op_last.wave_out[0], p.to_last.wave_out[0]
-            rec["g_r"][n], rec["h_l"][n] = p.to_last.wave_in[0], p.op_last.wave_in[0]
-            rec["tank_j"][n] = p.hsi.tank_j
-            rec["estimated_stiffness_n_per_m"][n] = p.to_last.wave_out[1]
-            rec["rendered_stiffness_n_per_m"][n] = p.hsi.rendered_stiffness_n_per_m
-        else:
-            rec["g_l"][n], rec["h_r"][n] = p.op_last.wave_out, p.to_last.wave_out
-            rec["g_r"][n], rec["h_l"][n] = p.to_last.wave_in, p.op_last.wave_in
+        kind.after(n, rec, p.hsi, p.to_last.wave_out)
+        waves = kind.waves(
+            p.op_last.wave_out, p.to_last.wave_in, p.to_last.wave_out, p.op_last.wave_in
+        )
+        rec["g_l"][n], rec["g_r"][n], rec["h_r"][n], rec["h_l"][n] = waves
         rec["command_in_j"][n] = p.op.tx_energy_in_j
         rec["command_out_j"][n] = p.to.rx_energy_out_j
         rec["reflection_in_j"][n] = p.to.tx_energy_in_j
@@ -259,6 +259,7 @@ def simulate_faithful(config: SimConfig) -> SimRun:
             # The encoder step of each frame, as the fast simulator counts it: frames are sent
             # in the tick whose sample completes them.
             sent[side].extend([ep.tx_samples] * len(last.sent))
+        kind.before(p.hsi)  # the operator as the next tick starts
 
     run_pair(pair, ticks, tick_ns=tick_ns, on_tick=record)
     traces = Traces(**rec)

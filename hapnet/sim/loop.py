@@ -38,12 +38,9 @@ from hapnet.core.codecs import Frame, HoldPolicy, get_codec
 from hapnet.core.codecs.base import DecoderStats
 from hapnet.core.energy import FloatArray
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
-from hapnet.core.paths import codec_path
+from hapnet.core.paths import codec_path, path_kind
 from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
-from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
-from hapnet.devices.port import ImpedancePort, OperatorPort, PortLimits, TeleoperatorPort
-from hapnet.devices.sim import SimulatedHand, SimulatedImpedanceRobot, SimulatedRobot
 from hapnet.devices.waves import array_port
 from hapnet.errors import ConfigError
 from hapnet.plant.device import TeleoperatorParams
@@ -51,11 +48,16 @@ from hapnet.plant.environment import Environment, environment
 from hapnet.plant.operator import ArmParams, make_intent
 from hapnet.plant.tick import TickHsiArm, TickTeleoperator
 from hapnet.sim.link import Link, LinkConfig, LinkStats
+from hapnet.sim.sides import (
+    MM_TRACES,
+    PEAK_FORCE_N,
+    RECORDS,
+    SIM_SIDES,
+)
 from hapnet.wire import datagram_bytes
 
 # The rig's limits (paper §V-A): leaving them means the loop is not stable in practice.
 WORKSPACE_M = 0.31
-PEAK_FORCE_N = 312.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,7 +118,7 @@ class SimConfig:
         WaveFilter(self.wave_filter_hz, self.ts_s, (1,))  # validates the cut-off
         if self.device not in ("sim", "sim-measured", "sim-impedance"):
             raise ConfigError("device", self.device, "one of sim, sim-measured, sim-impedance")
-        if self.device == "sim-impedance" and get_codec(self.codec).model_mediated:
+        if self.device == "sim-impedance" and not path_kind(get_codec(self.codec)).impedance_robot:
             raise ConfigError(
                 "device",
                 self.device,
@@ -304,9 +306,6 @@ class Traces:
     ``Σ f[n]·(x[n+1] − x[n])`` (positive: absorbed); 0 for wave codecs."""
 
 
-MM_TRACES = ("tank_j", "estimated_stiffness_n_per_m", "rendered_stiffness_n_per_m", "zoh_work_j")
-
-
 @dataclass(frozen=True, slots=True)
 class PathReport:
     """What one path did in a run."""
@@ -429,10 +428,6 @@ def most_in_window(steps: list[int], window: int) -> int:
     return int((ends - np.arange(array.size)).max())
 
 
-def _virtual_clock() -> int:
-    return 0
-
-
 def simulate(config: SimConfig) -> SimRun:
     """Run the closed loop for ``config.seconds`` of virtual time."""
     env = config.environment
@@ -440,18 +435,8 @@ def simulate(config: SimConfig) -> SimRun:
     b, ts = config.b_n_s_per_m, config.ts_s
     hsi: Any = TickHsiArm(b, ts, intent, config.arm)  # one run's (dof,): the tick's plants
     to: Any = TickTeleoperator(b, ts, env, (config.dof,), config.teleoperator)
-    spec = get_codec(config.codec)
-    if spec.model_mediated:
-        hsi, to = mm_ports(config, hsi, to, config.dof)
-    elif config.device in ("sim-measured", "sim-impedance"):
-        hand = SimulatedHand.of(hsi)  # the configured arm and servo
-        impedance = config.device == "sim-impedance"
-        robot = (SimulatedImpedanceRobot if impedance else SimulatedRobot).of(to)
-        no_clock = _virtual_clock  # a simulated measure() is never late
-        limits = PortLimits(max_force_n=PEAK_FORCE_N)
-        hsi = OperatorPort(hand, b, config.dof, limits, no_clock, ts_s=ts)
-        port = ImpedancePort if impedance else TeleoperatorPort
-        to = port(robot, b, config.dof, limits, no_clock, ts_s=ts)
+    kind = get_codec(config.codec).path
+    hsi, to = SIM_SIDES[kind](config, hsi, to, config.dof, True)
     command = SimPath(config, seed=config.seed * 2 + 1)
     reflection = SimPath(config, seed=config.seed * 2 + 2, path="reflection")
     traces = run_loop(config, hsi, to, command, reflection)
@@ -475,32 +460,6 @@ def within_rig(
     return bool(in_workspace and max(float(np.abs(f).max()) for f in forces_n) <= peak_force_n)
 
 
-def mm_ports(
-    config: SimConfig, hsi: Any, to: Any, dof: int, check_sign: bool = True
-) -> tuple[MmOperatorPort, MmTeleoperatorPort]:
-    """The simulated plants ``hsi`` and ``to`` (any channel count ``dof``; the array plants or
-    the tick's, :mod:`hapnet.plant.tick`) as the model-mediated
-    link's two sides: measured, then actuated, through the device protocol's adapters
-    (``check_sign``: their sign checks, :mod:`hapnet.devices.sign`)."""
-    limits = PortLimits(max_force_n=PEAK_FORCE_N)
-    added = config.mm_added_compliance_mm_per_n * 1e-3
-    hand = SimulatedHand.of(hsi)
-    return (
-        MmOperatorPort(
-            hand,
-            dof,
-            config.ts_s,
-            limits,
-            _virtual_clock,
-            added_compliance_m_per_n=added,
-            check_sign=check_sign,
-        ),
-        MmTeleoperatorPort(
-            SimulatedRobot.of(to), dof, config.ts_s, limits, _virtual_clock, check_sign=check_sign
-        ),
-    )
-
-
 def connect(command: SimPath, reflection: SimPath) -> None:
     """The session as the daemons have it once the handshake completed at time 0: the
     operator's watchdog was fed by the answer; the teleoperator sends from its first command."""
@@ -514,17 +473,16 @@ def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection:
     The plants and paths may have any channel shape (``(dof,)``, or one channel per trial), as
     long as all four agree. ``hsi`` and ``to`` are wave ports (the plants, array or float
     (:mod:`hapnet.devices.waves` adapts the latter), the device adapters) or, for mm, its two sides
-    (:func:`mm_ports`).
+    (:func:`hapnet.sim.sides.mm_sides`).
     """
     hsi, to = array_port(hsi), array_port(to)  # this loop carries arrays of any channel shape
     ticks = round(config.seconds * config.fs_hz)
     channels = command.encoder.channels
     tick_ns = round(config.ts_s * 1e9)
     rec = {f.name: np.empty((ticks, *channels)) for f in dataclasses.fields(Traces)}
-    mm = command.spec.model_mediated
     for name in MM_TRACES:
         rec[name] = np.zeros((ticks, *channels))
-    zoh = np.zeros(channels)
+    record = RECORDS[command.spec.path](channels)
     connect(command, reflection)
     session_tick: int | None = None
     for n in range(ticks):
@@ -535,20 +493,13 @@ def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection:
             session_tick = n + config.session_lag_ticks
         if not reflection.sending and session_tick is not None and n >= session_tick:
             reflection.start_sending()
-        if mm:
-            x_before, force = hsi.position_m, hsi.force_n
+        record.before(hsi)
         g_l = hsi.safe_step() if reflection.safe else hsi.step(h_l)
         h_r = to.safe_step() if command.safe else to.step(g_r)
         command.send(now_ns, g_l)
         reflection.send(now_ns, h_r)
-        if mm:
-            # The work of last tick's held force over the motion it saw (measured this tick).
-            zoh = zoh + force * (hsi.position_m - x_before) if n else zoh
-            rec["zoh_work_j"][n] = zoh
-            rec["tank_j"][n] = hsi.tank_j
-            rec["estimated_stiffness_n_per_m"][n] = h_r[1]
-            rec["rendered_stiffness_n_per_m"][n] = hsi.renderer.rendered_stiffness_n_per_m
-            g_l, g_r, h_r, h_l = g_l[0], g_r[0], h_r[0], h_l[0]
+        record.after(n, rec, hsi, h_r)
+        g_l, g_r, h_r, h_l = record.waves(g_l, g_r, h_r, h_l)
         rec["hsi_position_m"][n] = hsi.position_m
         rec["hsi_velocity_m_per_s"][n] = hsi.velocity_m_per_s
         rec["hsi_force_n"][n] = hsi.force_n

@@ -15,7 +15,8 @@ from hapnet.plant.device import HsiArm, Teleoperator
 from hapnet.plant.environment import environment
 from hapnet.plant.operator import make_intent
 from hapnet.sim.faithful import TO_ADDR, handshake, pair_for, run_pair, simulate_faithful
-from hapnet.sim.loop import SimConfig, SimPath, mm_ports, run_loop, simulate
+from hapnet.sim.loop import SimConfig, SimPath, run_loop, simulate
+from hapnet.sim.sides import mm_sides
 from hapnet.status import ReceiveStatus
 from hapnet.wire import mm_budget
 
@@ -93,7 +94,7 @@ def test_a_wall_that_moves_away_is_not_felt_where_it_was() -> None:
             return env.wall_m + (0.015 if hsi.time_s >= 2.0 else 0.0)
 
     to.env = MovingWall()  # type: ignore[assignment]
-    operator, teleoperator = mm_ports(config, hsi, to, 1)
+    operator, teleoperator = mm_sides(config, hsi, to, 1)
     command = SimPath(config, seed=1)
     reflection = SimPath(config, seed=2, path="reflection")
     traces = run_loop(config, operator, teleoperator, command, reflection)

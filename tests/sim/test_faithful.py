@@ -30,6 +30,13 @@ CASES = {
         codec="eds", k=12, seconds=2.0, delay_ms=2.0, jitter_ms=6.0, loss=0.1, seed=1,
         margin_ms=2.0, env="soft",
     ),
+    # Both simulators build their sides in hapnet.sim.sides: the device protocol's adapters.
+    "eds sim-measured": SimConfig(codec="eds", k=10, seconds=1.0, device="sim-measured"),
+    "ids sim-impedance jitter": SimConfig(
+        codec="ids", k=10, seconds=1.0, delay_ms=4.0, jitter_ms=3.0, loss=0.05, margin_ms=1.0,
+        seed=2, device="sim-impedance", env="rigid",
+    ),
+    "mm ideal": SimConfig(codec="mm", k=18, seconds=2.0, delay_ms=5.0),
 }  # fmt: skip
 
 
