@@ -232,24 +232,30 @@ class TickTeleoperator:
         if env.mass_kg:
             contact_c = contact_c + env_m_over_h
         contact_den = free_den + gain * contact_c
-        engaged = env.bilateral or k_e > 0.0
+        bilateral, has_mass = env.bilateral, bool(env.mass_kg)
+        engaged = bilateral or k_e > 0.0
+        integrate_wave, integrate_follow = track == "wave", track == "follow"
+        substeps = range(p.substeps)
         positions, velocities, commands, forces = [], [], [], []
+        # Per channel, the same operations in the same order as contact_step's (bit-equal);
+        # what does not change over the sub-steps is computed once.
         for a, x, v, x_c in zip(
             references, self.position_m, self.velocity_m_per_s, self.command_position_m, strict=True
         ):
             total = 0.0
-            for _ in range(p.substeps):
-                known = m_over_h * v + k_v * a
-                known = known + k_p * (x_c - x + h * a)
+            k_v_a, h_a = k_v * a, h * a
+            for _ in substeps:
+                known = m_over_h * v + k_v_a
+                known = known + k_p * (x_c - x + h_a)
                 v_free = known / free_den
                 force = 0.0
                 if engaged:
                     offset = k_e * (x - wall)
-                    if env.mass_kg:
+                    if has_mass:
                         offset = offset - env_m_over_h * v
                     v_contact = (known - gain * offset) / contact_den
                     f_contact = offset + contact_c * v_contact
-                    if env.bilateral or (x + h * v_free > wall and f_contact > 0.0):
+                    if bilateral or (x + h * v_free > wall and f_contact > 0.0):
                         v, force = v_contact, f_contact
                     else:
                         v = v_free
@@ -257,10 +263,10 @@ class TickTeleoperator:
                 else:
                     v = v_free
                 x = x + h * v
-                if track == "wave":
+                if integrate_wave:
                     x_c = x_c + h * (a - force / b)
-                elif track == "follow":
-                    x_c = x_c + h * a
+                elif integrate_follow:
+                    x_c = x_c + h_a
             positions.append(x)
             velocities.append(v)
             commands.append(x_c)

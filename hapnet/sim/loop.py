@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,11 +40,17 @@ from hapnet.core.codecs.base import DecoderStats
 from hapnet.core.energy import FloatArray
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
 from hapnet.core.paths import codec_path, path_kind
-from hapnet.core.receive import WAVE_FILTER_HZ, Watchdog, WaveFilter, incoming_wave
+from hapnet.core.receive import (
+    WAVE_FILTER_HZ,
+    TickWaveFilter,
+    Watchdog,
+    WaveFilter,
+    incoming_wave,
+)
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.devices.waves import array_port
 from hapnet.errors import ConfigError
-from hapnet.plant.device import TeleoperatorParams
+from hapnet.plant.device import HsiArm, Teleoperator, TeleoperatorParams
 from hapnet.plant.environment import Environment, environment
 from hapnet.plant.operator import ArmParams, make_intent
 from hapnet.plant.tick import TickHsiArm, TickTeleoperator
@@ -195,10 +202,11 @@ class SimPath:
         self.independent = independent
         self.path = path
         self.channels = channels
-        self.encoder = self.codec_path.batch_encoder(channels, independent)
+        self.ts_s = config.ts_s
+        self.encoder: Any = self._new_encoder()
         self.sample_shape = self.codec_path.batch_sample_shape(channels)
         """The shape of one played sample: ``channels``, or ``(width, *channels)`` for mm."""
-        self.decoder = self.codec_path.batch_decoder(channels, independent)
+        self.decoder: Any = self._new_decoder()
         tick_ns = round(config.ts_s * 1e9)
         link = config.link()
         # One tick of transport on top of the network's own delay (see the module docstring).
@@ -215,13 +223,25 @@ class SimPath:
         """The receiving side's safe state."""
         # The wave filter is for waves (an mm path carries positions and models).
         cutoff = config.wave_filter_hz if self.codec_path.wave_filter else 0.0
-        self.wave_filter = WaveFilter(cutoff, config.ts_s, channels)
+        self.wave_filter: Any = self._new_filter(cutoff)
         self.sending = True
         """Whether the sending side has a session (the teleoperator's starts with the first
         command frame it receives)."""
         self.received = 0
         self.sent_steps: list[int] = []
         """The encoder step of every frame sent, for peak rates."""
+
+    tick = False
+    """Whether this path runs the tick kernel (floats, :class:`TickSimPath`)."""
+
+    def _new_encoder(self) -> Any:
+        return self.codec_path.batch_encoder(self.channels, self.independent)
+
+    def _new_decoder(self) -> Any:
+        return self.codec_path.batch_decoder(self.channels, self.independent)
+
+    def _new_filter(self, cutoff_hz: float) -> Any:
+        return WaveFilter(cutoff_hz, self.ts_s, self.channels)
 
     @property
     def offset_ticks(self) -> int:
@@ -236,7 +256,8 @@ class SimPath:
             self.jitter.receive(frame, now_ns, tick)
         self.watchdog.check(now_ns)
         values, _ = incoming_wave(self.jitter, tick, self.sample_shape)
-        return self.wave_filter(values)
+        filtered: FloatArray = self.wave_filter(values)
+        return filtered
 
     @property
     def safe(self) -> bool:
@@ -245,7 +266,7 @@ class SimPath:
 
     def start_sending(self) -> None:
         """The sending side's session starts now: a fresh encoder, as the daemons' does."""
-        self.encoder = self.codec_path.batch_encoder(self.channels, self.independent)
+        self.encoder = self._new_encoder()
         self.sending = True
 
     def send(self, now_ns: int, wave: FloatArray) -> None:
@@ -271,6 +292,52 @@ class SimPath:
     def link_stats(self) -> LinkStats:
         """The link's counters."""
         return self.link.stats
+
+
+class TickSimPath(SimPath):
+    """:class:`SimPath` of one run's ``(dof,)`` channels on the tick kernel the endpoints run
+    (:mod:`hapnet.core.tick`: the codecs, the ledger and the wave filter in floats, one list
+    per DoF; an mm path's samples are arrays there too). The same run as the array path to the
+    bit (``tests/sim/test_loop.py``), at a fraction of the cost for one run; the batch of
+    independent runs (``perceive``) keeps the arrays."""
+
+    tick = True
+
+    def __init__(self, config: SimConfig, seed: int, path: str = "command") -> None:
+        super().__init__(config, seed, path=path)
+        shape = self.codec_path.sample_shape
+        zero = np.zeros(shape)
+        # What plays before playout: a zero sample (floats where the filter runs on them).
+        self._silence: list[float] | FloatArray = zero.tolist() if zero.ndim == 1 else zero
+
+    def _new_encoder(self) -> Any:
+        return self.codec_path.encoder()
+
+    def _new_decoder(self) -> Any:
+        return self.codec_path.decoder()
+
+    def _new_filter(self, cutoff_hz: float) -> Any:
+        return TickWaveFilter(cutoff_hz, self.ts_s, self.channels[0])
+
+    def play(self, tick: int, now_ns: int) -> Any:
+        """Deliver what has arrived, then output the wave for this tick (the daemons' order)."""
+        for frame in self.link.deliver(now_ns):
+            self.received += 1
+            self.watchdog.feed(now_ns)
+            self.jitter.receive(frame, now_ns, tick)
+        self.watchdog.check(now_ns)
+        result = self.jitter.play(tick)
+        return self.wave_filter(self._silence if result is None else result.values)
+
+    def send(self, now_ns: int, wave: Any) -> None:
+        """Encode this tick's outgoing wave and put any frame on the link (none without a
+        session)."""
+        frame = self.encoder.step(wave)
+        if frame is None or not self.sending:
+            return
+        size = datagram_bytes(frame, self.spec.wire_id, self.encoder.k) if self.sized else 0
+        self.link.send(now_ns, frame, size)
+        self.sent_steps.append(self.encoder.samples_in)
 
 
 @dataclass(frozen=True, slots=True)
@@ -304,6 +371,10 @@ class Traces:
     zoh_work_j: FloatArray
     """mm: the energy the rendered force exchanged with the hand under zero-order hold,
     ``Σ f[n]·(x[n+1] − x[n])`` (positive: absorbed); 0 for wave codecs."""
+
+
+TRACES = tuple(f.name for f in dataclasses.fields(Traces))
+"""Every trace's name, in :class:`Traces`' order."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -410,7 +481,7 @@ def _report(path: SimPath, e_in: FloatArray, e_out: FloatArray, seconds: float) 
         (stats, stats.frames_late, path.offset_ticks),
         path.sent_steps,
         (e_in, e_out),
-        path.encoder.ts_s,
+        path.ts_s,
         seconds,
     )
     raw = path.codec_path.raw_bytes(path.encoder.samples_in) if path.sized else None
@@ -428,17 +499,26 @@ def most_in_window(steps: list[int], window: int) -> int:
     return int((ends - np.arange(array.size)).max())
 
 
-def simulate(config: SimConfig) -> SimRun:
-    """Run the closed loop for ``config.seconds`` of virtual time."""
+def simulate(config: SimConfig, arrays: bool = False) -> SimRun:
+    """Run the closed loop for ``config.seconds`` of virtual time, on the tick kernel (floats,
+    as the endpoints run it), or with ``arrays`` on the array path that ``perceive``'s batches
+    run (the same run to the bit, ``tests/sim/test_loop.py``; slower for one run)."""
     env = config.environment
     intent = make_intent(config.scenario, env.wall_m, config.dof, config.seed)
     b, ts = config.b_n_s_per_m, config.ts_s
-    hsi: Any = TickHsiArm(b, ts, intent, config.arm)  # one run's (dof,): the tick's plants
-    to: Any = TickTeleoperator(b, ts, env, (config.dof,), config.teleoperator)
+    hsi: Any
+    to: Any
+    if arrays:
+        hsi = HsiArm(b, ts, intent, config.arm)
+        to = Teleoperator(b, ts, env, (config.dof,), config.teleoperator)
+    else:
+        hsi = TickHsiArm(b, ts, intent, config.arm)  # one run's (dof,): the tick's plants
+        to = TickTeleoperator(b, ts, env, (config.dof,), config.teleoperator)
     kind = get_codec(config.codec).path
     hsi, to = SIM_SIDES[kind](config, hsi, to, config.dof, True)
-    command = SimPath(config, seed=config.seed * 2 + 1)
-    reflection = SimPath(config, seed=config.seed * 2 + 2, path="reflection")
+    path = SimPath if arrays else TickSimPath
+    command = path(config, seed=config.seed * 2 + 1)
+    reflection = path(config, seed=config.seed * 2 + 2, path="reflection")
     traces = run_loop(config, hsi, to, command, reflection)
     return SimRun(
         config,
@@ -467,22 +547,42 @@ def connect(command: SimPath, reflection: SimPath) -> None:
     reflection.sending = False
 
 
+def _appender(values: list[Any], floats: bool) -> Callable[[Any], None]:
+    """What takes one tick's value into ``values``: its floats (a tick's list per DoF, or a
+    row of an mm sample), or a copy of its array (the batch loop's channels)."""
+    if floats:
+        return values.extend
+    append = values.append
+    return lambda value: append(np.array(value))
+
+
 def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection: SimPath) -> Traces:
     """Step both plants and both paths for ``config.seconds``; the traces of every channel.
 
     The plants and paths may have any channel shape (``(dof,)``, or one channel per trial), as
-    long as all four agree. ``hsi`` and ``to`` are wave ports (the plants, array or float
-    (:mod:`hapnet.devices.waves` adapts the latter), the device adapters) or, for mm, its two sides
-    (:func:`hapnet.sim.sides.mm_sides`).
+    long as all four agree. ``hsi`` and ``to`` are wave ports (the plants, array or float, the
+    device adapters) or, for mm, its two sides (:func:`hapnet.sim.sides.mm_sides`). On
+    :class:`TickSimPath`\\ s the ports are stepped as the endpoints step them (a wave path's
+    in floats); on array paths a float port is stepped through
+    :class:`~hapnet.devices.waves.ArrayWaves`.
     """
-    hsi, to = array_port(hsi), array_port(to)  # this loop carries arrays of any channel shape
+    if not command.tick:
+        hsi, to = array_port(hsi), array_port(to)  # this loop carries arrays of any shape
     ticks = round(config.seconds * config.fs_hz)
-    channels = command.encoder.channels
+    channels = command.channels
     tick_ns = round(config.ts_s * 1e9)
-    rec = {f.name: np.empty((ticks, *channels)) for f in dataclasses.fields(Traces)}
-    for name in MM_TRACES:
-        rec[name] = np.zeros((ticks, *channels))
+    rows: dict[str, list[Any]] = {name: [] for name in TRACES if name not in MM_TRACES}
+    extra = {name: np.zeros((ticks, *channels)) for name in MM_TRACES}
     record = RECORDS[command.spec.path](channels)
+    # Each tick's value is copied as it is taken (a port or a ledger may update its own in
+    # place): a tick's floats extend a flat list; an array is copied whole.
+    put = {name: _appender(values, command.tick) for name, values in rows.items()}
+    hsi_x, hsi_v, hsi_f = put["hsi_position_m"], put["hsi_velocity_m_per_s"], put["hsi_force_n"]
+    to_x, to_v, to_f = put["to_position_m"], put["to_velocity_m_per_s"], put["to_force_n"]
+    to_c, put_g_l, put_g_r = put["to_command_m_per_s"], put["g_l"], put["g_r"]
+    put_h_r, put_h_l = put["h_r"], put["h_l"]
+    c_in, c_out = put["command_in_j"], put["command_out_j"]
+    r_in, r_out = put["reflection_in_j"], put["reflection_out_j"]
     connect(command, reflection)
     session_tick: int | None = None
     for n in range(ticks):
@@ -498,18 +598,23 @@ def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection:
         h_r = to.safe_step() if command.safe else to.step(g_r)
         command.send(now_ns, g_l)
         reflection.send(now_ns, h_r)
-        record.after(n, rec, hsi, h_r)
+        record.after(n, extra, hsi, h_r)
         g_l, g_r, h_r, h_l = record.waves(g_l, g_r, h_r, h_l)
-        rec["hsi_position_m"][n] = hsi.position_m
-        rec["hsi_velocity_m_per_s"][n] = hsi.velocity_m_per_s
-        rec["hsi_force_n"][n] = hsi.force_n
-        rec["to_position_m"][n] = to.position_m
-        rec["to_velocity_m_per_s"][n] = to.velocity_m_per_s
-        rec["to_force_n"][n] = to.force_n
-        rec["to_command_m_per_s"][n] = to.command_m_per_s
-        rec["g_l"][n], rec["g_r"][n], rec["h_r"][n], rec["h_l"][n] = g_l, g_r, h_r, h_l
-        rec["command_in_j"][n] = command.encoder.energy_in_j
-        rec["command_out_j"][n] = command.decoder.ledger.debit_j
-        rec["reflection_in_j"][n] = reflection.encoder.energy_in_j
-        rec["reflection_out_j"][n] = reflection.decoder.ledger.debit_j
-    return Traces(**rec)
+        hsi_x(hsi.position_m)
+        hsi_v(hsi.velocity_m_per_s)
+        hsi_f(hsi.force_n)
+        to_x(to.position_m)
+        to_v(to.velocity_m_per_s)
+        to_f(to.force_n)
+        to_c(to.command_m_per_s)
+        put_g_l(g_l)
+        put_g_r(g_r)
+        put_h_r(h_r)
+        put_h_l(h_l)
+        c_in(command.encoder.energy_in_j)
+        c_out(command.decoder.ledger.debit_j)
+        r_in(reflection.encoder.energy_in_j)
+        r_out(reflection.decoder.ledger.debit_j)
+    shape = (ticks, *channels)
+    traces = {name: np.array(rows[name], dtype=np.float64).reshape(shape) for name in rows}
+    return Traces(**traces, **extra)

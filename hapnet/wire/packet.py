@@ -448,14 +448,7 @@ def datagram_bytes(frame: Frame, codec_wire_id: int, k: int) -> int:
     shapes, and msgpack writes the first sample in one of five widths, so the size is packed
     once per (codec, k, shapes, width) and remembered: the simulator sizes every frame it sends
     (``tests/wire/test_packet.py`` holds the remembered sizes to a fresh packing)."""
-    key = (
-        codec_wire_id,
-        k,
-        frame.values.shape,
-        frame.energy_in_j.shape,
-        frame.modes.shape,
-        _msgpack_uint_width(frame.first_sample),
-    )
+    key = (codec_wire_id, k, frame.shapes, _msgpack_uint_width(frame.first_sample))
     size = _SIZES.get(key)
     if size is None:
         if len(_SIZES) >= _MAX_SIZES:  # a bound, however many shapes a process sizes

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from hapnet.core.codecs import Frame
 from hapnet.core.codecs.bank import BankFrame
-from hapnet.wire.packet import Datagram, body, decode_body
+from hapnet.wire.packet import Datagram, body, datagram_bytes, decode_body, packed_datagram_bytes
 
 FINITE = st.floats(allow_nan=False, allow_infinity=False)
 
@@ -49,6 +49,19 @@ def test_both_forms_read_the_same(pair: tuple[Frame, Frame]) -> None:
 
 
 @given(frames())
+def test_both_forms_give_their_arrays_shapes_before_and_after_a_read(
+    pair: tuple[Frame, Frame],
+) -> None:
+    arrays, floats = pair
+    before = floats.shapes
+    assert before == arrays.shapes == (arrays.values.shape, (arrays.dof,), (arrays.dof,))
+    floats.values  # noqa: B018 (a reader makes one array: the shapes are still the frame's)
+    assert floats.shapes == before
+    floats.energy_in_j  # noqa: B018
+    assert floats.shapes == before
+
+
+@given(frames())
 def test_both_forms_are_the_same_bytes_on_the_wire(pair: tuple[Frame, Frame]) -> None:
     sent = [body(Datagram(1, 2, 3, 10, frame, 4, 5, 6, 0, 7)) for frame in pair]
     assert sent[0] == sent[1]
@@ -58,6 +71,7 @@ def test_a_frame_of_floats_builds_no_array_that_nobody_reads() -> None:
     """The 1 kHz path (a tick's frame sent, a datagram's frame played) reads floats only."""
     frame = Frame.of_floats(10, (0.5,), (2.0,), bytes([2]))
     plaintext = body(Datagram(1, 2, 3, 10, frame, 4, 5, 6, 0, 7))
+    assert datagram_bytes(frame, 1, 10) == packed_datagram_bytes(frame, 1, 10)  # sized too
     decoded = decode_body(plaintext, 1, 2).frame
     for f in (frame, decoded):
         assert (f.flat_values(), f.energy_floats(), f.mode_bytes()) == ((0.5,), (2.0,), b"\x02")

@@ -6,12 +6,12 @@ from typing import Any
 
 import pytest
 
-import hapnet.sim.loop as loop
+import hapnet.sim.sides as sides
 
 
 def spy_ports(monkeypatch: pytest.MonkeyPatch, *classes: Any) -> list[Any]:
-    """Each of ``classes`` (the simulator's port classes, by their names in hapnet.sim.loop)
-    replaced by a subclass that records its instances, in the order built."""
+    """Each of ``classes`` (the simulator's port classes, by their names in hapnet.sim.sides,
+    which builds them) replaced by a subclass that records its instances, in the order built."""
     ports: list[Any] = []
     for cls in classes:
 
@@ -20,5 +20,5 @@ def spy_ports(monkeypatch: pytest.MonkeyPatch, *classes: Any) -> list[Any]:
                 super().__init__(*args, **kwargs)
                 ports.append(self)
 
-        monkeypatch.setattr(loop, cls.__name__, Spied)
+        monkeypatch.setattr(sides, cls.__name__, Spied)
     return ports

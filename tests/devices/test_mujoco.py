@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-import hapnet.sim.loop as loop
+import hapnet.sim.sides as sides
 from hapnet.devices.mujoco import SCENES, MujocoImpedanceRobot, MujocoRobot, scene_path
 from hapnet.devices.port import PortLimits, TeleoperatorPort
 from hapnet.devices.registry import open_device
@@ -110,7 +110,7 @@ def test_behind_eds_the_scene_displays_hapnets_stiffness(
     stiffness within 5 % of hapnet's own plant on the same run, passive on both paths."""
     config = SimConfig(codec="eds", k=10, env=env, seconds=4.0, device="sim-measured")
     own = report(simulate(config), simulate(dataclasses.replace(config, codec="raw", k=1)))
-    monkeypatch.setattr(loop, "SimulatedRobot", _Scene(env))
+    monkeypatch.setattr(sides, "SimulatedRobot", _Scene(env))
     run = simulate(config)
     scene = report(run, simulate(dataclasses.replace(config, codec="raw", k=1)))
     own_k = own.transparency.displayed_stiffness_n_per_m
@@ -160,7 +160,7 @@ def test_a_sprung_plate_that_gives_its_energy_back_after_a_bounce_is_no_reversed
     plate leaves it still pressed, and gives that energy back at the next touch. Counted from
     that touch alone it read as an active environment (CI: a ``sign`` fault with the right
     sign); counted over the run, as the check does, it is what the plate stored."""
-    monkeypatch.setattr(loop, "SimulatedRobot", _FlakyScene(env))
+    monkeypatch.setattr(sides, "SimulatedRobot", _FlakyScene(env))
     faults: list[str] = []
     reversed_ = TeleoperatorPort._reversed
 

@@ -8,8 +8,9 @@ import functools
 import numpy as np
 import pytest
 
+from hapnet.core.codecs import HoldPolicy
 from hapnet.errors import ConfigError
-from hapnet.sim.loop import SimConfig, SimRun, simulate
+from hapnet.sim.loop import SimConfig, SimRun, Traces, simulate
 from hapnet.sim.metrics import transparency
 
 # Raw's displayed stiffness may differ from the spring's by this much: the TO's servo spring
@@ -191,3 +192,38 @@ def test_the_teleoperator_starts_at_its_session_or_a_chosen_lag_after() -> None:
     for bad in (-1, True, 1.5):
         with pytest.raises(ConfigError, match="session_lag_ticks"):
             SimConfig(session_lag_ticks=bad)  # type: ignore[arg-type]
+
+
+ONE_RUN_CASES = {
+    "eds ideal": SimConfig(codec="eds", k=10, seconds=1.0, delay_ms=5.0),
+    "ids jitter loss rigid": SimConfig(
+        codec="ids", k=8, seconds=1.0, delay_ms=10.0, jitter_ms=6.0, loss=0.05, margin_ms=2.0,
+        seed=4, env="rigid",
+    ),
+    "raw wave filter soft 2 DoF": SimConfig(
+        codec="raw", k=1, seconds=1.0, delay_ms=2.0, wave_filter_hz=80.0, env="soft", dof=2,
+    ),
+    "edsev lossy": SimConfig(codec="edsev", k=10, seconds=1.0, jitter_ms=4.0, loss=0.1, seed=2),
+    "db": SimConfig(codec="db", k=10, seconds=1.0, delay_ms=3.0),
+    "eds zero policy sim-measured": SimConfig(
+        codec="eds", k=12, seconds=1.0, jitter_ms=5.0, loss=0.05, margin_ms=1.0,
+        policy=HoldPolicy.ZERO, device="sim-measured",
+    ),
+    "ids sim-impedance": SimConfig(codec="ids", k=10, seconds=1.0, device="sim-impedance"),
+    "mm": SimConfig(codec="mm", k=18, seconds=1.5, delay_ms=5.0, jitter_ms=2.0, seed=1),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(ONE_RUN_CASES))
+def test_one_run_on_the_tick_kernel_is_the_array_path_to_the_bit(name: str) -> None:
+    # simulate() runs the endpoints' float kernel; perceive's batches run the array path. One
+    # run on each gives the same traces and the same path reports.
+    config = ONE_RUN_CASES[name]
+    floats, arrays = simulate(config), simulate(config, arrays=True)
+    for field in dataclasses.fields(Traces):
+        a, b = getattr(floats.traces, field.name), getattr(arrays.traces, field.name)
+        assert a.shape == b.shape and np.array_equal(a, b), f"{field.name} differs"
+    assert floats.command == arrays.command and floats.reflection == arrays.reflection
+    if config.loss:  # the impaired cases exercise what they claim to
+        assert arrays.command.lost > 0
+        assert arrays.command.held_samples + arrays.command.enforced_samples > 0

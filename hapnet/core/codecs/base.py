@@ -160,6 +160,19 @@ class Frame:
         assert self._values is not None
         return int(self._values.shape[0])
 
+    @property
+    def shapes(self) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
+        """The shapes of :attr:`values`, :attr:`energy_in_j` and :attr:`modes`, without making
+        the arrays of a frame in floats (the simulator sizes every frame it sends by them)."""
+        modes = self._modes
+        mode_shape = (len(modes),) if isinstance(modes, bytes) else modes.shape
+        if self._values is not None and self._energy is not None:
+            return self._values.shape, self._energy.shape, mode_shape
+        # Made of floats (channels (dof,)), whichever array a reader has made since.
+        assert self._flat is not None and self._flat_energy is not None
+        dof = len(self._flat_energy)
+        return (len(self._flat) // dof, dof), (dof,), mode_shape
+
     def flat_values(self) -> tuple[float, ...]:
         """Every value as floats, row-major: one sample's ``dof`` values after another (the
         wire's order)."""
