@@ -128,7 +128,7 @@ class Link:
         assert service is not None, "open() first"
         # Taken before the socket is read: a slow read must not move the timeline.
         deadline = time.monotonic_ns() if now_ns is None else now_ns
-        service.drain(RECEIVE_BUDGET, self._budget_ns)
+        service.drain_ready(RECEIVE_BUDGET, self._budget_ns)
         return service.tick(deadline)
 
     @property

@@ -29,6 +29,7 @@ import contextlib
 import dataclasses
 import errno
 import os
+import select
 import socket
 import struct
 import sys
@@ -260,6 +261,8 @@ class Service:
     _drops: dict[socket.socket, int] = field(default_factory=dict)
     _deferred: deque[tuple[bytes, Address, int]] = field(default_factory=deque)
     _flood: FloodWatch = field(default_factory=FloodWatch)
+    _poller: select.poll = field(default_factory=select.poll)
+    _polled: tuple[socket.socket | None, ...] = ()
     """Sources whose HELLOs are refused unread so fast that the kernel drops them instead."""
     _filter_version: int = 0
     """Handshake messages read too close to a deadline, for the next tick's start."""
@@ -283,6 +286,22 @@ class Service:
             n, n_ns = self.drain_socket(sock, budget - counted, budget_ns - counted_ns)
             counted, counted_ns = counted + n, counted_ns + n_ns
         return counted, counted_ns
+
+    def drain_ready(self, budget: int, budget_ns: int) -> tuple[int, int]:
+        """:meth:`drain`, once one ``poll`` says a socket has something (or an error) to read,
+        or a handshake waits (:meth:`run_deferred`); else nothing. For a caller with no wait to
+        learn it in (``hapnet.Link.step``): an empty read costs an exception per socket
+        (1.5 µs each here, against 0.7 µs for one poll of both)."""
+        sockets = (self.peer_sock, self.sock)
+        if sockets != self._polled:  # a session's socket opened or moved: poll the new set
+            self._poller = select.poll()
+            for sock in sockets:
+                if sock is not None:
+                    self._poller.register(sock, select.POLLIN)
+            self._polled = sockets
+        if not self._deferred and not self._poller.poll(0):
+            return 0, 0
+        return self.drain(budget, budget_ns)
 
     def drain_socket(
         self, sock: socket.socket, budget: int, budget_ns: int, until_ns: int = 1 << 62

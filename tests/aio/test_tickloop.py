@@ -322,6 +322,59 @@ def test_a_session_socket_follows_its_peer_and_loses_nothing_queued_on_the_old_o
         to.close()
 
 
+def test_drain_ready_reads_only_when_a_socket_or_a_kept_handshake_has_work(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """hapnet.Link.step's receive: one poll of the sockets; a drain only when it says so, or
+    when a handshake was kept for the tick's start. The polled set follows the session's
+    socket as it moves."""
+    from tests.test_session import old_hello
+
+    op, to = _udp_pair()
+    drains: list[int] = []
+    drain = to.drain
+    monkeypatch.setattr(to, "drain", lambda *a: drains.append(1) or drain(*a))
+    try:
+        assert to.drain_ready(RECEIVE_BUDGET, 10**12) == (0, 0) and drains == []
+        _flood(to.listen[1], 5)
+        assert to.drain_ready(RECEIVE_BUDGET, 10**12)[0] == 5 and len(drains) == 1
+        # A kept handshake is run though no socket has anything.
+        assert to.sock is not None
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            sender.sendto(old_hello(7300), to.listen)
+        _settle()
+        to.drain_socket(to.sock, 256, 10**12, until_ns=time.monotonic_ns())
+        assert to.has_deferred
+        handshakes = to.endpoint.statuses["handshake"]
+        to.drain_ready(RECEIVE_BUDGET, 10**12)
+        assert not to.has_deferred and to.endpoint.statuses["handshake"] == handshakes + 1
+        # The operator moves: its DATA arrives on the listening socket, then on the new
+        # session socket, which the next poll watches.
+        assert op.sock is not None
+        moved = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        moved.bind(("127.0.0.1", 0))
+        moved.setblocking(False)
+        op.sock.close()
+        op.sock = moved
+        now = time.monotonic_ns()
+        for n in range(10):
+            op.tick(now + n * 1_000_000)
+        _settle()
+        to.drain_ready(RECEIVE_BUDGET, 10**12)
+        assert to.peer_sock is not None and to.peer_sock.getpeername()[:2] == moved.getsockname()
+        before = to.endpoint.rx.datagrams
+        for n in range(10, 30):
+            op.tick(now + n * 1_000_000)
+        _settle()
+        to.drain_ready(RECEIVE_BUDGET, 10**12)
+        assert to.endpoint.rx.datagrams - before == 2
+        drains.clear()  # nothing left: the closed old socket is no longer polled either
+        assert to.drain_ready(RECEIVE_BUDGET, 10**12) == (0, 0) and drains == []
+    finally:
+        op.close()
+        to.close()
+
+
 def test_a_hello_flood_over_budget_is_refused_unread_counted_and_replayed_exactly(
     tmp_path: Path,
 ) -> None:
