@@ -69,17 +69,27 @@ def _biquad(kind: str, cutoff_hz: float, ts_s: float) -> tuple[float, float, flo
     return b0, -2.0 * b0, b0, a1, a2
 
 
+ROWS_FROM_CHANNELS = 32
+"""From this many channels :func:`_filter` runs a numpy row per sample, below it a Python float
+loop per channel: the crossover measured here (2,000 samples: 16 channels 7.9 ms in floats
+against 13.7 in rows, 32 channels 16.4 against 14.6; perceive's batches of 84-720 channels
+52-494 ms in floats against 14-23 in rows)."""
+
+
 def _filter(x: FloatArray, coefficients: tuple[float, float, float, float, float]) -> FloatArray:
     """Direct form I along axis 0, started at rest on the first sample.
 
-    Each channel runs in Python floats: the same operations in the same order as a numpy row
-    per sample (IEEE doubles both, so the same result to the bit), without numpy's cost per call
-    on a row of a few elements (it was a fifth of ``hapnet perceive``'s time)."""
+    The same operations in the same order on IEEE doubles whichever way it runs, so the same
+    result to the bit (``tests/perceive/test_cues.py``): a numpy row per sample across many
+    channels, Python floats per channel across few (:data:`ROWS_FROM_CHANNELS`; numpy's cost
+    per call outweighs a few elements' arithmetic)."""
     b0, b1, b2, a1, a2 = coefficients
     gain = (b0 + b1 + b2) / (1.0 + a1 + a2)  # DC gain: 1 for low-pass, 0 for high-pass
-    columns = np.asarray(x, dtype=np.float64).reshape(x.shape[0], -1).T.tolist()
+    flat = np.asarray(x, dtype=np.float64).reshape(x.shape[0], -1)
+    if flat.shape[1] >= ROWS_FROM_CHANNELS:
+        return _filter_rows(flat, (b0, b1, b2, a1, a2), gain).reshape(x.shape)
     out = []
-    for column in columns:
+    for column in flat.T.tolist():
         x1 = x2 = column[0]
         y1 = y2 = column[0] * gain
         ys = []
@@ -89,6 +99,22 @@ def _filter(x: FloatArray, coefficients: tuple[float, float, float, float, float
             ys.append(yi)
         out.append(ys)
     return np.array(out, dtype=np.float64).T.reshape(x.shape)
+
+
+def _filter_rows(
+    x: FloatArray, coefficients: tuple[float, float, float, float, float], gain: float
+) -> FloatArray:
+    """:func:`_filter` of ``(samples, channels)`` one numpy row per sample."""
+    b0, b1, b2, a1, a2 = coefficients
+    y = np.empty_like(x)
+    x1 = x2 = x[0]
+    y1 = y2 = x[0] * gain
+    for n in range(x.shape[0]):
+        xi = x[n]
+        yi = b0 * xi + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2
+        x2, x1, y2, y1 = x1, xi, y1, yi
+        y[n] = yi
+    return y
 
 
 def _zero_phase(

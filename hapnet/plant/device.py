@@ -281,9 +281,10 @@ class Teleoperator:
         free_den = p.mass_kg / h + k_eff
         x, v, x_c = self.position_m, self.velocity_m_per_s, self.command_position_m
         total = np.zeros(self.channels)
+        k_v_a, h_a = p.velocity_gain_n_s_per_m * a, h * a  # the same each sub-step: made once
         for _ in range(p.substeps):
-            known = (p.mass_kg / h) * v + p.velocity_gain_n_s_per_m * a
-            known = known + p.position_gain_n_per_m * (x_c - x + h * a)
+            known = (p.mass_kg / h) * v + k_v_a
+            known = known + p.position_gain_n_per_m * (x_c - x + h_a)
             v, force = contact_step(self.env, known, free_den, x, v, h, gain)
             total = total + force
             x = x + h * v

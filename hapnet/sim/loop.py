@@ -547,13 +547,28 @@ def connect(command: SimPath, reflection: SimPath) -> None:
     reflection.sending = False
 
 
-def _appender(values: list[Any], floats: bool) -> Callable[[Any], None]:
-    """What takes one tick's value into ``values``: its floats (a tick's list per DoF, or a
-    row of an mm sample), or a copy of its array (the batch loop's channels)."""
-    if floats:
-        return values.extend
-    append = values.append
-    return lambda value: append(np.array(value))
+class _Trace:
+    """One trace as the loop takes it, a value a tick, copied as it is taken (a port or a
+    ledger may update its own in place): a tick's floats extend a flat list; an array is
+    written into its row of a trace allocated whole (the batch loop's channels)."""
+
+    def __init__(self, ticks: int, channels: tuple[int, ...], floats: bool) -> None:
+        self.shape = (ticks, *channels)
+        self.floats: list[float] = []
+        self.rows = None if floats else np.empty(self.shape)
+        self.put: Callable[[Any], None] = self.floats.extend if floats else self._write
+        self._next = 0
+
+    def _write(self, value: Any) -> None:
+        assert self.rows is not None
+        self.rows[self._next] = value
+        self._next += 1
+
+    def array(self) -> FloatArray:
+        """The whole trace, ``(ticks, *channels)``."""
+        if self.rows is not None:
+            return self.rows
+        return np.array(self.floats, dtype=np.float64).reshape(self.shape)
 
 
 def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection: SimPath) -> Traces:
@@ -571,12 +586,10 @@ def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection:
     ticks = round(config.seconds * config.fs_hz)
     channels = command.channels
     tick_ns = round(config.ts_s * 1e9)
-    rows: dict[str, list[Any]] = {name: [] for name in TRACES if name not in MM_TRACES}
+    rows = {name: _Trace(ticks, channels, command.tick) for name in TRACES if name not in MM_TRACES}
     extra = {name: np.zeros((ticks, *channels)) for name in MM_TRACES}
     record = RECORDS[command.spec.path](channels)
-    # Each tick's value is copied as it is taken (a port or a ledger may update its own in
-    # place): a tick's floats extend a flat list; an array is copied whole.
-    put = {name: _appender(values, command.tick) for name, values in rows.items()}
+    put = {name: trace.put for name, trace in rows.items()}
     hsi_x, hsi_v, hsi_f = put["hsi_position_m"], put["hsi_velocity_m_per_s"], put["hsi_force_n"]
     to_x, to_v, to_f = put["to_position_m"], put["to_velocity_m_per_s"], put["to_force_n"]
     to_c, put_g_l, put_g_r = put["to_command_m_per_s"], put["g_l"], put["g_r"]
@@ -615,6 +628,5 @@ def run_loop(config: SimConfig, hsi: Any, to: Any, command: SimPath, reflection:
         c_out(command.decoder.ledger.debit_j)
         r_in(reflection.encoder.energy_in_j)
         r_out(reflection.decoder.ledger.debit_j)
-    shape = (ticks, *channels)
-    traces = {name: np.array(rows[name], dtype=np.float64).reshape(shape) for name in rows}
+    traces = {name: trace.array() for name, trace in rows.items()}
     return Traces(**traces, **extra)

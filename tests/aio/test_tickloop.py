@@ -333,7 +333,12 @@ def test_drain_ready_reads_only_when_a_socket_or_a_kept_handshake_has_work(
     op, to = _udp_pair()
     drains: list[int] = []
     drain = to.drain
-    monkeypatch.setattr(to, "drain", lambda *a: drains.append(1) or drain(*a))
+
+    def counted(budget: int, budget_ns: int) -> tuple[int, int]:
+        drains.append(1)
+        return drain(budget, budget_ns)
+
+    monkeypatch.setattr(to, "drain", counted)
     try:
         assert to.drain_ready(RECEIVE_BUDGET, 10**12) == (0, 0) and drains == []
         _flood(to.listen[1], 5)

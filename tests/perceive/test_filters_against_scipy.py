@@ -31,29 +31,27 @@ def test_the_filter_is_lfilter_started_at_rest_on_the_first_sample() -> None:
     np.testing.assert_allclose(cues._filter(x, coefficients), expected, rtol=1e-9, atol=1e-12)
 
 
-def _filter_by_rows(x: np.ndarray, coefficients: tuple[float, ...]) -> np.ndarray:
-    """The filter as first written: numpy on one row (all channels) per sample."""
-    b0, b1, b2, a1, a2 = coefficients
-    y = np.empty_like(x)
-    x1 = x2 = x[0]
-    gain = (b0 + b1 + b2) / (1.0 + a1 + a2)
-    y1 = y2 = x[0] * gain
-    for i in range(x.shape[0]):
-        yi = b0 * x[i] + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2
-        x2, x1, y2, y1 = x1, x[i], y1, yi
-        y[i] = yi
-    return y
-
-
-@pytest.mark.parametrize("shape", [(500,), (400, 1), (300, 7), (200, 3, 2)])
+@pytest.mark.parametrize(
+    "shape", [(500,), (400, 1), (300, 7), (200, 3, 2), (300, 40), (100, 3, 12)]
+)
 @pytest.mark.parametrize(("kind", "cutoff_hz"), [("low", 30.0), ("high", 60.0)])
 def test_the_filter_in_floats_is_the_row_filter_to_the_bit(
-    shape: tuple[int, ...], kind: str, cutoff_hz: float
+    shape: tuple[int, ...], kind: str, cutoff_hz: float, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """Few channels run in Python floats, many in numpy rows: both ways give the same bits at
+    any shape (each forced here in turn), and lfilter's result."""
     x = np.random.default_rng(len(shape)).normal(0.0, 1.0, shape)
     if x.ndim > 1:
-        x = x * 10.0 ** np.arange(shape[-1])  # channels of different scales
+        x = x * 10.0 ** (np.arange(shape[-1]) % 8)  # channels of different scales
     coefficients = cues._biquad(kind, cutoff_hz, TS_S)
-    got = cues._filter(x, coefficients)
-    assert got.shape == x.shape and got.dtype == np.float64
-    assert np.array_equal(got, _filter_by_rows(x, coefficients))
+    got = {}
+    for name, rows_from in (("floats", 1 << 30), ("rows", 1)):
+        monkeypatch.setattr(cues, "ROWS_FROM_CHANNELS", rows_from)
+        got[name] = cues._filter(x, coefficients)
+        assert got[name].shape == x.shape and got[name].dtype == np.float64
+    assert np.array_equal(got["floats"], got["rows"])
+    b0, b1, b2, a1, a2 = coefficients
+    b, a = np.array([b0, b1, b2]), np.array([1.0, a1, a2])
+    zi = signal.lfilter_zi(b, a).reshape(2, *([1] * x.ndim))[:, 0] * x[0]
+    expected, _ = signal.lfilter(b, a, x, axis=0, zi=zi)
+    np.testing.assert_allclose(got["rows"], expected, rtol=1e-9, atol=1e-9 * np.abs(x).max())
