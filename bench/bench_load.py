@@ -40,10 +40,13 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # bench/ as a package
 
 from bench.cref import Reference, build, ratio
+from hapnet.core.codecs import get_codec
 from hapnet.endpoint import Endpoint, EndpointConfig
 from hapnet.keys import LOOPBACK_KEY, generate_key_file
 from hapnet.plant import environment, make_intent
 from hapnet.plant.tick import TickHsiArm, TickTeleoperator
+from hapnet.sim.loop import SimConfig
+from hapnet.sim.sides import SIM_SIDES
 
 EXE = shutil.which("hapnet") or "hapnet"
 FLOOD_PER_S = 20_000
@@ -235,8 +238,15 @@ def stage_costs(codec: str, k: int, dof: int, ticks: int) -> dict[str, float]:
         return Endpoint(config, LOOPBACK_KEY, rng.randbytes, peer=peer)
 
     op, to = make("operator", to_addr), make("teleoperator", None)
-    hsi = TimedDevice(TickHsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, dof, 0)))
-    robot = TimedDevice(TickTeleoperator(40.0, 1e-3, env, (dof,)))
+    # The sides the codec's path needs (an mm link renders and estimates), as the simulators
+    # build them.
+    config = SimConfig(codec=codec, k=k, dof=dof, env="medium")
+    plants = (
+        TickHsiArm(40.0, 1e-3, make_intent("probe", env.wall_m, dof, 0)),
+        TickTeleoperator(40.0, 1e-3, env, (dof,)),
+    )
+    operator, teleoperator = SIM_SIDES[get_codec(codec).path](config, *plants, dof, True)
+    hsi, robot = TimedDevice(operator), TimedDevice(teleoperator)
     in_flight: list[tuple[int, bytes, Endpoint, tuple[str, int]]] = []
     receive_ns = tick_ns = datagrams = 0
     for n in range(ticks):

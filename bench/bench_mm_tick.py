@@ -2,13 +2,14 @@
 decoder play, for one DoF, timed over many ticks (no sockets; the cost the tick thread pays
 beside the wire and the log).
 
-``python bench/bench_mm_tick.py [--ticks 20000]`` prints µs per tick, median and p99 of
-batches of 100 ticks, per side and codec.
+``python bench/bench_mm_tick.py [--ticks 20000]`` prints µs of thread CPU per tick (both sides'
+tick), median and p99 of batches of 100 ticks, per codec, with the load average.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -24,9 +25,9 @@ def per_tick_us(codec: str, k: int, ticks: int) -> tuple[float, float]:
     batch, tick = 100, 500
     samples = []
     for _ in range(ticks // batch):
-        start = time.perf_counter_ns()
+        start = time.thread_time_ns()
         run_pair(pair, batch, start_tick=tick)
-        samples.append((time.perf_counter_ns() - start) / batch / 1e3)
+        samples.append((time.thread_time_ns() - start) / batch / 1e3)
         tick += batch
     return float(np.median(samples)), float(np.percentile(samples, 99))
 
@@ -38,7 +39,10 @@ def main() -> None:
     print("both sides, one tick each, through two real endpoints (wire and AEAD included):")
     for codec, k in (("eds", 10), ("mm", 18), ("mm", 40)):
         median, p99 = per_tick_us(codec, k, args.ticks)
-        print(f"  {codec:>4} k {k:>3}: {median:7.1f} µs per tick (median), p99 {p99:7.1f} µs")
+        print(
+            f"  {codec:>4} k {k:>3}: {median:7.1f} µs of thread CPU per tick (median), "
+            f"p99 {p99:7.1f} µs; load average {os.getloadavg()[0]:.2f}"
+        )
 
 
 if __name__ == "__main__":

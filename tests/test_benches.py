@@ -19,7 +19,7 @@ def test_every_bench_imports(name: str) -> None:
     assert callable(getattr(module, "main", None)) or name == "cref", name
 
 
-@pytest.mark.parametrize(("codec", "k"), [("eds", 10), ("ids", 10), ("raw", 1)])
+@pytest.mark.parametrize(("codec", "k"), [("eds", 10), ("ids", 10), ("raw", 1), ("mm", 18)])
 def test_the_stage_costs_run_on_the_tick_path(codec: str, k: int) -> None:
     from bench.bench_load import stage_costs
 
