@@ -191,7 +191,7 @@ def _levels(text: str | None, codec: str | None) -> tuple[int, ...]:
     "--codec",
     type=click.Choice(codec_names()),
     default=None,
-    help="Codec of the comparison stimulus (for db the levels are its deadband in %). "
+    help="Codec of the comparison stimulus (for db and dbp the levels are their deadband in %). "
     "Default: iDS and eDS, as in the paper.",
 )
 @click.option(

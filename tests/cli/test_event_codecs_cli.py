@@ -17,7 +17,7 @@ from tests.procs import EXE
 from tests.results import load_result
 
 
-@pytest.mark.parametrize(("codec", "k"), [("db", 10), ("edsev", 10), ("edslin", 11)])
+@pytest.mark.parametrize(("codec", "k"), [("db", 10), ("dbp", 10), ("edsev", 10), ("edslin", 11)])
 def test_codec_command(tmp_path: Path, codec: str, k: int) -> None:
     x = np.random.default_rng(4).standard_normal((400, 2)) * 0.3
     np.save(tmp_path / "in.npy", x)
@@ -41,6 +41,31 @@ def test_simulate_reports_the_peak_rate() -> None:
         assert 0 < path["peak_frames_100ms"] <= 15
         assert path["cr"] >= 10 * 3000 / (3000 + 10 * 5)
     assert rep["passive"] is True
+
+
+def test_the_passive_deadband_runs_between_the_daemons(tmp_path: Path) -> None:
+    """dbp over the wire (codec 7): every datagram accepted, both paths passive, and the log's
+    frames are the ones the codec recomputes."""
+    args = ["loopback", "--codec", "dbp", "--k", "10", "--seconds", "2", "--json"]
+    done = subprocess.run(
+        [EXE, *args, "--log-dir", str(tmp_path)], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    both = load_result(done.stdout)
+    for side in (both["operator"], both["teleoperator"]):
+        paths = (side["command"], side["reflection"])
+        tx = next(p for p in paths if p["direction"] == "tx")
+        rx = next(p for p in paths if p["direction"] == "rx")
+        assert side["codec"] == "dbp" and tx["sent"] > 0
+        assert rx["rejected"] == 0 and rx["received"] > 0, rx["statuses"]
+        assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0
+    done = subprocess.run(
+        [EXE, "replay", str(tmp_path / "teleoperator.mcap"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
 
 
 def test_daemons_and_replay_recode(tmp_path: Path) -> None:

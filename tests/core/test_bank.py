@@ -14,7 +14,15 @@ from hapnet.core.codecs.bank import BankFrame, bank_of
 from hapnet.core.codecs.base import Decoder, Encoder
 
 TS = 1e-3
-EVENT_CODECS = [("db", 10), ("edsev", 10), ("edsev", 3), ("edslin", 10), ("edslin", 4)]
+EVENT_CODECS = [
+    ("db", 10),
+    ("dbp", 10),
+    ("dbp", 3),
+    ("edsev", 10),
+    ("edsev", 3),
+    ("edslin", 10),
+    ("edslin", 4),
+]
 
 
 def waves(seed: int, samples: int, channels: int) -> np.ndarray:
@@ -74,7 +82,7 @@ def test_each_channel_is_the_codec_alone_to_the_bit(codec: str, k: int) -> None:
 
 @settings(max_examples=15, deadline=None)
 @given(
-    codec=st.sampled_from(["db", "edsev", "edslin"]),
+    codec=st.sampled_from(["db", "dbp", "edsev", "edslin"]),
     k=st.integers(1, 12),
     seed=st.integers(0, 10_000),
     scale=st.sampled_from([1e-3, 0.1, 1.0, 30.0]),

@@ -9,12 +9,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hapnet.core.codecs import get_codec
-from hapnet.core.codecs.event import BURST, linear_values
+from hapnet.core.codecs.base import FrameMode
+from hapnet.core.codecs.event import BURST, KEEPALIVE_SAMPLES, linear_values
 from hapnet.core.offline import CodecPath, run_codec
 from tests.core.test_codecs import assert_passive_every_prefix
 from tests.strategies import wave_signals
 
-EVENT_CODECS = ["db", "edsev", "edslin"]
+EVENT_CODECS = ["db", "dbp", "edsev", "edslin"]
 BUDGETED = ["edsev", "edslin"]
 
 
@@ -88,6 +89,50 @@ def test_deadband_sends_on_weber_departures_and_holds() -> None:
     assert y[1] == 0.0 and y[2] == 0.0 and y[4] == 1.11
     np.testing.assert_array_equal(y[5:], 0.0)
     assert run.samples_enforced == 2
+
+
+@settings(max_examples=200)
+@given(data=st.data())
+def test_the_passive_deadband_plays_no_more_than_came_in_and_is_never_cut(
+    data: st.DataObject,
+) -> None:
+    """dbp's hold is the band's inner edge: never larger than the sample it stands for, so the
+    ledger, refilled whenever it could not pay the next held sample, never cuts one."""
+    x = data.draw(wave_signals())
+    k = data.draw(st.integers(1, 60))
+    run = run_codec("dbp", x, k)
+    assert np.all(np.abs(run.output) <= np.abs(x))
+    assert run.samples_enforced == 0
+
+
+def test_the_passive_deadband_sends_the_band_edge_and_refills_its_ledger() -> None:
+    x = np.array([1.0, 1.05, 1.09, 1.11, 1.11, 0.0, 0.0, 0.004])[:, np.newaxis]
+    encoder = get_codec("dbp").make_encoder(10, (1,), 1e-3)  # 10 % deadband
+    sent = [(e.step, float(e.frame.values[0, 0]), int(e.frame.modes[0])) for e in encoder.push(x)]
+    # The first sample's inner edge, 0.9: its own claim pays it, and banks 1 − 0.81 of its
+    # energy. Holding 0.9 at sample 1 would take 0.81 of it: the ledger could not pay, so a
+    # frame goes (EVENT), and again at 2, 3 and 4, each sample's edge (1.05 → 0.945, ...), though
+    # none left the band. 0.0 leaves it (DEADBAND); 0.004 is within the floor.
+    assert [(step, mode) for step, _, mode in sent] == [
+        (0, FrameMode.DEADBAND), (1, FrameMode.EVENT), (2, FrameMode.EVENT),
+        (3, FrameMode.EVENT), (4, FrameMode.EVENT), (5, FrameMode.DEADBAND),
+    ]  # fmt: skip
+    assert [value for _, value, _ in sent] == pytest.approx([0.9, 0.945, 0.981, 0.999, 0.999, 0])
+    run = run_codec("dbp", x, 10)
+    assert run.samples_enforced == 0 and np.all(np.abs(run.output) <= np.abs(x))
+
+
+def test_the_passive_deadbands_holds_grow_as_its_bank_fills() -> None:
+    """A steady signal: each hold banks a fifth of its input (1 − 0.9²), so each hold can be
+    longer than the last, until the band or the keep-alive sets the rate."""
+    x = np.full((1200, 1), 1.0)
+    encoder = get_codec("dbp").make_encoder(10, (1,), 1e-3)
+    steps = np.array([e.step for e in encoder.push(x)])
+    holds = np.diff(steps)
+    assert np.all(np.diff(holds) >= 0) and holds[0] == 1
+    # Within half a second the bank pays a whole keep-alive interval (100 samples).
+    assert holds[-1] == KEEPALIVE_SAMPLES and steps[np.argmax(holds)] < 600
+    assert steps.size < 40  # against 1,200 for a ledger that banked nothing
 
 
 def test_deadband_has_no_rate_bound() -> None:

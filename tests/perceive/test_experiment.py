@@ -247,7 +247,7 @@ def test_the_rig_parameters_reach_the_closed_loop() -> None:
     assert ringing > 5 * filtered
 
 
-@pytest.mark.parametrize("codec", ["edsev", "edslin", "db"])
+@pytest.mark.parametrize("codec", ["edsev", "edslin", "db", "dbp"])
 def test_event_codec_trials_are_independent_stimuli(
     codec: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -21,7 +21,12 @@ from hapnet.core.codecs.base import (
     ReceiveOutcome,
 )
 from hapnet.core.codecs.eds import EdsEncoder
-from hapnet.core.codecs.event import DeadbandEncoder, TriggeredEncoder, linear_decoder
+from hapnet.core.codecs.event import (
+    DeadbandEncoder,
+    PassiveDeadbandEncoder,
+    TriggeredEncoder,
+    linear_decoder,
+)
 from hapnet.core.codecs.ids import IdsEncoder
 from hapnet.core.codecs.raw import RawEncoder
 from hapnet.errors import ConfigError
@@ -108,6 +113,18 @@ register_codec(
         _builder(DeadbandEncoder),
         modes=(FrameMode.DEADBAND, FrameMode.HORIZON),
         wire_id=3,
+        event=True,
+        budgeted=False,
+    )
+)
+register_codec(
+    CodecSpec(
+        "dbp",
+        "passive deadband: db's trigger, the band's inner edge held, a frame when the ledger "
+        "could not pay the hold (k = threshold in %; no rate bound)",
+        _builder(PassiveDeadbandEncoder),
+        modes=(FrameMode.DEADBAND, FrameMode.HORIZON, FrameMode.EVENT),
+        wire_id=7,
         event=True,
         budgeted=False,
     )

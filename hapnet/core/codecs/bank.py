@@ -1,4 +1,5 @@
-"""A bank of independent event codecs: one ``db``, ``edsev`` or ``edslin`` per channel, in arrays.
+"""A bank of independent event codecs: one ``db``, ``dbp``, ``edsev`` or ``edslin`` per channel,
+in arrays.
 
 An event codec decides *when* to send from all of its channels together: one DoF departing from
 its extrapolation sends a frame for every DoF, as one packet must. That is right for the DoF of
@@ -38,6 +39,7 @@ from hapnet.core.codecs.event import (
     KEEPALIVE_SAMPLES,
     TRIGGER_FLOOR,
     TRIGGER_FRACTION,
+    band_edge,
     horizon,
 )
 from hapnet.core.energy import EnergyLedger, FloatArray, fit_hold
@@ -338,12 +340,54 @@ class DeadbandBankEncoder(Encoder):
         return emissions
 
 
+class PassiveDeadbandBankEncoder(DeadbandBankEncoder):
+    """``dbp`` per channel (:class:`hapnet.core.codecs.event.PassiveDeadbandEncoder` channel by
+    channel): each channel sends its band's inner edge when it leaves its own deadband, when its
+    ledger could not pay its held edge's next sample, or when its keep-alive is due."""
+
+    def __init__(self, k: int, channels: tuple[int, ...], ts_s: float) -> None:
+        super().__init__(k, channels, ts_s)
+        self._edge: FloatArray = np.zeros(self.channels)
+
+    def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
+        emissions = []
+        ts = self.ts_s
+        for i in range(x.shape[0]):
+            n = self.samples_in + i
+            has_sent = self._sent_at >= 0
+            band = np.maximum(self.fraction * np.abs(self._sent), DEADBAND_FLOOR)
+            keepalive = has_sent & (n - self._sent_at >= KEEPALIVE_SAMPLES)
+            unpaid = has_sent & (ts * self._edge * self._edge > self.replica.ledger.available_j)
+            departed = np.abs(x[i] - self._sent) > band
+            send = ~has_sent | keepalive | unpaid | departed
+            if send.any():
+                edge = band_edge(x[i], self.fraction)
+                self._sent = np.where(send, x[i], self._sent)
+                self._sent_at = np.where(send, n, self._sent_at)
+                self._edge = np.where(send, edge, self._edge)
+                mode = np.where(
+                    keepalive,
+                    FrameMode.HORIZON,
+                    np.where(unpaid, FrameMode.EVENT, FrameMode.DEADBAND),
+                )
+                modes = np.where(send, mode, NONE).astype(np.uint8)
+                claims = np.where(send, energies_j[i], 0.0)
+                values = np.where(send, edge, 0.0)[np.newaxis]
+                frame = BankFrame(n, values, claims, modes, send)
+                self.replica.receive(frame)  # lead 0: the frame plays at this very sample
+                emissions.append(Emission(n, frame))
+            self.replica.play(1)
+        self.energy_out_j = self.replica.ledger.debit_j.copy()
+        return emissions
+
+
 def bank_of(
     codec: str, k: int, channels: tuple[int, ...], ts_s: float, policy: HoldPolicy
 ) -> tuple[Encoder, BankDecoder]:
     """The bank encoder and decoder of event codec ``codec``."""
-    if codec == "db":
-        return DeadbandBankEncoder(k, channels, ts_s), BankDecoder(channels, ts_s, policy=policy)
+    if codec in ("db", "dbp"):
+        make = DeadbandBankEncoder if codec == "db" else PassiveDeadbandBankEncoder
+        return make(k, channels, ts_s), BankDecoder(channels, ts_s, policy=policy)
     if codec in ("edsev", "edslin"):
         linear = codec == "edslin"
         encoder = BankEncoder(k, channels, ts_s, linear)
@@ -351,7 +395,14 @@ def bank_of(
             channels, ts_s, 2 if linear else 1, encoder.horizon if linear else None, policy
         )
         return encoder, decoder
-    raise ConfigError("codec", codec, "an event codec: db, edsev or edslin")
+    raise ConfigError("codec", codec, "an event codec: db, dbp, edsev or edslin")
 
 
-__all__ = ["BankDecoder", "BankEncoder", "BankFrame", "DeadbandBankEncoder", "bank_of"]
+__all__ = [
+    "BankDecoder",
+    "BankEncoder",
+    "BankFrame",
+    "DeadbandBankEncoder",
+    "PassiveDeadbandBankEncoder",
+    "bank_of",
+]

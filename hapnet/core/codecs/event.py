@@ -9,6 +9,12 @@ extrapolation, where the extrapolation horizon can be triggered by fast changes"
   ``δ = k`` percent) or by more than an absolute floor near zero (and, as a keep-alive, after 100
   samples without a frame); the decoder holds the last value. It has no rate guarantee: a burst
   of changes sends a burst of packets (guaranteed CR 1:1).
+* ``dbp`` - the **passive deadband**: the same trigger as ``db``, but the decoder is sent the
+  band's inner edge (:func:`band_edge`: the least magnitude a sample inside the band can have),
+  and a frame also goes when the decoder's ledger could not pay the held edge's next sample.
+  Every sample the band holds is at least as large as what plays, so each hold banks energy for
+  the next, and the ledger never has to cut a hold. ``db``'s cuts are what make it buzz in the
+  closed loop (docs/findings.md). It has no rate guarantee either.
 * ``edsev`` - **event-triggered eDS under a hard budget**. A token bucket per path (rate ``1/k``
   frames per sample, burst ``BURST`` frames) admits a frame when the signal departs from the
   current extrapolation by more than the trigger threshold, when the decoder's ledger could not
@@ -131,6 +137,58 @@ class DeadbandEncoder(Encoder):
             self._sent_at = n
             modes = np.full(self.channels, mode, dtype=np.uint8)
             frame = Frame(n, x[i][np.newaxis].copy(), energies_j[i].copy(), modes)
+            self.replica.receive(frame)  # lead 0: the frame plays at this very sample
+            self.replica.play(1)
+            emissions.append(Emission(n, frame))
+        self.energy_out_j = self.replica.ledger.debit_j.copy()
+        return emissions
+
+
+def band_edge(sample: FloatArray, fraction: float) -> FloatArray:
+    """The inner edge of the deadband around ``sample``: its sign, and its magnitude less the
+    band (``max(fraction·|sample|, DEADBAND_FLOOR)``), or 0 where the band reaches zero. Any
+    value within the band of ``sample`` is at least this large in magnitude."""
+    band = np.maximum(fraction * np.abs(sample), DEADBAND_FLOOR)
+    edge: FloatArray = np.sign(sample) * np.maximum(np.abs(sample) - band, 0.0)
+    return edge
+
+
+class PassiveDeadbandEncoder(DeadbandEncoder):
+    """``dbp``: ``db``'s trigger, the band's inner edge held, and a frame when the held edge's
+    next sample would be more than the decoder's ledger holds (mode ``EVENT``).
+
+    Passivity: the decoder plays ``p = band_edge(s)`` from the sample ``s`` a frame was sent at
+    until the next frame, and every input ``u`` of those samples lies within ``s``'s band, so
+    ``|p| ≤ |u|``. The energy played never exceeds the energy put in, sample by sample, and a
+    frame's claim, ``E_in`` with its own sample, covers what has played and its own sample's edge.
+    Between frames the ledger pays the hold from what earlier holds left over. When it could not
+    pay the next sample, a frame goes instead, with the claim that refills it."""
+
+    def __init__(self, k: int, channels: tuple[int, ...], ts_s: float) -> None:
+        super().__init__(k, channels, ts_s)
+        self._edge: FloatArray = np.zeros(self.channels)
+
+    def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
+        emissions = []
+        ts = self.ts_s
+        for i in range(x.shape[0]):
+            n = self.samples_in + i
+            mode = FrameMode.DEADBAND
+            if self._sent is not None:
+                band = np.maximum(self.fraction * np.abs(self._sent), DEADBAND_FLOOR)
+                unpaid = np.any(ts * self._edge * self._edge > self.replica.ledger.available_j)
+                if n - self._sent_at >= KEEPALIVE_SAMPLES:
+                    mode = FrameMode.HORIZON
+                elif unpaid:
+                    mode = FrameMode.EVENT
+                elif not np.any(np.abs(x[i] - self._sent) > band):
+                    self.replica.play(1)
+                    continue
+            self._sent = x[i].copy()
+            self._sent_at = n
+            self._edge = band_edge(x[i], self.fraction)
+            modes = np.full(self.channels, mode, dtype=np.uint8)
+            frame = Frame(n, self._edge[np.newaxis].copy(), energies_j[i].copy(), modes)
             self.replica.receive(frame)  # lead 0: the frame plays at this very sample
             self.replica.play(1)
             emissions.append(Emission(n, frame))
