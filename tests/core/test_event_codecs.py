@@ -97,7 +97,8 @@ def test_the_passive_deadband_plays_no_more_than_came_in_and_is_never_cut(
     data: st.DataObject,
 ) -> None:
     """dbp's hold is the band's inner edge: never larger than the sample it stands for, so the
-    ledger, refilled whenever it could not pay the next held sample, never cuts one."""
+    ledger, refilled whenever it could not pay the next held sample, never cuts one (every frame
+    arrives here; a lost one's hold is cut as any codec's)."""
     x = data.draw(wave_signals())
     k = data.draw(st.integers(1, 60))
     run = run_codec("dbp", x, k)

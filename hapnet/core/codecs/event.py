@@ -13,7 +13,8 @@ extrapolation, where the extrapolation horizon can be triggered by fast changes"
   band's inner edge (:func:`band_edge`: the least magnitude a sample inside the band can have),
   and a frame also goes when the decoder's ledger could not pay the held edge's next sample.
   Every sample the band holds is at least as large as what plays, so each hold banks energy for
-  the next, and the ledger never has to cut a hold. ``db``'s cuts are what make it buzz in the
+  the next, and the ledger never has to cut a hold of frames that all arrived in time (a lost or
+  late frame's hold is cut as any codec's). ``db``'s cuts are what make it buzz in the
   closed loop (docs/findings.md). It has no rate guarantee either.
 * ``edsev`` - **event-triggered eDS under a hard budget**. A token bucket per path (rate ``1/k``
   frames per sample, burst ``BURST`` frames) admits a frame when the signal departs from the
