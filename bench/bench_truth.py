@@ -1,7 +1,7 @@
 """Every codec judged against the true environment (prints numbers; not a test).
 
-For raw, iDS, eDS, edsev, db and mm in rigid, medium and soft, at levels 1, 4, 10, 18 and 40
-(k for the budgeted codecs and mm, the deadband in % for db, a label for raw), judged by the
+For raw, iDS, eDS, edsev, db, dbp and mm in rigid, medium and soft, at levels 1, 4, 10, 18 and 40
+(k for the budgeted codecs and mm, the deadband in % for db and dbp, a label for raw), judged by the
 model observer of docs/perceive.md against ``--standard direct`` (the same hand, arm and handle
 touching the environment with no link, :class:`hapnet.plant.direct.DirectTouch`):
 
@@ -11,7 +11,7 @@ touching the environment with no link, :class:`hapnet.plant.direct.DirectTouch`)
   the binomial standard error at 12 × 30 trials is 0.026).
 
     python bench/bench_truth.py [--participants 12] [--trials 30] [--seed 0] [--jobs 2]
-        [--codecs raw,ids,eds,edsev,db,mm]
+        [--codecs raw,ids,eds,edsev,db,dbp,mm]
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import numpy as np
 from hapnet.perceive.experiment import ExperimentConfig, collect_all, judge
 from hapnet.perceive.stimuli import Cues
 
-CODECS = ("raw", "ids", "eds", "edsev", "db", "mm")
+CODECS = ("raw", "ids", "eds", "edsev", "db", "dbp", "mm")
 ENVIRONMENTS = ("rigid", "medium", "soft")
 LEVELS = (1, 4, 10, 18, 40)
 
