@@ -163,7 +163,7 @@ def _conditions(codec: str | None, env: str | None) -> list[tuple[str, str]]:
     if codec is not None and path_kind(get_codec(codec)).walls_only and env in BILATERAL:
         # mm's robot publishes a unilateral wall (docs/mm.md): an attached spring, damper or
         # mass is not a model it has, so its "threshold" there would measure nothing.
-        raise ConfigError("env", env, "a wall (rigid, medium or soft) for mm")
+        raise ConfigError("env", env, f"a wall (rigid, medium or soft) for {codec}")
     codecs = PAPER_CODECS if codec is None else (codec,)
     envs = PAPER_ENVIRONMENTS if env is None else (env,)
     return [(c, e) for c in codecs for e in envs]

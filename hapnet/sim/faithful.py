@@ -233,7 +233,7 @@ def simulate_faithful(config: SimConfig) -> SimRun:
     rec = {name: np.empty(shape) for name in Traces.__dataclass_fields__}
     for name in MM_TRACES:
         rec[name] = np.zeros(shape)
-    kind = RECORDS[get_codec(config.codec).path](shape[1:])
+    by_kind = RECORDS[get_codec(config.codec).path](shape[1:])  # what its path kind adds
     sent: dict[str, list[int]] = {"op": [], "to": []}
     handshake(pair)
 
@@ -246,8 +246,8 @@ def simulate_faithful(config: SimConfig) -> SimRun:
         rec["to_force_n"][n] = p.robot.force_n
         rec["to_command_m_per_s"][n] = p.robot.command_m_per_s
         assert p.op_last is not None and p.to_last is not None
-        kind.after(n, rec, p.hsi, p.to_last.wave_out)
-        waves = kind.waves(
+        by_kind.after(n, rec, p.hsi, p.to_last.wave_out)
+        waves = by_kind.waves(
             p.op_last.wave_out, p.to_last.wave_in, p.to_last.wave_out, p.op_last.wave_in
         )
         rec["g_l"][n], rec["g_r"][n], rec["h_r"][n], rec["h_l"][n] = waves
@@ -259,7 +259,7 @@ def simulate_faithful(config: SimConfig) -> SimRun:
             # The encoder step of each frame, as the fast simulator counts it: frames are sent
             # in the tick whose sample completes them.
             sent[side].extend([ep.tx_samples] * len(last.sent))
-        kind.before(p.hsi)  # the operator as the next tick starts
+        by_kind.before(p.hsi)  # the operator as the next tick starts
 
     run_pair(pair, ticks, tick_ns=tick_ns, on_tick=record)
     traces = Traces(**rec)
