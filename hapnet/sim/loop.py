@@ -248,16 +248,19 @@ class SimPath:
         """The playout offset (0 until playout has started)."""
         return self.jitter.offset_ticks or 0
 
-    def play(self, tick: int, now_ns: int) -> FloatArray:
+    def play(self, tick: int, now_ns: int) -> Any:
         """Deliver what has arrived, then output the wave for this tick (the daemons' order)."""
         for frame in self.link.deliver(now_ns):
             self.received += 1
             self.watchdog.feed(now_ns)
             self.jitter.receive(frame, now_ns, tick)
         self.watchdog.check(now_ns)
+        return self._played(tick)
+
+    def _played(self, tick: int) -> Any:
+        """This tick's wave from the jitter buffer, filtered (a zero wave before playout)."""
         values, _ = incoming_wave(self.jitter, tick, self.sample_shape)
-        filtered: FloatArray = self.wave_filter(values)
-        return filtered
+        return self.wave_filter(values)
 
     @property
     def safe(self) -> bool:
@@ -319,13 +322,7 @@ class TickSimPath(SimPath):
     def _new_filter(self, cutoff_hz: float) -> Any:
         return TickWaveFilter(cutoff_hz, self.ts_s, self.channels[0])
 
-    def play(self, tick: int, now_ns: int) -> Any:
-        """Deliver what has arrived, then output the wave for this tick (the daemons' order)."""
-        for frame in self.link.deliver(now_ns):
-            self.received += 1
-            self.watchdog.feed(now_ns)
-            self.jitter.receive(frame, now_ns, tick)
-        self.watchdog.check(now_ns)
+    def _played(self, tick: int) -> Any:
         result = self.jitter.play(tick)
         return self.wave_filter(self._silence if result is None else result.values)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -43,56 +44,52 @@ def test_simulate_reports_the_peak_rate() -> None:
     assert rep["passive"] is True
 
 
-def test_the_passive_deadband_runs_between_the_daemons(tmp_path: Path) -> None:
-    """dbp over the wire (codec 7): every datagram accepted, both paths passive, and the log's
-    frames are the ones the codec recomputes."""
-    args = ["loopback", "--codec", "dbp", "--k", "10", "--seconds", "2", "--json"]
+def _loopback(codec: str, k: int, log_dir: Path) -> dict[str, Any]:
+    """Two seconds of ``hapnet loopback`` with ``codec`` logging to ``log_dir``; both sides'
+    summaries, once each accepted every datagram and kept both paths passive."""
+    args = ["loopback", "--codec", codec, "--k", str(k), "--seconds", "2", "--json"]
     done = subprocess.run(
-        [EXE, *args, "--log-dir", str(tmp_path)], capture_output=True, text=True, timeout=60
+        [EXE, *args, "--log-dir", str(log_dir)], capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0, done.stderr
-    both = load_result(done.stdout)
+    both: dict[str, Any] = load_result(done.stdout)
     for side in (both["operator"], both["teleoperator"]):
         paths = (side["command"], side["reflection"])
         tx = next(p for p in paths if p["direction"] == "tx")
         rx = next(p for p in paths if p["direction"] == "rx")
-        assert side["codec"] == "dbp" and tx["sent"] > 0
+        assert side["codec"] == codec and tx["sent"] > 0
         assert rx["rejected"] == 0 and rx["received"] > 0, rx["statuses"]
         assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0
+    return both
+
+
+def _recode(log: Path, spec: str) -> dict[str, Any]:
+    """``hapnet replay LOG --recode SPEC``'s first recode result."""
     done = subprocess.run(
-        [EXE, "replay", str(tmp_path / "teleoperator.mcap"), "--json"],
+        [EXE, "replay", str(log), "--recode", spec, "--json"],
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert done.returncode == 0, done.stderr
+    result: dict[str, Any] = load_result(done.stdout)["recode"][0]
+    return result
+
+
+def test_the_passive_deadband_runs_between_the_daemons(tmp_path: Path) -> None:
+    """dbp over the wire (codec 7): every datagram accepted, both paths passive, and every
+    frame the teleoperator logged is the one the codec recomputes from its logged input."""
+    _loopback("dbp", 10, tmp_path)
+    check = _recode(tmp_path / "teleoperator.mcap", "dbp:k=10")["reproduces_log"]
+    assert check["frames_logged"] > 0 and check["identical"] == check["frames_logged"]
 
 
 def test_daemons_and_replay_recode(tmp_path: Path) -> None:
-    args = ["loopback", "--codec", "edsev", "--k", "10", "--seconds", "2", "--json"]
-    done = subprocess.run(
-        [EXE, *args, "--log-dir", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert done.returncode == 0, done.stderr
-    both = load_result(done.stdout)
+    both = _loopback("edsev", 10, tmp_path)
     for side in (both["operator"], both["teleoperator"]):
-        paths = (side["command"], side["reflection"])
-        tx = next(p for p in paths if p["direction"] == "tx")
-        rx = next(p for p in paths if p["direction"] == "rx")
-        assert 0 < tx["sent"] <= 5 + 2000 // 10
-        assert rx["rejected"] == 0 and rx["received"] > 0, rx["statuses"]
-        assert min(tx["min_margin_j"]) >= 0 and min(rx["min_margin_j"]) >= 0
-    done = subprocess.run(
-        [EXE, "replay", str(tmp_path / "operator.mcap"), "--recode", "edslin:k=11", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, done.stderr
-    recode = load_result(done.stdout)["recode"][0]
+        tx = next(p for p in (side["command"], side["reflection"]) if p["direction"] == "tx")
+        assert tx["sent"] <= 5 + 2000 // 10
+    recode = _recode(tmp_path / "operator.mcap", "edslin:k=11")
     check = recode["reproduces_log"]
     assert check["frames_logged"] > 0
     # Every frame sent is the recomputed one; a stall longer than the watchdog on a busy

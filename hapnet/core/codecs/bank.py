@@ -304,7 +304,9 @@ class BankEncoder(Encoder):
 
 class DeadbandBankEncoder(Encoder):
     """``db`` per channel (:class:`hapnet.core.codecs.event.DeadbandEncoder` channel by
-    channel): each channel sends when it leaves its own deadband, or its keep-alive is due."""
+    channel): each channel sends when it leaves its own deadband, or its keep-alive is due.
+    :class:`PassiveDeadbandBankEncoder` changes what is held and when the ledger calls for a
+    frame (:meth:`_hold_values`, :meth:`_unpaid`)."""
 
     lead = 0
 
@@ -312,8 +314,18 @@ class DeadbandBankEncoder(Encoder):
         super().__init__(k, channels, ts_s)
         self.fraction = self.k / 100.0
         self._sent: FloatArray = np.zeros(self.channels)
+        self._held: FloatArray = np.zeros(self.channels)
+        """What each channel's decoder holds since its last frame."""
         self._sent_at: IntArray = np.full(self.channels, -1, dtype=np.int64)
         self.replica = BankDecoder(self.channels, ts_s)
+
+    def _hold_values(self, sample: FloatArray) -> FloatArray:
+        """What a frame sent at ``sample`` carries per channel for the decoder to hold."""
+        return sample
+
+    def _unpaid(self, has_sent: BoolArray) -> BoolArray:
+        """The channels whose ledger calls for a frame now, whatever the band (none)."""
+        return np.zeros(self.channels, dtype=np.bool_)
 
     def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
         emissions = []
@@ -322,16 +334,19 @@ class DeadbandBankEncoder(Encoder):
             has_sent = self._sent_at >= 0
             band = np.maximum(self.fraction * np.abs(self._sent), DEADBAND_FLOOR)
             keepalive = has_sent & (n - self._sent_at >= KEEPALIVE_SAMPLES)
+            unpaid = self._unpaid(has_sent)
             departed = np.abs(x[i] - self._sent) > band
-            send = ~has_sent | keepalive | departed
+            send = ~has_sent | keepalive | unpaid | departed
             if send.any():
+                held = self._hold_values(x[i])
                 self._sent = np.where(send, x[i], self._sent)
                 self._sent_at = np.where(send, n, self._sent_at)
-                modes = np.where(
-                    send, np.where(keepalive, FrameMode.HORIZON, FrameMode.DEADBAND), NONE
-                ).astype(np.uint8)
+                self._held = np.where(send, held, self._held)
+                why = np.where(unpaid, FrameMode.EVENT, FrameMode.DEADBAND)
+                mode = np.where(keepalive, FrameMode.HORIZON, why)
+                modes = np.where(send, mode, NONE).astype(np.uint8)
                 claims = np.where(send, energies_j[i], 0.0)
-                values = np.where(send, x[i], 0.0)[np.newaxis]
+                values = np.where(send, held, 0.0)[np.newaxis]
                 frame = BankFrame(n, values, claims, modes, send)
                 self.replica.receive(frame)  # lead 0: the frame plays at this very sample
                 emissions.append(Emission(n, frame))
@@ -345,40 +360,13 @@ class PassiveDeadbandBankEncoder(DeadbandBankEncoder):
     channel): each channel sends its band's inner edge when it leaves its own deadband, when its
     ledger could not pay its held edge's next sample, or when its keep-alive is due."""
 
-    def __init__(self, k: int, channels: tuple[int, ...], ts_s: float) -> None:
-        super().__init__(k, channels, ts_s)
-        self._edge: FloatArray = np.zeros(self.channels)
+    def _hold_values(self, sample: FloatArray) -> FloatArray:
+        return band_edge(sample, self.fraction)
 
-    def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
-        emissions = []
-        ts = self.ts_s
-        for i in range(x.shape[0]):
-            n = self.samples_in + i
-            has_sent = self._sent_at >= 0
-            band = np.maximum(self.fraction * np.abs(self._sent), DEADBAND_FLOOR)
-            keepalive = has_sent & (n - self._sent_at >= KEEPALIVE_SAMPLES)
-            unpaid = has_sent & (ts * self._edge * self._edge > self.replica.ledger.available_j)
-            departed = np.abs(x[i] - self._sent) > band
-            send = ~has_sent | keepalive | unpaid | departed
-            if send.any():
-                edge = band_edge(x[i], self.fraction)
-                self._sent = np.where(send, x[i], self._sent)
-                self._sent_at = np.where(send, n, self._sent_at)
-                self._edge = np.where(send, edge, self._edge)
-                mode = np.where(
-                    keepalive,
-                    FrameMode.HORIZON,
-                    np.where(unpaid, FrameMode.EVENT, FrameMode.DEADBAND),
-                )
-                modes = np.where(send, mode, NONE).astype(np.uint8)
-                claims = np.where(send, energies_j[i], 0.0)
-                values = np.where(send, edge, 0.0)[np.newaxis]
-                frame = BankFrame(n, values, claims, modes, send)
-                self.replica.receive(frame)  # lead 0: the frame plays at this very sample
-                emissions.append(Emission(n, frame))
-            self.replica.play(1)
-        self.energy_out_j = self.replica.ledger.debit_j.copy()
-        return emissions
+    def _unpaid(self, has_sent: BoolArray) -> BoolArray:
+        held = self._held
+        unpaid: BoolArray = has_sent & (self.ts_s * held * held > self.replica.ledger.available_j)
+        return unpaid
 
 
 def bank_of(

@@ -110,7 +110,9 @@ class TokenBucket:
 
 
 class DeadbandEncoder(Encoder):
-    """Perceptual deadband in the wave domain; ``k`` is the Weber threshold in percent."""
+    """Perceptual deadband in the wave domain; ``k`` is the Weber threshold in percent. ``db``
+    holds the sample itself; :class:`PassiveDeadbandEncoder` changes what is held and when the
+    ledger calls for a frame (:meth:`_hold_value`, :meth:`_unpaid`)."""
 
     lead = 0
 
@@ -118,9 +120,20 @@ class DeadbandEncoder(Encoder):
         super().__init__(k, channels, ts_s)
         self.fraction = self.k / 100.0
         self._sent: FloatArray | None = None
+        """The sample the last frame was sent at (the band is around it)."""
+        self._held: FloatArray = np.zeros(self.channels)
+        """What the decoder holds since that frame."""
         self._sent_at = 0
         # A replica of the decoder keeps energy_out_j, the mirror the endpoint reports margins by.
         self.replica = Decoder(1, self.channels, ts_s, event=True)
+
+    def _hold_value(self, sample: FloatArray) -> FloatArray:
+        """What a frame sent at ``sample`` carries for the decoder to hold: the sample."""
+        return sample.copy()
+
+    def _unpaid(self) -> bool:
+        """Whether the decoder's ledger calls for a frame now, whatever the band (never)."""
+        return False
 
     def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
         emissions = []
@@ -131,13 +144,16 @@ class DeadbandEncoder(Encoder):
                 band = np.maximum(self.fraction * np.abs(self._sent), DEADBAND_FLOOR)
                 if n - self._sent_at >= KEEPALIVE_SAMPLES:
                     mode = FrameMode.HORIZON
+                elif self._unpaid():
+                    mode = FrameMode.EVENT
                 elif not np.any(np.abs(x[i] - self._sent) > band):
                     self.replica.play(1)
                     continue
             self._sent = x[i].copy()
             self._sent_at = n
+            self._held = self._hold_value(x[i])
             modes = np.full(self.channels, mode, dtype=np.uint8)
-            frame = Frame(n, x[i][np.newaxis].copy(), energies_j[i].copy(), modes)
+            frame = Frame(n, self._held[np.newaxis].copy(), energies_j[i].copy(), modes)
             self.replica.receive(frame)  # lead 0: the frame plays at this very sample
             self.replica.play(1)
             emissions.append(Emission(n, frame))
@@ -165,36 +181,12 @@ class PassiveDeadbandEncoder(DeadbandEncoder):
     Between frames the ledger pays the hold from what earlier holds left over. When it could not
     pay the next sample, a frame goes instead, with the claim that refills it."""
 
-    def __init__(self, k: int, channels: tuple[int, ...], ts_s: float) -> None:
-        super().__init__(k, channels, ts_s)
-        self._edge: FloatArray = np.zeros(self.channels)
+    def _hold_value(self, sample: FloatArray) -> FloatArray:
+        return band_edge(sample, self.fraction)
 
-    def _absorb(self, x: FloatArray, energies_j: FloatArray) -> list[Emission]:
-        emissions = []
-        ts = self.ts_s
-        for i in range(x.shape[0]):
-            n = self.samples_in + i
-            mode = FrameMode.DEADBAND
-            if self._sent is not None:
-                band = np.maximum(self.fraction * np.abs(self._sent), DEADBAND_FLOOR)
-                unpaid = np.any(ts * self._edge * self._edge > self.replica.ledger.available_j)
-                if n - self._sent_at >= KEEPALIVE_SAMPLES:
-                    mode = FrameMode.HORIZON
-                elif unpaid:
-                    mode = FrameMode.EVENT
-                elif not np.any(np.abs(x[i] - self._sent) > band):
-                    self.replica.play(1)
-                    continue
-            self._sent = x[i].copy()
-            self._sent_at = n
-            self._edge = band_edge(x[i], self.fraction)
-            modes = np.full(self.channels, mode, dtype=np.uint8)
-            frame = Frame(n, self._edge[np.newaxis].copy(), energies_j[i].copy(), modes)
-            self.replica.receive(frame)  # lead 0: the frame plays at this very sample
-            self.replica.play(1)
-            emissions.append(Emission(n, frame))
-        self.energy_out_j = self.replica.ledger.debit_j.copy()
-        return emissions
+    def _unpaid(self) -> bool:
+        held = self._held
+        return bool(np.any(self.ts_s * held * held > self.replica.ledger.available_j))
 
 
 class TriggeredEncoder(Encoder):
