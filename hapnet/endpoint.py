@@ -46,10 +46,10 @@ from hapnet.core.histogram import LogHistogram
 from hapnet.core.jitter import WARMUP_NS, JitterBuffer
 from hapnet.core.linkstate import Link, LinkMonitor
 from hapnet.core.margins import LowestAfterChanges, LowestBeforeChanges
-from hapnet.core.paths import codec_path
+from hapnet.core.paths import TickDecoder, codec_path
 from hapnet.core.receive import WAVE_FILTER_HZ, TickWaveFilter, Watchdog, filter_alpha
 from hapnet.core.rxsession import SessionReceipts
-from hapnet.core.tick import ArrayDecoder, HoldDecoder, TickEncoder, TickPlay
+from hapnet.core.tick import TickEncoder, TickPlay
 from hapnet.core.wave import WAVE_IMPEDANCE_N_S_PER_M, check_impedance
 from hapnet.endpoint_summary import summarize, summarize_link
 from hapnet.errors import ConfigError
@@ -365,15 +365,14 @@ class Endpoint:
         """Fresh jitter buffer, decoder and ledger: no claim of one session is credited to
         another (called when the first DATA of a new session arrives)."""
         c = self.config
-        self.decoder: HoldDecoder | ArrayDecoder = self.rx_codec.decoder()
+        self.decoder: TickDecoder = self.rx_codec.decoder()
         self.jitter: JitterBuffer[TickPlay] = JitterBuffer(
             self.decoder, c.tick_ns, round(c.margin_ms * 1e6), warmup_ns=round(c.warmup_ms * 1e6)
         )
         cutoff = c.wave_filter_hz if self.rx_codec.wave_filter else 0.0
         self.wave_filter = TickWaveFilter(cutoff, self.ts_s, c.dof)
-        # What plays before playout: a zero sample (floats where the filter runs on them).
-        zero = np.zeros(self.rx_shape)
-        self._silence: list[float] | FloatArray = zero.tolist() if zero.ndim == 1 else zero
+        # What plays before playout: a zero sample, flat floats (an mm sample's rows in turn).
+        self._silence: list[float] = np.zeros(self.rx_shape).ravel().tolist()
         if self.t0_ns is not None:
             self.jitter.start_clock(self.t0_ns)
         # The last session's lowest transit on the peer's clock (now − send_ns): a new session

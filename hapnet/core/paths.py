@@ -33,10 +33,14 @@ import numpy as np
 from hapnet.core.codecs.bank import BankDecoder, BankEncoder, bank_of
 from hapnet.core.codecs.base import CodecSpec, Decoder, Encoder, Frame, HoldPolicy, check_ratio
 from hapnet.core.energy import FloatArray
-from hapnet.core.mm.codec import MmDecoder, MmEncoder, make_encoder, mm_width
-from hapnet.core.tick import ArrayDecoder, ArrayEncoder, HoldDecoder, TickEncoder
+from hapnet.core.mm.codec import MmDecoder, MmEncoder, Steps, make_encoder, mm_width
+from hapnet.core.mm.tick import TickMmDecoder, TickMmEncoder
+from hapnet.core.tick import ArrayDecoder, HoldDecoder, TickEncoder
 from hapnet.core.tick import tick_decoder as _wave_decoder
 from hapnet.core.tick import tick_encoder as _wave_encoder
+
+TickDecoder = HoldDecoder | ArrayDecoder | TickMmDecoder
+"""What an endpoint's incoming path plays once per tick (one interface, three kernels)."""
 
 BatchEncoder = Encoder | BankEncoder | MmEncoder
 BatchDecoder = Decoder | BankDecoder | MmDecoder
@@ -79,13 +83,14 @@ class CodecPath(Protocol):
         """A fresh encoder (a new session's)."""
         ...
 
-    def decoder(self) -> HoldDecoder | ArrayDecoder:
+    def decoder(self) -> TickDecoder:
         """A fresh decoder (a new session's)."""
         ...
 
     def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
-        """The samples ``ticks`` skipped ticks send, shape ``(ticks, *sample_shape)``, given
-        the last sample the device produced."""
+        """The samples ``ticks`` skipped ticks send, one flat sample a row (``(ticks, dof)``
+        waves; mm's ``width`` rows of ``dof`` in turn), given the last sample the device
+        produced."""
         ...
 
     def refusal(self, frame: Frame) -> str | None:
@@ -141,7 +146,7 @@ class WavePath:
     def encoder(self) -> TickEncoder:
         return _wave_encoder(self.spec, self.k, self.dof, self.ts_s)
 
-    def decoder(self) -> HoldDecoder | ArrayDecoder:
+    def decoder(self) -> TickDecoder:
         return _wave_decoder(self.spec, self.k, self.dof, self.ts_s, self.policy)
 
     def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
@@ -204,20 +209,21 @@ class MmPath:
     def encoder(self) -> TickEncoder:
         from hapnet.wire import mm_budget  # the wire sizes the budget; it imports the codecs
 
-        budget = mm_budget(mm_width(self.direction), self.dof, self.k)
-        return ArrayEncoder(make_encoder(self.direction, budget, (self.dof,), self.ts_s))
+        width = mm_width(self.direction)
+        steps = None if self.direction == "command" else Steps()
+        return TickMmEncoder(width, mm_budget(width, self.dof, self.k), self.dof, self.ts_s, steps)
 
-    def decoder(self) -> HoldDecoder | ArrayDecoder:
+    def decoder(self) -> TickDecoder:
         command = self.direction == "command"
-        return ArrayDecoder(MmDecoder(mm_width(self.direction), (self.dof,), self.ts_s, command))
+        return TickMmDecoder(mm_width(self.direction), self.dof, self.ts_s, command)
 
     def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
         """Information, not energy: the last model, or the last position at rest (the robot
-        holds there)."""
-        sample = np.asarray(last, dtype=np.float64)
+        holds there); flat samples, as the tick's encoder takes them."""
+        sample = np.ravel(np.asarray(last, dtype=np.float64)).copy()
         if self.direction == "command":
-            sample = np.stack([sample[0], np.zeros(self.dof)])
-        return np.broadcast_to(sample, (ticks, *sample.shape)).copy()
+            sample[self.dof :] = 0.0
+        return np.broadcast_to(sample, (ticks, sample.size)).copy()
 
     def refusal(self, frame: Frame) -> str | None:
         width = frame.width

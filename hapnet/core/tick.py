@@ -11,8 +11,9 @@ The batch paths (``hapnet.core.offline``, the simulator's trials, ``perceive``, 
 are one arithmetic: every float operation here is the operation numpy performs there, in the
 same order (IEEE-754 double either way), so the kernel's frames, output and ledger equal the
 array path's to the bit (``tests/core/test_tick.py`` holds them equal under hypothesis). Codecs
-without a float encoder here (the deadband, the event codecs, mm) run their array encoder and
-decoder behind the same interface (:class:`ArrayEncoder`, :class:`ArrayDecoder`).
+without a float encoder here (the deadband, the event codecs) run their array encoder and
+decoder behind the same interface (:class:`ArrayEncoder`, :class:`ArrayDecoder`); mm's kernel
+in floats is :mod:`hapnet.core.mm.tick`.
 
 Energy conventions are :mod:`hapnet.core.energy`'s (DESIGN.md §3): one sample of wave ``x``
 carries ``(Ts·x)·x`` J, and every sum is formed sample by sample, left to right.
@@ -44,7 +45,6 @@ from hapnet.core.codecs.base import (
     hold_values,
 )
 from hapnet.core.energy import MAX_SHRINK_STEPS, EnergyLedger, FloatArray
-from hapnet.core.mm.codec import MmDecoder, MmEncoder
 from hapnet.errors import ConfigError, InputError
 
 Floats = list[float]
@@ -81,7 +81,7 @@ def fit_hold(
     return 0.0, repeat_add(spent_j, 0.0, count)
 
 
-def _checked(wave: FloatArray, dof: int) -> Floats:
+def _checked(wave: Floats | FloatArray, dof: int) -> Floats:
     """``wave`` (shape ``(dof,)``) as floats, with :func:`check_samples`'s refusals."""
     values: Floats = wave.tolist() if isinstance(wave, np.ndarray) else [float(v) for v in wave]
     if len(values) == dof:
@@ -123,7 +123,7 @@ class TickEncoder(Protocol):
         rise between frames (what lets the endpoint take its lowest at frames only)."""
         ...
 
-    def step(self, wave: FloatArray) -> Frame | None:
+    def step(self, wave: Floats | FloatArray) -> Frame | None:
         """Absorb one sample; return the frame emitted, if any."""
         ...
 
@@ -149,14 +149,14 @@ class _FloatEncoder:
         self.energy_in_j: Floats = [0.0] * self.dof
         self.energy_out_j: Floats = [0.0] * self.dof
 
-    def _take(self, wave: FloatArray) -> Floats:
+    def _take(self, wave: Floats | FloatArray) -> Floats:
         """Check the sample and add its energy to ``E_in`` (``Encoder.push``'s sum)."""
         x = _checked(wave, self.dof)
         ts = self.ts_s
         self.energy_in_j = [e + (ts * v) * v for e, v in zip(self.energy_in_j, x, strict=True)]
         return x
 
-    def step(self, wave: FloatArray) -> Frame | None:
+    def step(self, wave: Floats | FloatArray) -> Frame | None:
         """Absorb one sample; return the frame emitted, if any."""
         raise NotImplementedError
 
@@ -196,7 +196,7 @@ class RawTick(_FloatEncoder):
             raise ConfigError("k", k, "1 for the raw codec (it sends every sample)")
         self._modes = [int(FrameMode.SAMPLE)] * self.dof
 
-    def step(self, wave: FloatArray) -> Frame | None:
+    def step(self, wave: Floats | FloatArray) -> Frame | None:
         x = self._take(wave)
         self.energy_out_j = list(self.energy_in_j)  # the decoder spends exactly what came in
         frame = self._frame(self.samples_in, x, self._modes)
@@ -211,7 +211,7 @@ class IdsTick(_FloatEncoder):
         super().__init__(k, channels, ts_s)
         self._sum: Floats = [0.0] * self.dof
 
-    def step(self, wave: FloatArray) -> Frame | None:
+    def step(self, wave: Floats | FloatArray) -> Frame | None:
         x = self._take(wave)
         self._sum = [s + v for s, v in zip(self._sum, x, strict=True)]
         step = self.samples_in
@@ -227,7 +227,7 @@ class EdsTick(_FloatEncoder):
     """eDS (:class:`~hapnet.core.codecs.eds.EdsEncoder`): the last sample, or its passivated
     value, eq. (20)."""
 
-    def step(self, wave: FloatArray) -> Frame | None:
+    def step(self, wave: Floats | FloatArray) -> Frame | None:
         x = self._take(wave)
         step = self.samples_in
         self.samples_in += 1
@@ -250,12 +250,12 @@ FLOAT_ENCODERS: dict[str, Callable[[int, tuple[int, ...], float], _FloatEncoder]
 
 
 class ArrayEncoder:
-    """An array encoder (deadband, event codecs, mm) behind :class:`TickEncoder`."""
+    """An array encoder (deadband, event codecs) behind :class:`TickEncoder`."""
 
     margin_rises_between_frames = False
     """Not claimed for every codec behind it: the endpoint takes its margin every tick."""
 
-    def __init__(self, encoder: Encoder | MmEncoder) -> None:
+    def __init__(self, encoder: Encoder) -> None:
         self.encoder = encoder
 
     @property
@@ -274,7 +274,7 @@ class ArrayEncoder:
     def energy_out_j(self) -> Floats:
         return list(self.encoder.energy_out_j.tolist())
 
-    def step(self, wave: FloatArray) -> Frame | None:
+    def step(self, wave: Floats | FloatArray) -> Frame | None:
         emissions = self.encoder.push(np.asarray(wave)[np.newaxis])
         return emissions[0].frame if emissions else None
 
@@ -286,8 +286,8 @@ class TickPlay(NamedTuple):
     """What one sample's playout gave: the wave, how many channels the ledger cut, whether no
     frame covered it (a tuple: built every tick, and a frozen dataclass costs 1.4 µs here)."""
 
-    values: Floats | FloatArray
-    """The wave per channel (floats; an mm path's ``(width, dof)`` sample is an array)."""
+    values: Floats
+    """The wave per channel (an mm path's sample: its ``width`` rows of ``dof`` in turn)."""
     enforced: int
     """Channels the ledger scaled down this sample."""
     held: bool
@@ -435,9 +435,9 @@ class _LedgerView:
 
 
 class ArrayDecoder:
-    """An array decoder (deadband, event codecs, mm) behind :class:`HoldDecoder`'s interface."""
+    """An array decoder (deadband, event codecs) behind :class:`HoldDecoder`'s interface."""
 
-    def __init__(self, decoder: Decoder | MmDecoder) -> None:
+    def __init__(self, decoder: Decoder) -> None:
         self.decoder = decoder
 
     @property
@@ -472,8 +472,7 @@ class ArrayDecoder:
     def _tick(result: PlayResult) -> TickPlay:
         values = result.values[0]
         enforced = int(np.count_nonzero(result.enforced[0]))
-        flat: Floats | FloatArray = values.tolist() if values.ndim == 1 else values
-        return TickPlay(flat, enforced, bool(result.held[0]))
+        return TickPlay(values.tolist(), enforced, bool(result.held[0]))
 
 
 def tick_encoder(spec: CodecSpec, k: int, dof: int, ts_s: float) -> TickEncoder:

@@ -300,18 +300,16 @@ class SimPath:
 class TickSimPath(SimPath):
     """:class:`SimPath` of one run's ``(dof,)`` channels on the tick kernel the endpoints run
     (:mod:`hapnet.core.tick`: the codecs, the ledger and the wave filter in floats, one list
-    per DoF; an mm path's samples are arrays there too). The same run as the array path to the
-    bit (``tests/sim/test_loop.py``), at a fraction of the cost for one run; the batch of
-    independent runs (``perceive``) keeps the arrays."""
+    per DoF; an mm path's samples as flat lists, :mod:`hapnet.core.mm.tick`). The same run as
+    the array path to the bit (``tests/sim/test_loop.py``), at a fraction of the cost for one
+    run; the batch of independent runs (``perceive``) keeps the arrays."""
 
     tick = True
 
     def __init__(self, config: SimConfig, seed: int, path: str = "command") -> None:
         super().__init__(config, seed, path=path)
-        shape = self.codec_path.sample_shape
-        zero = np.zeros(shape)
-        # What plays before playout: a zero sample (floats where the filter runs on them).
-        self._silence: list[float] | FloatArray = zero.tolist() if zero.ndim == 1 else zero
+        # What plays before playout: a zero sample, flat floats (an mm sample's rows in turn).
+        self._silence: list[float] = np.zeros(self.codec_path.sample_shape).ravel().tolist()
 
     def _new_encoder(self) -> Any:
         return self.codec_path.encoder()

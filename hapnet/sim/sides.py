@@ -21,9 +21,15 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from hapnet.devices.mm import MmOperatorPort, MmTeleoperatorPort
+from hapnet.devices.mm import (
+    MmOperatorArrayPort,
+    MmOperatorPort,
+    MmTeleoperatorArrayPort,
+    MmTeleoperatorPort,
+)
 from hapnet.devices.port import ImpedancePort, OperatorPort, PortLimits, TeleoperatorPort
 from hapnet.devices.sim import SimulatedHand, SimulatedImpedanceRobot, SimulatedRobot
+from hapnet.devices.waves import speaks_floats
 
 if TYPE_CHECKING:
     from hapnet.sim.loop import SimConfig
@@ -58,15 +64,19 @@ def wave_sides(
 
 def mm_sides(
     config: SimConfig, hsi: Any, to: Any, dof: int, check_sign: bool = True
-) -> tuple[MmOperatorPort, MmTeleoperatorPort]:
+) -> tuple[MmOperatorPort | MmOperatorArrayPort, MmTeleoperatorPort | MmTeleoperatorArrayPort]:
     """The simulated plants ``hsi`` and ``to`` (any channel count ``dof``; the array plants or
     the tick's, :mod:`hapnet.plant.tick`) as the model-mediated link's two sides: measured,
     then actuated, through the device protocol's adapters (``check_sign``: their sign checks,
-    :mod:`hapnet.devices.sign`). ``sim`` and ``sim-measured`` are the same here: a rendered
+    :mod:`hapnet.devices.sign`): in floats for the tick's plants, as a daemon runs them, on
+    arrays for the array plants. ``sim`` and ``sim-measured`` are the same here: a rendered
     model is always measured, then actuated."""
     limits = PortLimits(max_force_n=PEAK_FORCE_N)
     added = config.mm_added_compliance_mm_per_n * 1e-3
-    operator = MmOperatorPort(
+    floats = speaks_floats(hsi)
+    hand = MmOperatorPort if floats else MmOperatorArrayPort
+    robot_port = MmTeleoperatorPort if floats else MmTeleoperatorArrayPort
+    operator = hand(
         SimulatedHand.of(hsi),
         dof,
         config.ts_s,
@@ -75,7 +85,7 @@ def mm_sides(
         added_compliance_m_per_n=added,
         check_sign=check_sign,
     )
-    robot = MmTeleoperatorPort(
+    robot = robot_port(
         SimulatedRobot.of(to), dof, config.ts_s, limits, virtual_clock, check_sign=check_sign
     )
     return operator, robot
@@ -119,26 +129,35 @@ class WaveRecord:
 
 class MmRecord:
     """An mm link's samples are positions and models: the wave traces hold the positions (row
-    0), and :data:`MM_TRACES` the tank, both stiffnesses and the zero-order-hold work."""
+    0), and :data:`MM_TRACES` the tank, both stiffnesses and the zero-order-hold work. A sample
+    is an array ``(width, *channels)`` on the array path, a flat list on the tick's
+    (:mod:`hapnet.core.mm.tick`)."""
 
     def __init__(self, channels: tuple[int, ...]) -> None:
         self.zoh_j = np.zeros(channels)
+        self.dof = channels[0]
         self.x_before_m: Any = None
         self.force_n: Any = None
+
+    def _row(self, sample: Any, row: int) -> Any:
+        if isinstance(sample, np.ndarray):
+            return sample[row]
+        return sample[row * self.dof : (row + 1) * self.dof]
 
     def before(self, operator: Any) -> None:
         self.x_before_m, self.force_n = operator.position_m, operator.force_n
 
     def after(self, n: int, rec: dict[str, Any], operator: Any, reflected: Any) -> None:
         if n:  # the work of last tick's held force over the motion it saw (measured this tick)
-            self.zoh_j = self.zoh_j + self.force_n * (operator.position_m - self.x_before_m)
+            moved = np.asarray(operator.position_m) - np.asarray(self.x_before_m)
+            self.zoh_j = self.zoh_j + np.asarray(self.force_n) * moved
         rec["zoh_work_j"][n] = self.zoh_j
         rec["tank_j"][n] = operator.tank_j
-        rec["estimated_stiffness_n_per_m"][n] = reflected[1]
+        rec["estimated_stiffness_n_per_m"][n] = self._row(reflected, 1)
         rec["rendered_stiffness_n_per_m"][n] = operator.rendered_stiffness_n_per_m
 
     def waves(self, *samples: Any) -> tuple[Any, ...]:
-        return tuple(sample[0] for sample in samples)
+        return tuple(self._row(sample, 0) for sample in samples)
 
 
 RECORDS: dict[str, type[WaveRecord] | type[MmRecord]] = {"wave": WaveRecord, "mm": MmRecord}

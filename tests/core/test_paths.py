@@ -36,11 +36,13 @@ def test_an_mm_path_holds_information_and_refuses_the_other_paths_width() -> Non
     assert isinstance(command, MmPath) and isinstance(reflection, MmPath)
     assert command.sample_shape == (2, 2) and reflection.sample_shape == (3, 2)
     assert not command.wave_filter and not reflection.wave_filter
-    last = np.array([[0.01, 0.02], [0.3, -0.4]])  # (x, v) per DoF
-    np.testing.assert_array_equal(
-        command.skipped(last, 3), np.broadcast_to([[0.01, 0.02], [0.0, 0.0]], (3, 2, 2))
-    )  # the position held, at rest: the robot holds there
-    model = np.array([[0.0, 0.0], [400.0, 300.0], [5.0, 6.0]])
+    last = [0.01, 0.02, 0.3, -0.4]  # the tick's flat sample: x per DoF, then v per DoF
+    held = command.skipped(last, 3)
+    np.testing.assert_array_equal(held, np.broadcast_to([0.01, 0.02, 0.0, 0.0], (3, 4)))
+    # the position held, at rest: the robot holds there, and the encoder sends just that
+    frames = command.encoder().run(command.skipped(last, 200))  # the bucket starts empty
+    assert frames and all(f.flat_values() == (0.01, 0.02, 0.0, 0.0) for f in frames)
+    model = [0.0, 0.0, 400.0, 300.0, 5.0, 6.0]
     np.testing.assert_array_equal(reflection.skipped(model, 2), np.stack([model, model]))
     modes = np.zeros(2, dtype=np.uint8)
     wide = Frame(0, np.zeros((3, 2)), np.zeros(2), modes)

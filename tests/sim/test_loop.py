@@ -211,6 +211,13 @@ ONE_RUN_CASES = {
     ),
     "ids sim-impedance": SimConfig(codec="ids", k=10, seconds=1.0, device="sim-impedance"),
     "mm": SimConfig(codec="mm", k=18, seconds=1.5, delay_ms=5.0, jitter_ms=2.0, seed=1),
+    "mm rigid lossy 2 DoF": SimConfig(
+        codec="mm", k=40, seconds=1.5, jitter_ms=6.0, loss=0.1, margin_ms=2.0, seed=3,
+        env="rigid", dof=2,
+    ),
+    "mm soft added compliance": SimConfig(
+        codec="mm", k=18, seconds=1.5, env="soft", mm_added_compliance_mm_per_n=0.7,
+    ),
 }  # fmt: skip
 
 
@@ -226,4 +233,7 @@ def test_one_run_on_the_tick_kernel_is_the_array_path_to_the_bit(name: str) -> N
     assert floats.command == arrays.command and floats.reflection == arrays.reflection
     if config.loss:  # the impaired cases exercise what they claim to
         assert arrays.command.lost > 0
-        assert arrays.command.held_samples + arrays.command.enforced_samples > 0
+        if config.codec == "mm":  # it extrapolates what is missing, and adopts late news
+            assert arrays.command.late > 0 and arrays.reflection.lost > 0
+        else:
+            assert arrays.command.held_samples + arrays.command.enforced_samples > 0

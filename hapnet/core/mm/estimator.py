@@ -109,17 +109,27 @@ class ContactEstimator:
         self.p = np.where(onset[..., np.newaxis, np.newaxis], _P0, self.p)
 
     def _update(self, touching: BoolArray, x: FloatArray, v: FloatArray, f: FloatArray) -> None:
-        phi = np.stack([x - self.x_ref, np.ones_like(x), v], axis=-1)
-        p_phi = np.einsum("...ij,...j->...i", self.p, phi)
-        gain = p_phi / (FORGETTING + np.einsum("...i,...i->...", phi, p_phi))[..., np.newaxis]
-        error = f - np.einsum("...i,...i->...", phi, self.theta)
-        theta = self.theta + gain * error[..., np.newaxis]
-        p = (self.p - np.einsum("...i,...j->...ij", gain, p_phi)) / FORGETTING
-        trace = np.trace(p, axis1=-2, axis2=-1)
-        p = p * np.minimum(1.0, _TRACE_MAX / trace)[..., np.newaxis, np.newaxis]
+        """One RLS step where ``touching``. Every sum of three products is formed as
+        ``(a₀b₀ + a₂b₂) + a₁b₁``: the order numpy's ``einsum`` used here before, so results
+        recorded before stay to the bit, and an order the tick's float estimator
+        (:class:`hapnet.core.mm.tick.TickEstimator`) repeats exactly."""
+        phi0, phi2 = x - self.x_ref, v  # φ = (x − x_ref, 1, v)
+        p, theta = self.p, self.theta
+        p_phi = [(p[..., i, 0] * phi0 + p[..., i, 2] * phi2) + p[..., i, 1] for i in range(3)]
+        gain_den = FORGETTING + ((phi0 * p_phi[0] + phi2 * p_phi[2]) + p_phi[1])
+        gain = [g / gain_den for g in p_phi]
+        error = f - ((phi0 * theta[..., 0] + phi2 * theta[..., 2]) + theta[..., 1])
+        updated = np.stack([theta[..., i] + gain[i] * error for i in range(3)], axis=-1)
+        rows = [
+            np.stack([(p[..., i, j] - gain[i] * p_phi[j]) / FORGETTING for j in range(3)], -1)
+            for i in range(3)
+        ]
+        p_new = np.stack(rows, axis=-2)
+        trace = (p_new[..., 0, 0] + p_new[..., 1, 1]) + p_new[..., 2, 2]
+        p_new = p_new * np.minimum(1.0, _TRACE_MAX / trace)[..., np.newaxis, np.newaxis]
         mask = touching[..., np.newaxis]
-        self.theta = np.where(mask, theta, self.theta)
-        self.p = np.where(mask[..., np.newaxis], p, self.p)
+        self.theta = np.where(mask, updated, self.theta)
+        self.p = np.where(mask[..., np.newaxis], p_new, self.p)
 
     def _publish(self, ready: BoolArray) -> None:
         """Publish the estimate where it is physical: a stiffness within bounds and a wall
