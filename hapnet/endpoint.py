@@ -125,10 +125,10 @@ class TickResult(NamedTuple):
 class WavePort(Protocol):
     """A device behind an endpoint: steps once per tick with the incoming wave.
 
-    On a wave path the wave is one float per DoF, a list both ways (``wave_floats``; a port
-    written for arrays is adapted, :mod:`hapnet.devices.waves`); an mm path's sample is its
-    ``(width, dof)`` array. Its port state after the last step (per DoF, a list or an array) is
-    what the log records as its signals.
+    The sample is a flat list of floats both ways (``wave_floats``; a port written for arrays
+    is adapted, :mod:`hapnet.devices.waves`): one per DoF on a wave path, an mm path's
+    ``width`` rows of ``dof`` in turn. Its port state after the last step (per DoF, a list or an
+    array) is what the log records as its signals.
     """
 
     position_m: Any

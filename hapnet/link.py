@@ -63,11 +63,11 @@ class Link:
         self.summary: DaemonSummary | None = None
         """The exit summary, once closed."""
 
-    def _port(self) -> WavePort:
+    def _port(self, rx_shape: tuple[int, ...]) -> WavePort:
         if callable(getattr(self.device, "step", None)):
-            if get_codec(self.config.codec).path == "wave":
-                return tick_port(self.device)  # a port written for arrays steps in floats
-            return self.device  # type: ignore[no-any-return]
+            # A port of the user's own, written for arrays, steps in floats through an adapter
+            # that gives it the received sample as its array (rx_shape) and flattens its own.
+            return tick_port(self.device, rx_shape)
         c = self.config
         return measured_side(
             self.device,
@@ -88,7 +88,8 @@ class Link:
         endpoint = Endpoint(
             c.endpoint(), self._key, os.urandom, None if name else peer, CLOCK_OFFSET_NS
         )
-        service = Service(endpoint, self._port(), parse_address("listen", c.listen))
+        port = self._port(endpoint.rx_shape)
+        service = Service(endpoint, port, parse_address("listen", c.listen))
         bound = service.open()
         if name and peer is not None:  # a host name: resolved now, and again over time
             if c.role == "teleoperator":

@@ -25,6 +25,7 @@ for every wave codec, :class:`MmPath` for ``mm``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar, Protocol
 
@@ -87,7 +88,7 @@ class CodecPath(Protocol):
         """A fresh decoder (a new session's)."""
         ...
 
-    def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
+    def skipped(self, last: Sequence[float] | FloatArray, ticks: int) -> FloatArray:
         """The samples ``ticks`` skipped ticks send, one flat sample a row (``(ticks, dof)``
         waves; mm's ``width`` rows of ``dof`` in turn), given the last sample the device
         produced."""
@@ -149,7 +150,7 @@ class WavePath:
     def decoder(self) -> TickDecoder:
         return _wave_decoder(self.spec, self.k, self.dof, self.ts_s, self.policy)
 
-    def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
+    def skipped(self, last: Sequence[float] | FloatArray, ticks: int) -> FloatArray:
         """A zero wave: the device produced nothing for these samples, and a held wave would
         claim ``n·Ts·u²`` of input energy no port supplied (``Endpoint.skip``)."""
         return np.zeros((ticks, self.dof))
@@ -217,7 +218,7 @@ class MmPath:
         command = self.direction == "command"
         return TickMmDecoder(mm_width(self.direction), self.dof, self.ts_s, command)
 
-    def skipped(self, last: FloatArray, ticks: int) -> FloatArray:
+    def skipped(self, last: Sequence[float] | FloatArray, ticks: int) -> FloatArray:
         """Information, not energy: the last model, or the last position at rest (the robot
         holds there); flat samples, as the tick's encoder takes them."""
         sample = np.ravel(np.asarray(last, dtype=np.float64)).copy()

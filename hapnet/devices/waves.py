@@ -1,12 +1,14 @@
 """Wave ports in floats and in arrays: the adapters between the tick and the batch loop.
 
-On a wave path the tick hands its device one float per DoF, as a list, and takes a list back
-(:mod:`hapnet.core.tick`; numpy only at the edges). hapnet's own ports (the plants of
-:mod:`hapnet.plant.tick`, the measured ports of :mod:`hapnet.devices.port`) say so with
-``wave_floats = True``. Two edges meet the other form:
+The tick hands its device one flat list of floats a sample, and takes one back
+(:mod:`hapnet.core.tick`; numpy only at the edges): one float per DoF on a wave path, mm's
+``width`` rows of ``dof`` in turn (:mod:`hapnet.core.mm.tick`). hapnet's own ports (the plants of
+:mod:`hapnet.plant.tick`, the measured ports of :mod:`hapnet.devices.port` and
+:mod:`hapnet.devices.mm`) say so with ``wave_floats = True``. Two edges meet the other form:
 
-* a wave port written against arrays (a user's own, given to ``hapnet.Link``) is stepped through
-  :class:`FloatWaves`, which gives it an array and returns its wave as floats;
+* a port written against arrays (a user's own, given to ``hapnet.Link``) is stepped through
+  :class:`FloatWaves`, which gives it the sample's array (``(dof,)``, or mm's ``(width, dof)``)
+  and returns its own flattened;
 * the simulator's closed loop (:func:`hapnet.sim.loop.run_loop`) carries arrays of any channel
   shape, and steps a float port through :class:`ArrayWaves`.
 
@@ -39,16 +41,23 @@ class _Adapter:
 
 
 class FloatWaves(_Adapter):
-    """An array wave port as a float one (the tick's side)."""
+    """An array port as a float one (the tick's side): the tick's flat sample in as the array
+    of ``shape`` (``(dof,)`` waves; mm's ``(width, dof)``), the port's array out flattened,
+    row-major, as the tick carries it."""
 
     wave_floats = True
 
+    def __init__(self, port: Any, shape: tuple[int, ...] | None = None) -> None:
+        super().__init__(port)
+        self.shape = shape
+
     def step(self, wave_in: list[float]) -> list[float]:
-        wave_out: list[float] = np.asarray(self.port.step(np.array(wave_in)), float).tolist()
+        given = np.array(wave_in) if self.shape is None else np.reshape(wave_in, self.shape)
+        wave_out: list[float] = np.ravel(np.asarray(self.port.step(given), float)).tolist()
         return wave_out
 
     def safe_step(self) -> list[float]:
-        wave_out: list[float] = np.asarray(self.port.safe_step(), float).tolist()
+        wave_out: list[float] = np.ravel(np.asarray(self.port.safe_step(), float)).tolist()
         return wave_out
 
 
@@ -64,10 +73,11 @@ class ArrayWaves(_Adapter):
         return np.array(self.port.safe_step())
 
 
-def tick_port(port: Any) -> WavePort:
+def tick_port(port: Any, shape: tuple[int, ...] | None = None) -> WavePort:
     """``port`` as the tick steps it: itself if it speaks floats, else through
-    :class:`FloatWaves`."""
-    adapted: WavePort = port if speaks_floats(port) else FloatWaves(port)
+    :class:`FloatWaves` (``shape``: the received sample's array, ``(dof,)`` or mm's
+    ``(width, dof)``)."""
+    adapted: WavePort = port if speaks_floats(port) else FloatWaves(port, shape)
     return adapted
 
 

@@ -271,7 +271,10 @@ class FakeServo(threading.Thread):
             n += 1
 
 
-def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path) -> None:
+@pytest.mark.parametrize(("codec", "k"), [("eds", 10), ("mm", 18)])
+def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path, codec: str, k: int) -> None:
+    """Both sides through hapnet.Link, a measured device each; on mm the operator renders the
+    spring the teleoperator estimates (the ports and codec in floats, hapnet.core.mm.tick)."""
     import testdevices  # type: ignore[import-not-found]
 
     hand = testdevices.hand(1, 1e-3)
@@ -284,8 +287,9 @@ def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path) -> None:
         actuate(force_n)
 
     hand.actuate = noting_actuate
-    operator = Link("operator", hand, LOOPBACK_KEY, log=devices / "op.mcap")
-    teleoperator = Link("teleoperator", testdevices.robot(1, 1e-3), LOOPBACK_KEY)
+    operator = Link("operator", hand, LOOPBACK_KEY, log=devices / "op.mcap", codec=codec, k=k)
+    robot = testdevices.robot(1, 1e-3)
+    teleoperator = Link("teleoperator", robot, LOOPBACK_KEY, codec=codec, k=k)
     with operator, teleoperator:
         assert operator.service is not None and teleoperator.service is not None
         operator.set_peer(teleoperator.service.listen)
@@ -307,6 +311,12 @@ def test_the_embedding_api_stepped_by_a_servo_callback(devices: Path) -> None:
     # teleoperator takes only sessions the operator opened.
     trips = op.watchdog_trips
     assert 1 <= to.session.sessions <= op.session.sessions <= 1 + trips, (op.session, trips)
+    if codec == "mm":  # the press was felt from the model, rendered on the operator's side
+        # Within the byte budget: the model is sent on a perceptible change or every 100 ms.
+        assert op.tx.sent > 50 and to.tx.sent > 10 and op.rx.received > 10
+        assert displayed_n[0] > 1.0 and op.device is not None
+        assert op.device.faults["exception"] == 0
+        return
     assert op.tx.sent > 100 and to.tx.sent > 100 and op.rx.received > 100
     # Not "none late" (a busy machine): but not most, which a timeline off the servo's gives.
     assert to.rx.late < to.rx.received // 2 and op.rx.late < op.rx.received // 2
