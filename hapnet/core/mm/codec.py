@@ -200,8 +200,66 @@ def model_values(values: FloatArray, offsets: npt.NDArray[np.int64]) -> FloatArr
     return values.copy()
 
 
+class MmFrameStore:
+    """What both mm decoders do with a frame before it plays (this module's on arrays,
+    :class:`hapnet.core.mm.tick.TickMmDecoder` in floats): keep it for its sample, adopt it at
+    once if it is late and newer, and refuse a duplicate, or one too far ahead or beyond the
+    store. Subclasses say how a frame's values are adopted (``_adopt``)."""
+
+    stats: DecoderStats
+    next_sample: int
+    max_samples_ahead: int
+    max_frames: int
+    _frames: dict[int, Frame]
+    _seen: set[int]
+    _seen_order: deque[int]
+
+    def _sample_shape(self) -> tuple[int, ...]:
+        raise NotImplementedError
+
+    def _adopt(self, frame: Frame) -> None:
+        raise NotImplementedError
+
+    @property
+    def frames_buffered(self) -> int:
+        """Frames held for samples not yet played."""
+        return len(self._frames)
+
+    def receive(self, frame: Frame) -> ReceiveOutcome:
+        """Take a decoded frame: stored for its sample, adopted at once if late and newer."""
+        expected, shape = self._sample_shape(), frame.shapes[0]
+        if shape != expected:
+            raise InputError(f"mm frame of shape {shape}; expected {expected}")
+        n = frame.first_sample
+        if n in self._frames or n in self._seen:
+            self.stats.frames_duplicate += 1
+            return ReceiveOutcome.DUPLICATE
+        self._seen.add(n)
+        self._seen_order.append(n)
+        if len(self._seen_order) > 1024:
+            self._seen.discard(self._seen_order.popleft())
+        if n < self.next_sample:
+            self.stats.frames_late += 1
+            self._adopt(frame)  # information, not energy: newer news is still news
+            return ReceiveOutcome.LATE
+        if n - self.next_sample > self.max_samples_ahead or len(self._frames) >= self.max_frames:
+            self.stats.frames_too_early += 1
+            return ReceiveOutcome.TOO_EARLY
+        self._frames[n] = frame
+        self.stats.frames_stored += 1
+        return ReceiveOutcome.STORED
+
+    def seek(self, sample: int) -> None:
+        """Continue from ``sample``; frames for skipped samples are adopted in order."""
+        if sample < 0:
+            raise InputError(f"cannot seek to sample {sample}")
+        for n in sorted(i for i in self._frames if i < sample):
+            self._adopt(self._frames.pop(n))
+        self.next_sample = sample
+
+
 @dataclass(slots=True)
-class MmDecoder:
+class MmDecoder(MmFrameStore):
     """The receiving half of an ``mm`` path, with the interface the jitter buffer drives
     (``receive``, ``seek``, ``play``, ``repeat``). Output per sample: ``(width, *channels)``,
     zeros before the first frame (no wall; a command the robot never acts on, since the
@@ -241,35 +299,8 @@ class MmDecoder:
         horizon = round(EXTRAPOLATION_S / self.ts_s)
         self._reconstruct = command_values(horizon, self.ts_s) if self.command else model_values
 
-    @property
-    def frames_buffered(self) -> int:
-        """Frames held for samples not yet played."""
-        return len(self._frames)
-
-    def receive(self, frame: Frame) -> ReceiveOutcome:
-        """Take a decoded frame: stored for its sample, adopted at once if late and newer."""
-        if frame.values.shape != (self.width, *self.channels):
-            raise InputError(
-                f"mm frame of shape {frame.values.shape}; expected {(self.width, *self.channels)}"
-            )
-        n = frame.first_sample
-        if n in self._frames or n in self._seen:
-            self.stats.frames_duplicate += 1
-            return ReceiveOutcome.DUPLICATE
-        self._seen.add(n)
-        self._seen_order.append(n)
-        if len(self._seen_order) > 1024:
-            self._seen.discard(self._seen_order.popleft())
-        if n < self.next_sample:
-            self.stats.frames_late += 1
-            self._adopt(frame)  # information, not energy: newer news is still news
-            return ReceiveOutcome.LATE
-        if n - self.next_sample > self.max_samples_ahead or len(self._frames) >= self.max_frames:
-            self.stats.frames_too_early += 1
-            return ReceiveOutcome.TOO_EARLY
-        self._frames[n] = frame
-        self.stats.frames_stored += 1
-        return ReceiveOutcome.STORED
+    def _sample_shape(self) -> tuple[int, ...]:
+        return (self.width, *self.channels)
 
     def _adopt(self, frame: Frame) -> None:
         """Channels the frame carries (not ``KEEP``) that it is newer for take its values."""
@@ -277,14 +308,6 @@ class MmDecoder:
         if take.any():
             self._values = np.where(take, frame.values, self._values)
             self._first = np.where(take, frame.first_sample, self._first)
-
-    def seek(self, sample: int) -> None:
-        """Continue from ``sample``; frames for skipped samples are adopted in order."""
-        if sample < 0:
-            raise InputError(f"cannot seek to sample {sample}")
-        for n in sorted(i for i in self._frames if i < sample):
-            self._adopt(self._frames.pop(n))
-        self.next_sample = sample
 
     def play(self, count: int = 1) -> PlayResult:
         """The next ``count`` samples, shape ``(count, width, *channels)``."""

@@ -26,12 +26,11 @@ from hapnet.core.codecs.base import (
     DecoderStats,
     Frame,
     FrameMode,
-    ReceiveOutcome,
     check_sample_period,
 )
 from hapnet.core.energy import FloatArray
 from hapnet.core.mm.budget import Budget
-from hapnet.core.mm.codec import EXTRAPOLATION_S, REFRESH_S, Steps
+from hapnet.core.mm.codec import EXTRAPOLATION_S, REFRESH_S, MmFrameStore, Steps
 from hapnet.core.mm.estimator import (
     _P0,
     _TRACE_MAX,
@@ -364,9 +363,10 @@ class TickMmEncoder:
         return frames
 
 
-class TickMmDecoder:
+class TickMmDecoder(MmFrameStore):
     """:class:`~hapnet.core.mm.codec.MmDecoder` for ``dof`` channels in floats, behind
-    :class:`~hapnet.core.tick.HoldDecoder`'s interface: ``play`` gives one flat sample."""
+    :class:`~hapnet.core.tick.HoldDecoder`'s interface: ``play`` gives one flat sample (the
+    frame store is theirs, :class:`~hapnet.core.mm.codec.MmFrameStore`)."""
 
     def __init__(
         self,
@@ -395,34 +395,8 @@ class TickMmDecoder:
         self._last: Floats = [0.0] * (width * dof)
         self._horizon = round(EXTRAPOLATION_S / self.ts_s)
 
-    @property
-    def frames_buffered(self) -> int:
-        """Frames held for samples not yet played."""
-        return len(self._frames)
-
-    def receive(self, frame: Frame) -> ReceiveOutcome:
-        """:meth:`MmDecoder.receive`."""
-        shape = frame.shapes[0]
-        if shape != (self.width, self.dof):
-            raise InputError(f"mm frame of shape {shape}; expected {(self.width, self.dof)}")
-        n = frame.first_sample
-        if n in self._frames or n in self._seen:
-            self.stats.frames_duplicate += 1
-            return ReceiveOutcome.DUPLICATE
-        self._seen.add(n)
-        self._seen_order.append(n)
-        if len(self._seen_order) > 1024:
-            self._seen.discard(self._seen_order.popleft())
-        if n < self.next_sample:
-            self.stats.frames_late += 1
-            self._adopt(frame)  # information, not energy: newer news is still news
-            return ReceiveOutcome.LATE
-        if n - self.next_sample > self.max_samples_ahead or len(self._frames) >= self.max_frames:
-            self.stats.frames_too_early += 1
-            return ReceiveOutcome.TOO_EARLY
-        self._frames[n] = frame
-        self.stats.frames_stored += 1
-        return ReceiveOutcome.STORED
+    def _sample_shape(self) -> tuple[int, ...]:
+        return (self.width, self.dof)
 
     def _adopt(self, frame: Frame) -> None:
         n, dof = frame.first_sample, self.dof
@@ -432,14 +406,6 @@ class TickMmDecoder:
                 for row in range(self.width):
                     self._values[row * dof + i] = flat[row * dof + i]
                 self._first[i] = n
-
-    def seek(self, sample: int) -> None:
-        """:meth:`MmDecoder.seek`."""
-        if sample < 0:
-            raise InputError(f"cannot seek to sample {sample}")
-        for n in sorted(i for i in self._frames if i < sample):
-            self._adopt(self._frames.pop(n))
-        self.next_sample = sample
 
     def play(self) -> TickPlay:
         """The next sample (:meth:`MmDecoder.play` of one)."""
