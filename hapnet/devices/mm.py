@@ -11,12 +11,12 @@ of ``dof`` values); :class:`MmOperatorArrayPort` and :class:`MmTeleoperatorArray
 same ports on arrays ``(width, channels)``, for the simulator's batch of independent runs
 (``perceive``), and equal to the bit (``tests/mm/test_tick.py``).
 
-* :class:`MmOperatorPort` ``step(model) -> (x, v)``: measure, render ``model``
-  (:class:`~hapnet.core.mm.render.ModelRenderer`, tank and all), actuate that force, send the
+* :class:`MmOperatorPort` ``step(model) -> (x, v)``: measure, render ``model`` (the rules
+  of :class:`~hapnet.core.mm.render.ModelRenderer`, tank and all), actuate that force, send the
   position and velocity. Safe: no force, and it sends the position it had when it went safe with
   zero velocity, so the robot holds there.
-* :class:`MmTeleoperatorPort` ``step(command) -> model``: measure, estimate
-  (:class:`~hapnet.core.mm.estimator.ContactEstimator`), and track the commanded position through
+* :class:`MmTeleoperatorPort` ``step(command) -> model``: measure, estimate (the RLS of
+  :class:`~hapnet.core.mm.estimator.ContactEstimator`), and track the commanded position through
   a first-order set-point filter (:data:`SETPOINT_TAU_S`) whose rate is the velocity command the
   robot's servo follows: with the simulated robot's PI velocity servo that is a PD position servo
   (``K_p``, ``K_v``) to the filtered set-point. Safe: the robot holds; the estimate goes on.

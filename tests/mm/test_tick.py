@@ -193,6 +193,8 @@ def test_a_bad_sample_is_refused_by_the_float_encoder() -> None:
         encoder.step([0.0, 0.0, 0.0])
     with pytest.raises(InputError, match="finite"):
         encoder.step([0.0, float("nan"), 0.0, 0.0])
+    with pytest.raises(InputError, match="not numbers"):
+        encoder.step([0.0, "x", 0.0, 0.0])  # type: ignore[list-item]
     assert encoder.samples_in == 0
 
 

@@ -316,7 +316,11 @@ class TickMmEncoder:
         self._zero_energy = (0.0,) * dof
 
     def _checked(self, sample: Floats | FloatArray) -> Floats:
-        values = np.ravel(sample).tolist() if isinstance(sample, np.ndarray) else list(sample)
+        flat = np.ravel(sample) if isinstance(sample, np.ndarray) else sample
+        try:
+            values = [float(v) for v in flat]
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"an mm sample that is not numbers: {exc}") from None
         if len(values) != self.width * self.dof or not all(map(math.isfinite, values)):
             raise InputError(
                 f"an mm sample of {len(values)} values; expected {self.width * self.dof} "
@@ -341,7 +345,7 @@ class TickMmEncoder:
             if not (any(moved) or n - self._sent_at >= self._refresh_ticks):
                 return None
             if not all(moved):
-                # Unchanged channels repeat what they last sent (ModelEncoder's rule).
+                # Unchanged channels repeat what they last sent (MmEncoder's rule).
                 dof = self.dof
                 for i, new in enumerate(moved):
                     if not new:
