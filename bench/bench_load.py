@@ -4,18 +4,19 @@ python bench/bench_load.py [--seconds 10] [--codec eds --k 10] [--realtime auto]
 
 For each setup (``hapnet loopback``: both daemons in one process; ``processes``: operator and
 teleoperator as two processes) and each condition (idle; beside two CPU-bound processes; under a
-20,000/s flood of 60-byte garbage from a foreign port, at the operator's port, or split over both
-of loopback's sockets), it runs the daemons and prints, per side: late frames, tick lateness
-p50/p99/max, overruns (wake-ups more than a period late) and the ticks they skipped, datagrams
-the kernel dropped on a full socket buffer, the CPU time per daemon process and its tick thread's
-CPU time per tick (waits, wakes, receives and ticks: the daemon's own figure), and for processes
-how long the teleoperator took to exit after SIGTERM (it runs until signalled), and beside each
-run's lateness a bare C SCHED_FIFO loop's in the same seconds (``bench/cref.py``; built with
-``cc``) with the ratio of the two, since this VM's wake-up noise moves every absolute figure,
-and the load average as the row was printed. Then the
-per-tick cost by stage on two pure endpoints on a virtual clock (thread CPU time): the endpoint's
-receive, its tick without the device, and the device (plant) step. Everything it starts it
-stops; traffic stays on 127.0.0.1.
+20,000/s flood of 60-byte garbage from a foreign port, at the operator's port, or split over
+both of loopback's sockets), it runs the daemons and prints, per side: late frames, tick
+lateness p50/p99/max, overruns (wake-ups more than a period late) and the ticks they skipped,
+datagrams the kernel dropped on a full socket buffer, the CPU time per daemon process (over the
+whole run, start-up included, and from :data:`SETTLE_S` after exec to its exit, the running
+share) and its tick thread's CPU time per tick (waits, wakes, receives and ticks: the daemon's
+own figure), and for processes how long the teleoperator took to exit after SIGTERM (it runs
+until signalled), and beside each run's lateness a bare C SCHED_FIFO loop's in the same seconds
+(``bench/cref.py``; built with ``cc``) with the ratio of the two, since this VM's wake-up noise
+moves every absolute figure, and the load average as the row was printed. Then the per-tick cost
+by stage on two pure endpoints on a virtual clock (thread CPU time): the endpoint's receive, its
+tick without the device, and the device (plant) step. Everything it starts it stops; traffic
+stays on 127.0.0.1.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -51,6 +53,9 @@ from hapnet.sim.sides import SIM_SIDES
 EXE = shutil.which("hapnet") or "hapnet"
 FLOOD_PER_S = 20_000
 MS = 1_000_000
+SETTLE_S = 1.5
+"""The running share of process CPU is counted from this long after exec: start-up (imports,
+0.4-0.5 s of CPU on this VM, docs/timing.md) is a third of a 6 s run's CPU otherwise."""
 
 _FLOOD = """
 import os, socket, sys, time
@@ -99,6 +104,41 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+class CpuSampler(threading.Thread):
+    """A process's user + system CPU seconds (``/proc/PID/stat``) every 50 ms until it exits
+    (its last reading is the zombie's: everything it ran)."""
+
+    def __init__(self, pid: int) -> None:
+        super().__init__(daemon=True)
+        self.path = Path(f"/proc/{pid}/stat")
+        self.started = time.monotonic()
+        self.samples: list[tuple[float, float]] = []
+        self.start()
+
+    def run(self) -> None:
+        per_s = os.sysconf("SC_CLK_TCK")
+        while True:
+            try:
+                fields = self.path.read_text().rsplit(")", 1)[1].split()
+            except (OSError, IndexError):
+                return  # reaped
+            # After the name: state (field 3), ..., utime and stime (fields 14 and 15).
+            cpu_s = (int(fields[11]) + int(fields[12])) / per_s
+            self.samples.append((time.monotonic(), cpu_s))
+            if fields[0] in ("Z", "X"):
+                return
+            time.sleep(0.05)
+
+    def running_share(self) -> float | None:
+        """CPU seconds per second from :data:`SETTLE_S` after exec to the last reading."""
+        self.join(timeout=5)
+        after = [s for s in self.samples if s[0] >= self.started + SETTLE_S]
+        if len(after) < 2 or after[-1][0] - after[0][0] < 1.0:
+            return None
+        (t0, c0), (t1, c1) = after[0], after[-1]
+        return (c1 - c0) / (t1 - t0)
+
+
 def finish(proc: subprocess.Popen[str]) -> tuple[dict[str, Any], float]:
     """The process's JSON summary and its CPU seconds (user + system)."""
     assert proc.stdout is not None
@@ -126,8 +166,9 @@ def udp_ports(pid: int) -> list[int]:
     return sorted(ports)
 
 
-Row = tuple[str, dict[str, Any], float, float | None]
-"""role, summary, CPU seconds, seconds from SIGTERM to exit (None: not signalled)."""
+Row = tuple[str, dict[str, Any], float, float | None, float | None]
+"""role, summary, CPU seconds, seconds from SIGTERM to exit (None: not signalled), the
+process's running CPU share (:class:`CpuSampler`; None: the run was too short)."""
 
 
 def _daemon_flags(args: argparse.Namespace) -> list[str]:
@@ -138,6 +179,7 @@ def _daemon_flags(args: argparse.Namespace) -> list[str]:
 def run_loopback(args: argparse.Namespace, condition: str) -> list[Row]:
     cmd = [EXE, "loopback", "--seconds", str(args.seconds), *_daemon_flags(args)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    sampler = CpuSampler(proc.pid)
     flooder = None
     if condition == "flood":
         deadline = time.monotonic() + 10
@@ -148,7 +190,8 @@ def run_loopback(args: argparse.Namespace, condition: str) -> list[Row]:
     if flooder is not None:
         flooder.kill()
         flooder.wait()
-    return [(role, summaries[role], cpu, None) for role in ("operator", "teleoperator")]
+    share = sampler.running_share()
+    return [(role, summaries[role], cpu, None, share) for role in ("operator", "teleoperator")]
 
 
 def run_processes(args: argparse.Namespace, condition: str, key: Path) -> list[Row]:
@@ -158,12 +201,14 @@ def run_processes(args: argparse.Namespace, condition: str, key: Path) -> list[R
         [EXE, "teleoperator", "--listen", f"127.0.0.1:{to_port}", *common],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
+    to_sampler = CpuSampler(to.pid)
     time.sleep(0.5)
     op = subprocess.Popen(
         [EXE, "operator", "--listen", f"127.0.0.1:{op_port}", "--peer", f"127.0.0.1:{to_port}",
          "--seconds", str(args.seconds), *common],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
+    op_sampler = CpuSampler(op.pid)
     flooder = flood([op_port], args.seconds + 1) if condition == "flood" else None
     op_summary, op_cpu = finish(op)
     signalled = time.monotonic()
@@ -173,19 +218,23 @@ def run_processes(args: argparse.Namespace, condition: str, key: Path) -> list[R
     if flooder is not None:
         flooder.kill()
         flooder.wait()
-    return [("operator", op_summary, op_cpu, None), ("teleoperator", to_summary, to_cpu, stopped_s)]
+    return [
+        ("operator", op_summary, op_cpu, None, op_sampler.running_share()),
+        ("teleoperator", to_summary, to_cpu, stopped_s, to_sampler.running_share()),
+    ]
 
 
 HEADER = (
     "| setup | condition | side | late | lost | kernel drops | received | tick lateness µs "
     "p50 / p99 / max | C loop µs p50 / p99 / max | ratio p50 / p99 | overruns (skipped) | "
-    "process CPU | tick thread CPU µs per tick | rejected | SIGTERM → exit | load |"
+    "process CPU (whole run / running) | tick thread CPU µs per tick | rejected | "
+    "SIGTERM → exit | load |"
 )
 
 
 def print_row(setup: str, condition: str, row: Row, c: dict[str, Any] | None) -> None:
     """One side's row, its lateness beside the C loop's of the same seconds (``c``)."""
-    role, s, cpu, stopped_s = row
+    role, s, cpu, stopped_s, share = row
     rx = next(p for p in (s["command"], s["reflection"]) if p["direction"] == "rx")
     lat, over = s["tick_lateness_us"], s["overruns"]
     stop = "-" if stopped_s is None else f"{stopped_s * 1e3:.0f} ms"
@@ -199,7 +248,8 @@ def print_row(setup: str, condition: str, row: Row, c: dict[str, Any] | None) ->
     print(f"| {setup} | {condition} | {role} | {rx['late']} | {rx['lost']} | "
           f"{s['socket']['kernel_drops']} | {rx['received']} | "
           f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {ref} | {ratios} | "
-          f"{over['count']} ({over['skipped_ticks']}) | {100 * cpu / s['seconds']:.0f} % | "
+          f"{over['count']} ({over['skipped_ticks']}) | {100 * cpu / s['seconds']:.0f} % / "
+          f"{'-' if share is None else f'{100 * share:.0f} %'} | "
           f"{thread_cpu} | {rx['rejected']} | {stop} | {os.getloadavg()[0]:.2f} |")  # fmt: skip
 
 
