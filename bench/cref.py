@@ -32,10 +32,20 @@ class Reference:
     """The C loop running for ``seconds`` beside whatever the caller runs meanwhile."""
 
     def __init__(
-        self, binary: Path | None, seconds: float, spin_us: int = 0, priority: int = 40
+        self,
+        binary: Path | None,
+        seconds: float,
+        spin_us: int = 0,
+        priority: int = 40,
+        send_to_port: int = 0,
+        every_ticks: int = 1,
     ) -> None:
-        """``priority``: the SCHED_FIFO priority, hapnet's own by default (``--rt-priority``)."""
+        """``priority``: the SCHED_FIFO priority, hapnet's own by default (``--rt-priority``);
+        ``send_to_port``: also send a datagram to ``127.0.0.1:send_to_port`` at every
+        ``every_ticks``-th deadline (a C sender)."""
         command = [str(binary), str(seconds), str(spin_us), str(priority)]
+        if send_to_port:
+            command += [str(send_to_port), str(every_ticks)]
         self.proc = (
             None if binary is None else subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
         )

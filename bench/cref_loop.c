@@ -1,9 +1,11 @@
 /* The machine's own limit: a bare 1 kHz loop sleeping to absolute deadlines (clock_nanosleep on
  * CLOCK_MONOTONIC), SCHED_FIFO where allowed, optionally spinning the last SPIN_US before each
  * deadline as hapnet's --spin-us does. Prints one JSON line: lateness (wake minus deadline) p50,
- * p99 and max in µs, how many wakes were more than a period late, and the policy it got.
+ * p99 and max in µs, how many wakes were more than a period late, and the policy it got. Given a
+ * PORT, it is also a C sender: a 64-byte datagram to 127.0.0.1:PORT at every EVERY-th deadline,
+ * right after the wake (the reference for hapnet's packet pacing, bench/bench_pacing.py).
  *
- * Usage: cref_loop SECONDS [SPIN_US [PRIORITY]]   (bench/cref.py builds and runs it)
+ * Usage: cref_loop SECONDS [SPIN_US [PRIORITY [PORT EVERY]]]   (bench/cref.py builds and runs it)
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -12,8 +14,12 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sys/mman.h>
+#include <sys/socket.h>
 #include <time.h>
+#include <unistd.h>
 
 #define PERIOD_NS 1000000LL
 
@@ -30,12 +36,21 @@ static int compare(const void *a, const void *b) {
 
 int main(int argc, char **argv) {
     if (argc < 2) {
-        fprintf(stderr, "usage: %s SECONDS [SPIN_US [PRIORITY]]\n", argv[0]);
+        fprintf(stderr, "usage: %s SECONDS [SPIN_US [PRIORITY [PORT EVERY]]]\n", argv[0]);
         return 2;
     }
     double seconds = atof(argv[1]);
     int64_t spin_ns = argc > 2 ? atoll(argv[2]) * 1000LL : 0;
     int priority = argc > 3 ? atoi(argv[3]) : 50;
+    int port = argc > 5 ? atoi(argv[4]) : 0;
+    long every = argc > 5 ? atol(argv[5]) : 0;
+    int sock = -1;
+    struct sockaddr_in to = {.sin_family = AF_INET, .sin_port = htons((uint16_t)port)};
+    char payload[64] = {0};
+    if (port > 0 && every > 0) {
+        sock = socket(AF_INET, SOCK_DGRAM, 0);
+        if (sock < 0 || inet_pton(AF_INET, "127.0.0.1", &to.sin_addr) != 1) return 1;
+    }
     size_t ticks = (size_t)(seconds * 1000.0);
     if (ticks == 0) {
         fprintf(stderr, "SECONDS must give at least one tick\n");
@@ -57,6 +72,8 @@ int main(int argc, char **argv) {
         int64_t t = now_ns();
         while (t < deadline) t = now_ns();
         late[i] = t - deadline;
+        if (sock >= 0 && i % (size_t)every == 0)
+            sendto(sock, payload, sizeof payload, 0, (struct sockaddr *)&to, sizeof to);
         if (late[i] > PERIOD_NS) {
             overruns++;
             while (deadline + PERIOD_NS < t) deadline += PERIOD_NS; /* skip, as hapnet's pacer */
@@ -68,5 +85,6 @@ int main(int argc, char **argv) {
            late[ticks / 2] / 1e3, late[(ticks * 99) / 100] / 1e3, late[ticks - 1] / 1e3, ticks,
            overruns, policy);
     free(late);
+    if (sock >= 0) close(sock);
     return 0;
 }

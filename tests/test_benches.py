@@ -39,3 +39,30 @@ def test_the_mm_tick_bench_runs() -> None:
 
     median_us, p99_us = per_tick_us("mm", 10, 200)
     assert 0 < median_us <= p99_us
+
+
+def test_the_pacing_benchs_relay_timestamps_and_forwards() -> None:
+    """Its relay takes the kernel's arrival time of each datagram (SO_TIMESTAMPNS) and forwards
+    the operator's to the teleoperator; a handshake is not counted as DATA."""
+    import socket
+    import time
+
+    from bench.bench_pacing import Relay, intervals_ms
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as far:
+        far.bind(("127.0.0.1", 0))
+        far.settimeout(5)
+        relay = Relay(far.getsockname())
+        try:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as near:
+                for _ in range(3):
+                    near.sendto(b"\x00" * 64, ("127.0.0.1", relay.c_port))
+                near.sendto(b"not a hapnet datagram", ("127.0.0.1", relay.operator_port))
+                assert far.recv(100) == b"not a hapnet datagram"  # forwarded
+            deadline = time.monotonic() + 5
+            while len(relay.from_c_ns) < 3 and time.monotonic() < deadline:
+                time.sleep(0.01)
+        finally:
+            relay.close()
+    assert len(relay.from_c_ns) == 3 and relay.from_operator_ns == []
+    assert intervals_ms([0, 2_000_000_000, 2_010_000_000]).tolist() == [10.0]
