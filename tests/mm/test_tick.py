@@ -152,6 +152,25 @@ def test_the_float_estimator_is_the_array_estimator(
     assert published > 0  # the cases reach contact
 
 
+def test_a_degenerate_regression_divides_as_numpy_does_and_never_raises() -> None:
+    """A covariance worn to zero (its trace 0) makes the RLS step divide by zero: the array
+    estimator gets inf and nan with numpy's rules, and the tick's must get the same, not a
+    ZeroDivisionError that would end the control loop."""
+    floats, array = TickEstimator(1), ContactEstimator((1,))
+    for estimator_input in ([0.011], [0.1], [2.0]), ([0.012], [0.1], [3.0]):
+        x, v, f = estimator_input
+        floats.step(x, v, f)
+        with np.errstate(all="ignore"):
+            array.step(np.array(x), np.array(v), np.array(f))
+    floats.p = [[[0.0] * 3 for _ in range(3)]]
+    array.p = np.zeros((1, 3, 3))
+    got = floats.step([0.013], [0.1], [4.0])
+    with np.errstate(all="ignore"):
+        want = array.step(np.array([0.013]), np.array([0.1]), np.array([4.0]))
+    assert _equal(got, want) and _equal(floats.theta, array.theta)
+    assert np.array_equal(np.ravel(floats.p), np.ravel(array.p), equal_nan=True)
+
+
 @pytest.mark.parametrize("path", ["command", "reflection"])
 @settings(max_examples=30, deadline=None)
 @given(

@@ -48,9 +48,9 @@ WALL_CLEAR_M = 1e-3
 """Free space this far beyond the estimated wall clears it: above the 0.5 mm wall step that
 counts as a perceptible change (:mod:`hapnet.core.mm.codec`), so a correction is not mistaken
 for a moved wall."""
-_P0 = np.diag([1e10, 1e2, 1e6])
+P0_COVARIANCE = np.diag([1e10, 1e2, 1e6])
 """Initial covariance: about (1e5 N/m)², (10 N)², (1e3 N·s/m)², the scales of θ₀, θ₁, θ₂."""
-_TRACE_MAX = float(np.trace(_P0))
+TRACE_MAX = float(np.trace(P0_COVARIANCE))
 """The covariance's trace is kept at most its initial one: without excitation (a hand holding
 still in contact), forgetting would otherwise wind it up until one noisy sample threw the
 estimate off (the usual RLS remedy of a bounded trace)."""
@@ -69,7 +69,7 @@ class ContactEstimator:
         self.channels = channels
         shape = channels
         self.theta: FloatArray = np.zeros((*shape, 3))
-        self.p: FloatArray = np.broadcast_to(_P0, (*shape, 3, 3)).copy()
+        self.p: FloatArray = np.broadcast_to(P0_COVARIANCE, (*shape, 3, 3)).copy()
         self.x_ref: FloatArray = np.zeros(shape)
         self.touching = np.zeros(shape, dtype=np.bool_)
         self.contact_samples = np.zeros(shape, dtype=np.int64)
@@ -106,7 +106,7 @@ class ContactEstimator:
         # hundreds of newtons at micrometres of depth, so only its spring part is θ₁'s prior.
         start = np.stack([prior, f - damping * v, damping], axis=-1)
         self.theta = np.where(onset[..., np.newaxis], start, self.theta)
-        self.p = np.where(onset[..., np.newaxis, np.newaxis], _P0, self.p)
+        self.p = np.where(onset[..., np.newaxis, np.newaxis], P0_COVARIANCE, self.p)
 
     def _update(self, touching: BoolArray, x: FloatArray, v: FloatArray, f: FloatArray) -> None:
         """One RLS step where ``touching``. Every sum of three products is formed as
@@ -126,7 +126,7 @@ class ContactEstimator:
         ]
         p_new = np.stack(rows, axis=-2)
         trace = (p_new[..., 0, 0] + p_new[..., 1, 1]) + p_new[..., 2, 2]
-        p_new = p_new * np.minimum(1.0, _TRACE_MAX / trace)[..., np.newaxis, np.newaxis]
+        p_new = p_new * np.minimum(1.0, TRACE_MAX / trace)[..., np.newaxis, np.newaxis]
         mask = touching[..., np.newaxis]
         self.theta = np.where(mask, updated, self.theta)
         self.p = np.where(mask[..., np.newaxis], p_new, self.p)

@@ -93,7 +93,7 @@ UNSEEN_REACH_M = 1e-6
 """Outward motion in a tick that no prediction from the past can see, added to it: a hand at
 rest starting out at 2 m/s² (an arm of 400 N/m pulling a 3 kg hand and carriage 15 mm) moves
 0.5-1 µm in its first tick."""
-_SHRINK = 1.0 - 1e-12
+SHRINK = 1.0 - 1e-12
 """A push paid to the edge of the tank is shrunk by one part in 10¹², to stay inside it."""
 
 
@@ -223,7 +223,7 @@ class ModelRenderer:
             # Pay what the tank holds for RESERVE times the predicted motion, no more (the
             # variable damper of TDPA); nothing once a motion beyond it left the tank short.
             with np.errstate(divide="ignore", invalid="ignore"):
-                paid = np.nan_to_num(-self.tank_j / reach * _SHRINK, nan=0.0, posinf=0.0)
+                paid = np.nan_to_num(-self.tank_j / reach * SHRINK, nan=0.0, posinf=0.0)
             force = np.where(short, np.clip(paid, 0.0, wanted), wanted)
         else:
             force = wanted

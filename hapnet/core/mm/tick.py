@@ -32,8 +32,6 @@ from hapnet.core.energy import FloatArray
 from hapnet.core.mm.budget import Budget
 from hapnet.core.mm.codec import EXTRAPOLATION_S, REFRESH_S, MmFrameStore, Steps
 from hapnet.core.mm.estimator import (
-    _P0,
-    _TRACE_MAX,
     CONTACT_FORCE_N,
     DAMPING,
     FORGETTING,
@@ -42,16 +40,18 @@ from hapnet.core.mm.estimator import (
     MIN_CONTACT_SAMPLES,
     MIN_STIFFNESS_N_PER_M,
     MODEL_WIDTH,
+    P0_COVARIANCE,
     PRIOR_STIFFNESS_N_PER_M,
     STIFFNESS,
+    TRACE_MAX,
     WALL,
     WALL_CLEAR_M,
     WALL_RANGE_M,
 )
 from hapnet.core.mm.render import (
-    _SHRINK,
     DAMPING_DEPTH_M,
     RESERVE,
+    SHRINK,
     TANK_MAX_J,
     UNSEEN_REACH_M,
     RenderLimits,
@@ -62,7 +62,24 @@ from hapnet.errors import InputError
 Floats = list[float]
 _MAX_FLOAT = 1.7976931348623157e308
 """What ``np.nan_to_num`` makes of ``-inf``."""
-_P0_ROWS: tuple[tuple[float, ...], ...] = tuple(tuple(row) for row in _P0.tolist())
+_P0_ROWS: tuple[tuple[float, ...], ...] = tuple(tuple(row) for row in P0_COVARIANCE.tolist())
+
+
+def _divide(a: float, b: float) -> float:
+    """``a / b`` as numpy divides: ``±inf`` or ``nan`` for ``b == 0``, not ZeroDivisionError
+    (the tick must not die on a degenerate regression; the array estimator gets the same)."""
+    if b != 0.0:
+        return a / b
+    if a == 0.0 or math.isnan(a):
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _minimum(a: float, b: float) -> float:
+    """``np.minimum``: ``nan`` if either is ``nan``."""
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return a if a <= b else b
 
 
 def _clip(value: float, low: float, high: float) -> float:
@@ -152,7 +169,7 @@ class TickRenderer:
             returned = want * reach
             tank = self.tank_j[i]
             if returned < 0.0 and tank + returned < 0.0:
-                paid = -tank / reach * _SHRINK
+                paid = -tank / reach * SHRINK
                 if math.isnan(paid) or paid == math.inf:
                     paid = 0.0
                 elif paid == -math.inf:
@@ -228,11 +245,11 @@ class TickEstimator:
         p, theta = self.p[i], self.theta[i]
         p_phi = [(row[0] * phi0 + row[2] * phi2) + row[1] for row in p]
         den = FORGETTING + ((phi0 * p_phi[0] + phi2 * p_phi[2]) + p_phi[1])
-        gain = [g / den for g in p_phi]
+        gain = [_divide(g, den) for g in p_phi]
         error = f - ((phi0 * theta[0] + phi2 * theta[2]) + theta[1])
         self.theta[i] = [theta[r] + gain[r] * error for r in range(3)]
         rows = [[(p[r][c] - gain[r] * p_phi[c]) / FORGETTING for c in range(3)] for r in range(3)]
-        scale = min(1.0, _TRACE_MAX / ((rows[0][0] + rows[1][1]) + rows[2][2]))
+        scale = _minimum(1.0, _divide(TRACE_MAX, (rows[0][0] + rows[1][1]) + rows[2][2]))
         self.p[i] = [[value * scale for value in row] for row in rows]
 
     def _publish(self, i: int) -> None:
